@@ -11,6 +11,32 @@ import numpy as np
 
 from .errors import ParameterError
 
+# ------------------------------------------------------------------ size limits
+# Checked up front (scenario load, CLI options), before anything is allocated; every
+# message names the limit. They bound memory and run time to what a 2-core machine
+# can hold, with a wide margin over the shipped experiments (350 000 steps, 35 001
+# log samples, L = 10, Tw/dt = 50).
+
+#: simulation steps (duration / dt)
+MAX_STEPS = 100_000_000
+#: logged samples (duration / log_dt + 1)
+MAX_LOG_SAMPLES = 2_000_000
+#: experience-replay length L of the learners
+MAX_REPLAY = 10_000
+#: samples in one IRL window (Tw / dt)
+MAX_WINDOW_SAMPLES = 1_000_000
+#: random states per arm of ``mmctl validate --states``
+MAX_VALIDATE_STATES = 10_000_000
+
+
+def bounded_count(what: str, count: float, limit: int) -> int:
+    """``count`` (a float, possibly huge or non-finite) as an int, or a ParameterError
+    saying ``what`` exceeds ``limit``. Use it before allocating ``count`` of anything."""
+    if not math.isfinite(count) or count > limit:
+        shown = f"{count:.3g}" if math.isfinite(count) else str(count)
+        raise ParameterError(f"{what} = {shown} exceeds the limit of {limit:,}")
+    return int(round(count))
+
 
 def _owner(owner: str) -> str:
     return f"{owner}." if owner else ""

@@ -8,14 +8,20 @@ ships ``paper.toml`` (our defended reading of Tables 2-3), ``paper-literal.toml`
 (Tables 2-3 exactly as printed) and ``ur5-formation.toml`` (example-robot-data arms).
 Copy one, edit it, and run ``mmctl run my.toml``.
 
-Every section maps onto a dataclass; an unknown key is rejected with the key, the
-section and the file named; component parameters are validated by the component's
-own frozen dataclass at load time, so a bad gain fails before any simulation starts.
+Every section maps onto a dataclass. Every value is checked when the file is loaded,
+before any run, against the schema of :mod:`mmctl.sim.schema` (type -- a bool or a
+string is never a number --, finiteness, range, shape, sizes against the limits of
+:mod:`mmctl._checks`), then by the component's own frozen parameter dataclass. A bad
+value gives one :class:`~mmctl.errors.ScenarioError` line naming the file, the TOML
+section and key as written, the value, and 1-based indices, e.g.
+``my.toml: [graph] edges[3] = [1, 9]: follower 9 outside 1..7``.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -24,21 +30,26 @@ from typing import Any
 
 import numpy as np
 
+from .._checks import MAX_LOG_SAMPLES, MAX_STEPS, MAX_WINDOW_SAMPLES
 from ..control.compensation import FaultCompensationParams
 from ..control.faults import FaultParams
 from ..control.learners import LEARNER_PARAMS
 from ..control.qppc import QPPCParams
 from ..control.surfaces import SURFACE_PARAMS
-from ..errors import MmctlError, ScenarioError
+from ..errors import GraphError, MmctlError, ScenarioError
+from ..models.formation import GRAVITY_MODES
+from ..models.robot import example_robot_names
+from ..models.table2 import TABLE2
 from ..multiagent.graph import CommGraph
 from ..multiagent.observer import ObserverParams
+from . import schema as sc
+from .schema import Bad, toml_repr
 
 #: scenarios shipped with the package (``mmctl run NAME``)
 BUILTIN = ("paper", "paper-literal", "ur5-formation")
 
 FEEDFORWARD_KINDS = ("none", "gravity", "nonlinear")
 INTEGRATORS = ("semi-implicit-euler", "rk4")
-GRAVITY_MODES = ("paper", "physical", "none")
 
 
 # --------------------------------------------------------------------------- sections
@@ -199,10 +210,6 @@ class Scenario:
         edges = [(a - 1, b - 1) for a, b in self.graph.edges]
         return CommGraph.from_edges(self.n, edges, pinned=[p - 1 for p in self.graph.pinned])
 
-    def replace(self, **sections) -> "Scenario":
-        """A copy with some sections replaced (dataclasses.replace semantics)."""
-        return dataclasses.replace(self, **sections)
-
     def with_overrides(self, overrides: dict) -> "Scenario":
         """A copy built from this scenario's TOML with ``{section: {key: value}}``
         merged in (validated like a file)."""
@@ -221,7 +228,13 @@ def resolve_scenario_path(spec: str | Path | None) -> Path:
     """A built-in name (``paper``), a path to a .toml file, or None (= ``paper``)."""
     if spec is None:
         spec = "paper"
+    if str(spec) == "":
+        raise ScenarioError("scenario '' is empty: give a .toml path or one of "
+                            f"{', '.join(BUILTIN)}")
     p = Path(spec)
+    if p.is_dir():
+        raise ScenarioError(f"scenario {str(p)!r} is a directory, not a scenario file "
+                            f"(give a .toml file)")
     if p.suffix == ".toml" or p.exists():
         if not p.is_file():
             raise ScenarioError(f"scenario file {str(p)!r} not found")
@@ -232,20 +245,69 @@ def resolve_scenario_path(spec: str | Path | None) -> Path:
                         f"{', '.join(BUILTIN)}")
 
 
+def read_toml(path: Path) -> dict:
+    """Parse a TOML file that must be UTF-8 text (a leading byte-order mark is fine)."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 text file (byte 0x{data[exc.start]:02x} at "
+                            f"offset {exc.start})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+
+
 def load_scenario(spec: str | Path | None = None) -> Scenario:
     """Load and validate a scenario (built-in name or TOML path)."""
     path = resolve_scenario_path(spec)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
-    name = raw.get("name", path.stem)
-    return scenario_from_dict(raw, source=str(path), name=name)
+    raw = read_toml(path)
+    return scenario_from_dict(raw, source=str(path), name=raw.get("name", path.stem))
 
 
 _TOP_KEYS = ("name", "description", "simulation", "formation", "graph", "leader", "initial",
              "disturbance", "feedforward", "observer", "qppc", "surface", "learner",
              "compensation", "faults")
+
+#: plain sections: TOML table name -> dataclass (keys: mmctl.sim.schema.SECTION_KEYS)
+SECTIONS: dict[str, type] = {
+    "simulation": SimulationConfig, "formation": FormationConfig, "graph": GraphConfig,
+    "leader": LeaderConfig, "initial": InitialConfig, "disturbance": DisturbanceConfig,
+    "feedforward": FeedforwardConfig, "observer": ObserverParams, "qppc": QPPCParams,
+    "compensation": FaultCompensationParams,
+}
+#: component sections: name -> (kind registry, default kind, extra non-parameter keys)
+COMPONENTS: dict[str, tuple[dict, str, dict]] = {
+    "surface": (SURFACE_PARAMS, "agitsmc", {}),
+    "learner": (LEARNER_PARAMS, "cnnodp", sc.LEARNER_EXTRA),
+}
+sc.add_key("formation", "gravity", sc.Choice(GRAVITY_MODES))
+
+#: characters a result-folder name may not hold (besides path separators)
+_BAD_NAME_CHARS = re.compile(r"[\x00-\x1f/\\:*?\"<>|]")
+
+
+def check_folder_name(name: Any, what: str = "name") -> str:
+    """A scenario ``name`` becomes ``results/<name>/``: it must be a plain folder name
+    (a non-empty string, no separator, not ``.``/``..``, no leading dot, at most 100
+    characters), so a file someone sends you writes only into its own folder."""
+    if not isinstance(name, str):
+        raise Bad(f"must be a string (a plain folder name), not {sc._kind(name)}")
+    if not name.strip():
+        raise Bad("must be a plain folder name, not empty")
+    if os.path.isabs(name) or _BAD_NAME_CHARS.search(name) or os.sep in name or \
+            (os.altsep and os.altsep in name):
+        raise Bad("must be a plain folder name: no path separators or special characters")
+    if name in (".", "..") or name.startswith("."):
+        raise Bad("must be a plain folder name, not starting with '.'")
+    if len(name) > 100 or name != name.strip():
+        raise Bad("must be a plain folder name of at most 100 characters, no leading or "
+                  "trailing spaces")
+    return name
 
 
 def scenario_from_dict(raw: dict, *, source: str = "<dict>", name: str | None = None) -> Scenario:
@@ -261,117 +323,337 @@ def scenario_from_dict(raw: dict, *, source: str = "<dict>", name: str | None = 
         raise ScenarioError(f"{source}: {exc}") from None
 
 
-def _scenario_from_dict(raw: dict, source: str, name: str | None) -> Scenario:
-    unknown = sorted(set(raw) - set(_TOP_KEYS))
-    if unknown:
-        raise ScenarioError(f"unknown top-level key {unknown[0]!r} (known: {', '.join(_TOP_KEYS)})")
-    sim = _section(SimulationConfig, raw, "simulation")
-    form = _section(FormationConfig, raw, "formation")
-    graph = _section(GraphConfig, raw, "graph")
-    leader = _section(LeaderConfig, raw, "leader")
-    init = _section(InitialConfig, raw, "initial")
-    dist = _section(DisturbanceConfig, raw, "disturbance")
-    ff = _section(FeedforwardConfig, raw, "feedforward")
-    observer = _section(ObserverParams, raw, "observer")
-    qppc = _section(QPPCParams, raw, "qppc")
-    surface = _component(raw, "surface", SURFACE_PARAMS, default_kind="agitsmc",
-                         extra_keys=())
-    learner = _component(raw, "learner", LEARNER_PARAMS, default_kind="cnnodp",
-                         extra_keys=("basis", "basis_options", "effort"))
-    comp = _section(FaultCompensationParams, raw, "compensation")
-    faults_raw = raw.get("faults", [])
-    if isinstance(faults_raw, dict):
-        faults_raw = [faults_raw]
-    faults = tuple(_build(FaultParams, _one_based_selection(dict(f), f"faults[{k}]"),
-                          f"[[faults]] #{k + 1}") for k, f in enumerate(faults_raw))
-    scen = Scenario(name=name or raw.get("name", "scenario"), description=raw.get("description", ""),
-                    source=source, simulation=sim, formation=form, graph=graph, leader=leader,
-                    initial=init, disturbance=dist, feedforward=ff, observer=observer, qppc=qppc,
-                    surface=surface, learner=learner, compensation=comp, faults=faults, raw=raw)
-    _check_dims(scen)
-    if scen.disturbance.arms != "all" and max(scen.disturbance.arms) > scen.n:
-        raise ScenarioError(f"[disturbance] arms names arm {max(scen.disturbance.arms)}, but the "
-                            f"formation has {scen.n} arms")
-    scen.comm_graph()  # validates reachability, self-loops, indices
-    return scen
+def _key_error(where: str, key: str, value: Any, bad: Bad) -> ScenarioError:
+    """``[section] key = value: problem`` (or ``key[i] = entry`` for a list entry)."""
+    if bad.index is not None:
+        return ScenarioError(f"{where} {key}[{bad.index}] = {toml_repr(bad.value)}: "
+                             f"{bad.problem}")
+    return ScenarioError(f"{where} {key} = {toml_repr(value)}: {bad.problem}")
 
 
-def _section(cls, raw: dict, name: str):
-    table = raw.get(name, {})
+def _check_table(table: Any, where: str, keys: dict) -> dict:
+    """Check every key of one TOML table against ``keys`` (key -> checker)."""
     if not isinstance(table, dict):
-        raise ScenarioError(f"[{name}] must be a table, got {type(table).__name__}")
-    return _build(cls, dict(table), f"[{name}]")
+        raise ScenarioError(f"{where} = {toml_repr(table)}: must be a table "
+                            f"({where} followed by key = value lines)")
+    out = {}
+    for key, v in table.items():
+        if key not in keys:
+            raise ScenarioError(f"{where}: unknown key {key!r} (known: {', '.join(keys)})")
+        try:
+            out[key] = keys[key](v)
+        except Bad as exc:
+            raise _key_error(where, key, v, exc) from None
+    return out
 
 
-def _component(raw: dict, name: str, registry: dict, *, default_kind: str,
-               extra_keys: tuple[str, ...]) -> ComponentConfig:
+def _field_keys(section: str, cls, *more: str) -> dict:
+    return {f.name: sc.checker_for_field(section, f, *more) for f in dataclasses.fields(cls)}
+
+
+#: "Owner.key problem" as the components word their ParameterError
+_COMPONENT_MSG = re.compile(r"^[A-Za-z_]\w*(?:\([^)]*\))?\.(\w+) (.*)$", re.S)
+_OWNER_PREFIX = re.compile(r"^[A-Za-z_]\w*(?:\([^)]*\))?: (.*)$", re.S)
+
+
+def _translate(msg: str, where: str, table: dict, cls) -> str:
+    """A component's ParameterError, reworded with the TOML key instead of the class
+    field (``QPPCParams.beta_inf must be < beta0`` -> ``[qppc] beta_inf = 0.9: must
+    be < beta0``)."""
+    m = _COMPONENT_MSG.match(msg)
+    if m:
+        key, rest = m.groups()
+        rest = re.sub(r",? got [^,]*$", "", rest).strip()
+        if key in table:
+            return f"{where} {key} = {toml_repr(table[key])}: {rest}"
+        fields = {f.name: f for f in dataclasses.fields(cls)} if cls else {}
+        if key in fields:
+            return f"{where} {key} (default {toml_repr(fields[key].default)}): {rest}"
+        return f"{where} {key}: {rest}"
+    m = _OWNER_PREFIX.match(msg)
+    return f"{where}: {m.group(1) if m else msg}"
+
+
+def _build(cls, table: dict, where: str):
+    """``cls(**table)`` for an already checked table; a component's own range checks
+    are reworded with the TOML key (:func:`_translate`)."""
+    try:
+        return cls(**table)
+    except ScenarioError as exc:
+        if str(exc).startswith("["):
+            raise
+        raise ScenarioError(_translate(str(exc), where, table, cls)) from None
+    except (MmctlError, TypeError, ValueError) as exc:
+        raise ScenarioError(_translate(str(exc), where, table, cls)) from None
+
+
+def _section(raw: dict, name: str):
+    cls = SECTIONS[name]
+    where = f"[{name}]"
+    return _build(cls, _check_table(raw.get(name, {}), where, _field_keys(name, cls)), where)
+
+
+def _component(raw: dict, name: str) -> ComponentConfig:
     """A component section: ``kind`` picks the active one; its parameters are the
     section's plain keys, or a sub-table named after the kind (``[surface.case1]``).
     Every kind's sub-table present is validated, so a file can carry the parameters
     of all alternatives (Table 4) and switch between them with ``kind`` alone."""
-    table = dict(raw.get(name, {}))
+    registry, default_kind, extra = COMPONENTS[name]
+    where = f"[{name}]"
+    table = raw.get(name, {})
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{name} = {toml_repr(table)}: must be a table "
+                            f"([{name}] followed by key = value lines)")
+    table = dict(table)
+    kind_check = sc.Choice(tuple(registry))
     kind = table.pop("kind", default_kind)
-    if kind not in registry:
-        raise ScenarioError(f"[{name}] kind must be one of {', '.join(registry)}, got {kind!r}")
-    options = {k: table.pop(k) for k in extra_keys if k in table}
-    subs = {k: table.pop(k) for k in list(table) if k in registry and isinstance(table[k], dict)}
-    for k, v in subs.items():  # validate the alternatives too
-        if registry[k] is not None:
-            _build(registry[k], dict(v), f"[{name}.{k}]")
-    flat = table
-    merged = dict(subs.get(kind, {}))
+    try:
+        kind_check(kind)
+    except Bad as exc:
+        raise _key_error(where, "kind", kind, exc) from None
+    options = {}
+    for k in list(table):
+        if k in extra:
+            options[k] = table.pop(k)
+    options = _learner_options(options, where) if extra else options
+    subs, checked = {}, {}
+    for k in list(table):
+        if k in registry:
+            v = table.pop(k)
+            sub_where = f"[{name}.{k}]"
+            cls = registry[k]
+            checked[k] = _check_table(v, sub_where, _field_keys(f"{name}.{k}", cls, name))
+            _build(cls, checked[k], sub_where)       # validate the alternatives too
+            subs[k] = dict(v)
+    cls = registry[kind]
+    flat = _check_table(table, where, _field_keys(f"{name}.{kind}", cls, name)) if table else {}
+    merged = dict(checked.get(kind, {}))
     merged.update(flat)
-    params = _build(registry[kind], merged, f"[{name}] (kind = {kind!r})") if registry[kind] else None
+    try:
+        params = cls(**merged)
+    except (MmctlError, TypeError, ValueError) as exc:
+        m = _COMPONENT_MSG.match(str(exc))
+        key = m.group(1) if m else None
+        at = where if key in flat else f"[{name}.{kind}]" if key in merged else where
+        raise ScenarioError(_translate(str(exc), at, merged, cls)) from None
     options["alternatives"] = subs
     return ComponentConfig(kind=kind, params=params, options=options)
 
 
-def _build(cls, table: dict, where: str):
-    names = {f.name: f for f in dataclasses.fields(cls)}
-    for key in table:
-        if key not in names:
-            raise ScenarioError(f"{where}: unknown key {key!r} (known: {', '.join(names)})")
-    kwargs = {k: _freeze(v) for k, v in table.items()}
+def _learner_options(options: dict, where: str) -> dict:
+    """``basis``, ``basis_options`` (checked for that basis, then built once) and
+    ``effort`` of the [learner] section."""
+    out = {}
+    for k in ("basis", "effort"):
+        if k in options:
+            try:
+                out[k] = sc.LEARNER_EXTRA[k](options[k])
+            except Bad as exc:
+                raise _key_error(where, k, options[k], exc) from None
+    if "basis_options" in options:
+        basis = out.get("basis", "paper")
+        v = options["basis_options"]
+        try:
+            out["basis_options"] = sc.BASIS_OPTIONS[basis](v)
+        except Bad as exc:
+            raise _key_error(where, "basis_options", v, exc) from None
+        from ..control.basis import make_basis
+        try:
+            make_basis(basis, **dict(out["basis_options"]))
+        except (MmctlError, TypeError, ValueError) as exc:
+            m = _COMPONENT_MSG.match(str(exc)) or _OWNER_PREFIX.match(str(exc))
+            problem = m.groups()[-1] if m else str(exc)
+            raise ScenarioError(f"{where} basis_options = {toml_repr(v)}: {problem}") from None
+    return out
+
+
+def _faults(raw: dict, n: int, N: int | None) -> tuple[FaultParams, ...]:
+    faults_raw = raw.get("faults", [])
+    if isinstance(faults_raw, dict):
+        faults_raw = [faults_raw]
+    if not isinstance(faults_raw, list) or not all(isinstance(f, dict) for f in faults_raw):
+        raise ScenarioError(f"faults = {toml_repr(faults_raw)}: must be [[faults]] tables "
+                            f"(an array of tables)")
+    keys = _field_keys("faults", FaultParams)
+    out = []
+    for k, f in enumerate(faults_raw, start=1):
+        where = f"[[faults]] #{k}"
+        t = _check_table(f, where, keys)
+        for key, count, noun in (("arms", n, "arm"), ("joints", N, "joint")):
+            sel = t.get(key, "all")
+            if sel == "all":
+                t[key] = None
+                continue
+            if count is not None:
+                _in_range(where, key, sel, count, noun)
+            t[key] = tuple(x - 1 for x in sel)
+        out.append(_build(FaultParams, t, where))
+    return tuple(out)
+
+
+def _in_range(where: str, key: str, values, count: int, noun: str) -> None:
+    for i, x in enumerate(values, start=1):
+        if not 1 <= x <= count:
+            raise ScenarioError(f"{where} {key}[{i}] = {x}: {noun} {x} outside 1..{count}")
+
+
+def _scenario_from_dict(raw: dict, source: str, name: str | None) -> Scenario:
+    if not isinstance(raw, dict):
+        raise ScenarioError("a scenario must be a TOML table")
+    unknown = sorted(set(raw) - set(_TOP_KEYS))
+    if unknown:
+        raise ScenarioError(f"unknown top-level key {unknown[0]!r} (known: {', '.join(_TOP_KEYS)})")
+    name = raw.get("name", "scenario") if name is None else name
     try:
-        return cls(**kwargs)
-    except ScenarioError:
-        raise
-    except MmctlError as exc:
-        raise ScenarioError(f"{where}: {exc}") from None
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"{where}: {exc}") from None
+        check_folder_name(name)
+    except Bad as exc:
+        raise ScenarioError(f"name = {toml_repr(name)}: {exc.problem}") from None
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(f"description = {toml_repr(description)}: must be a string, "
+                            f"not {sc._kind(description)}")
+    secs = {k: _section(raw, k) for k in SECTIONS}
+    comps = {k: _component(raw, k) for k in COMPONENTS}
+    n = len(secs["formation"].arms)
+    N = _check_dims(secs)
+    faults = _faults(raw, n, N)
+    scen = Scenario(name=name, description=description, source=source, faults=faults,
+                    raw=raw, **secs, **comps)
+    _check_cross(scen, N)
+    return scen
 
 
-def _one_based_selection(table: dict, where: str) -> dict:
-    """Scenario files number arms and joints from 1 (as the paper does); the fault
-    model takes 0-based indices. ``"all"`` (or absent) selects every arm / joint."""
-    for key in ("arms", "joints"):
-        if key not in table:
+def _check_arms(form: FormationConfig) -> None:
+    known = set(TABLE2) | set(example_robot_names())
+    for i, spec in enumerate(form.arms, start=1):
+        s = spec.strip()
+        if s in known:
             continue
-        sel = table[key]
-        if sel == "all":
-            table[key] = None
+        if s.startswith("<") or Path(s).expanduser().is_file():
             continue
-        if not isinstance(sel, list) or not all(isinstance(x, int) and not isinstance(x, bool)
-                                                and x >= 1 for x in sel):
-            raise ScenarioError(f"{where}: {key} must be \"all\" or a list of 1-based "
-                                f"indices, got {sel!r}")
-        table[key] = tuple(x - 1 for x in sel)
-    return table
+        if s.lower().endswith((".urdf", ".xml")) or "/" in s or os.sep in s:
+            raise ScenarioError(f"[formation] arms[{i}] = {toml_repr(spec)}: URDF file not found")
+        raise ScenarioError(f"[formation] arms[{i}] = {toml_repr(spec)}: not a Table-2 arm "
+                            f"({', '.join(TABLE2)}), an example-robot-data arm or a URDF file")
 
 
-def _freeze(v):
-    if isinstance(v, list):
-        return tuple(_freeze(x) for x in v)
-    return v
+#: per-joint vectors: (section, key); their lengths must agree (one entry per joint)
+PER_JOINT = (("leader", "amplitude"), ("leader", "offset"),
+             *(("initial", k) for k in ("q", "dq", "qhat", "v", "h")),
+             ("disturbance", "amplitude"), ("disturbance", "bias"),
+             ("formation", "paper_gravity"))
 
 
-def _check_dims(s: Scenario) -> None:
-    for sec, obj in (("leader", s.leader), ("initial", s.initial), ("disturbance", s.disturbance)):
-        lens = {f.name: len(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                if isinstance(getattr(obj, f.name), tuple) and f.name != "arms"}
-        if len(set(lens.values())) > 1:
-            raise ScenarioError(f"[{sec}] per-joint vectors have different lengths: {lens}")
+def _check_dims(secs: dict) -> int | None:
+    """Every per-joint vector has the same length, the joint count N of the arms when
+    it is known without loading a model (Table-2 arms: 2). Returns N or None."""
+    form = secs["formation"]
+    _check_arms(form)
+    N = None
+    if all(a in TABLE2 for a in form.arms):
+        N = 2                                   # Table 2: planar two-link arms
+    first = None
+    for sec, key in PER_JOINT:
+        v = getattr(secs[sec], key)
+        if not isinstance(v, tuple):
+            continue
+        if N is not None and len(v) != N:
+            raise ScenarioError(f"[{sec}] {key} = {toml_repr(v)}: has {len(v)} entries, the "
+                                f"arms ({', '.join(dict.fromkeys(form.arms))}) have {N} joints")
+        if first is None:
+            first = (sec, key, len(v))
+        elif len(v) != first[2]:
+            raise ScenarioError(f"[{sec}] {key} = {toml_repr(v)}: has {len(v)} entries but "
+                                f"[{first[0]}] {first[1]} has {first[2]} (one per joint)")
+    return N if N is not None else (first[2] if first else None)
+
+
+def _check_cross(s: Scenario, N: int | None) -> None:
+    """Checks that span keys or sections: indices against the arm count, sizes."""
+    n = s.n
+    sim = s.simulation
+    horizon_steps(s, sim.duration, what="[simulation] duration")
+    if sim.log_dt > sim.duration:
+        raise ScenarioError(f"[simulation] log_dt = {toml_repr(sim.log_dt)}: must be <= "
+                            f"duration (= {sim.duration:g})")
+    if s.formation.base_poses is not None and len(s.formation.base_poses) != n:
+        raise ScenarioError(f"[formation] base_poses: has {len(s.formation.base_poses)} poses "
+                            f"for {n} arms")
+    if s.disturbance.arms != "all":
+        _in_range("[disturbance]", "arms", s.disturbance.arms, n, "arm")
+    seen = {}
+    for k, (a, b) in enumerate(s.graph.edges, start=1):
+        for x in (a, b):
+            if x > n:
+                raise ScenarioError(f"[graph] edges[{k}] = {toml_repr([a, b])}: follower {x} "
+                                    f"outside 1..{n}")
+        if a == b:
+            raise ScenarioError(f"[graph] edges[{k}] = {toml_repr([a, b])}: a follower cannot "
+                                f"receive from itself")
+        if (a, b) in seen:
+            raise ScenarioError(f"[graph] edges[{k}] = {toml_repr([a, b])}: the same edge as "
+                                f"edges[{seen[(a, b)]}]")
+        seen[(a, b)] = k
+    _in_range("[graph]", "pinned", s.graph.pinned, n, "follower")
+    try:
+        s.comm_graph()
+    except GraphError as exc:
+        lost = getattr(exc, "unreachable", None)
+        if lost is None:
+            raise ScenarioError(f"[graph] {_translate(str(exc), '', {}, None)[2:]}") from None
+        names = ", ".join(str(i + 1) for i in lost)
+        raise ScenarioError(f"[graph] the leader does not reach follower(s) {names}: no directed "
+                            f"path from a pinned follower (pinned = {list(s.graph.pinned)}); pin "
+                            f"one of them or add an edge from a reachable follower") from None
+    lp = s.learner.params
+    if lp is not None:
+        if lp.Tw < sim.dt * (1.0 - 1e-9):
+            raise ScenarioError(f"[learner] Tw = {toml_repr(lp.Tw)}: must be >= [simulation] "
+                                f"dt (= {sim.dt:g})")
+        _limit(f"[learner] Tw = {toml_repr(lp.Tw)}: the IRL window Tw / dt", lp.Tw / sim.dt,
+               MAX_WINDOW_SAMPLES)
+
+
+def _limit(what: str, count: float, limit: int) -> int:
+    if not math.isfinite(count) or count > limit:
+        raise ScenarioError(f"{what} = {count:.3g} exceeds the limit of {limit:,}")
+    return int(round(count))
+
+
+def horizon_steps(s: Scenario, duration: float, *, what: str = "--duration") -> int:
+    """The number of steps of a run of ``duration`` seconds, after checking it against
+    the limits (steps and log samples) and the step size; raises ScenarioError with
+    the limit. Call it before simulating (the CLI does, for ``--duration``)."""
+    sim = s.simulation
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or \
+            not math.isfinite(duration) or duration <= 0:
+        raise ScenarioError(f"{what} = {duration!r}: must be a finite number > 0")
+    if duration < sim.dt:
+        raise ScenarioError(f"{what} = {duration:g}: shorter than one step ([simulation] "
+                            f"dt = {sim.dt:g} s)")
+    steps = _limit(f"{what} = {duration:g} at dt = {sim.dt:g} s: steps (duration / dt)",
+                   duration / sim.dt, MAX_STEPS)
+    _limit(f"{what} = {duration:g} at log_dt = {sim.log_dt:g} s: log samples "
+           f"(duration / log_dt)", duration / sim.log_dt, MAX_LOG_SAMPLES)
+    return steps
+
+
+def check_dof(s: Scenario, N: int) -> None:
+    """Check the per-joint vectors and the faults' joints against the arms' joint
+    count ``N`` (known once the models are loaded, e.g. for URDF arms); message names
+    the file and key."""
+    try:
+        for sec, key in PER_JOINT:
+            v = getattr(getattr(s, sec), key)
+            if isinstance(v, tuple) and len(v) != N:
+                raise ScenarioError(f"[{sec}] {key} = {toml_repr(v)}: has {len(v)} entries, "
+                                    f"the arms have {N} joints")
+        for k, f in enumerate(s.faults, start=1):
+            for j in f.joints or ():
+                if j >= N:
+                    raise ScenarioError(f"[[faults]] #{k} joints: joint {j + 1} outside 1..{N}")
+    except ScenarioError as exc:
+        raise ScenarioError(f"{s.source}: {exc}") from None
 
 
 def _deep_merge(base: dict, over: dict) -> dict:

@@ -1,0 +1,419 @@
+"""The scenario schema: one checker per TOML key, applied when a file is loaded.
+
+Every key of every section has a *checker* that takes the value as TOML parsed it
+and returns the clean Python value, or raises :class:`Bad` with the problem; the
+loader (:mod:`mmctl.sim.scenario`) turns that into the one-line message
+``FILE: [section] key = VALUE: problem`` (indices 1-based, as the user wrote them).
+A bool is never a number, a string is never a number, a list is never a scalar,
+non-finite numbers are rejected everywhere.
+
+Adding a key
+------------
+1. add the field (with its default) to the section's dataclass in
+   :mod:`mmctl.sim.scenario` (or to the component's parameter dataclass);
+2. add one line to the section's table in :data:`SECTION_KEYS`, e.g.::
+
+       SECTION_KEYS["simulation"]["log_arms"] = Selection()     # "all" or [1, 3]
+
+   (or call :func:`add_key` from your own module). Component sections
+   (``[surface.<kind>]``, ``[learner]``, ``[observer]``, ``[qppc]``,
+   ``[compensation]``, ``[[faults]]``) derive their keys from the parameter
+   dataclass's fields; an entry here only refines the check (a range).
+
+Adding a section: add its dataclass to :data:`mmctl.sim.scenario.SECTIONS` (with a
+field of the same name on :class:`~mmctl.sim.scenario.Scenario`, with a default) and
+its key table here.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+from .._checks import MAX_REPLAY, MAX_WINDOW_SAMPLES
+
+__all__ = ["Bad", "Number", "Integer", "Bool", "Choice", "Text", "Vector", "ListOf",
+           "Selection", "Table", "SECTION_KEYS", "add_key", "toml_repr", "checker_for_field"]
+
+
+class Bad(Exception):
+    """A checker's verdict: ``problem`` (text after the colon) and, for an entry of a
+    list, its 1-based ``index`` and ``value`` (the message then names ``key[index]``)."""
+
+    def __init__(self, problem: str, index: int | None = None, value: Any = None):
+        super().__init__(problem)
+        self.problem, self.index, self.value = problem, index, value
+
+
+def toml_repr(v: Any) -> str:
+    """A value written as in a TOML file (strings quoted, true/false, nan/inf)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_repr(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {toml_repr(x)}" for k, x in v.items()) + "}"
+    return repr(v)
+
+
+def _kind(v: Any) -> str:
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, str):
+        return "a string"
+    if isinstance(v, (list, tuple)):
+        return "a list"
+    if isinstance(v, dict):
+        return "a table"
+    if isinstance(v, float):
+        return "a float"
+    if isinstance(v, int):
+        return "an integer"
+    return type(v).__name__
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+# --------------------------------------------------------------------------- checkers
+@dataclasses.dataclass(frozen=True)
+class Number:
+    """A finite real number (int or float, never a bool or a string) in a range:
+    ``lo``/``hi`` bounds, ``lo_open``/``hi_open`` for strict ones. Returns a float."""
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def describe(self) -> str:
+        parts = []
+        if self.lo is not None:
+            parts.append(f"{'>' if self.lo_open else '>='} {_fmt(self.lo)}")
+        if self.hi is not None:
+            parts.append(f"{'<' if self.hi_open else '<='} {_fmt(self.hi)}")
+        return "a number" + (" " + " and ".join(parts) if parts else "")
+
+    def __call__(self, v: Any) -> float:
+        if not _is_number(v):
+            raise Bad(f"must be {self.describe()}, not {_kind(v)}")
+        f = float(v)
+        if not math.isfinite(f):
+            raise Bad(f"must be a finite number, not {toml_repr(f)}")
+        if self.lo is not None and (f <= self.lo if self.lo_open else f < self.lo):
+            raise Bad(f"must be {self.describe()}")
+        if self.hi is not None and (f >= self.hi if self.hi_open else f > self.hi):
+            raise Bad(f"must be {self.describe()}")
+        return f
+
+
+@dataclasses.dataclass(frozen=True)
+class Integer:
+    """A whole number (TOML integer; a float such as 10.0 or a bool is refused) in
+    ``lo..hi``. Returns an int."""
+    lo: int | None = None
+    hi: int | None = None
+    what: str = "an integer"
+
+    def describe(self) -> str:
+        if self.what != "an integer":
+            return self.what
+        if self.lo is not None and self.hi is not None:
+            return f"{self.what} in {self.lo}..{self.hi}"
+        if self.lo is not None:
+            return f"{self.what} >= {self.lo}"
+        return self.what
+
+    def __call__(self, v: Any) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise Bad(f"must be {self.describe()}, not {_kind(v)}")
+        if (self.lo is not None and v < self.lo) or (self.hi is not None and v > self.hi):
+            raise Bad(f"must be {self.describe()}")
+        return int(v)
+
+
+@dataclasses.dataclass(frozen=True)
+class Bool:
+    """``true`` or ``false`` (not 0/1, not a string)."""
+
+    def describe(self) -> str:
+        return "true or false"
+
+    def __call__(self, v: Any) -> bool:
+        if not isinstance(v, bool):
+            raise Bad(f"must be true or false, not {_kind(v)}")
+        return v
+
+
+@dataclasses.dataclass(frozen=True)
+class Choice:
+    """One of a fixed set of strings."""
+    options: tuple[str, ...]
+
+    def describe(self) -> str:
+        return "one of " + ", ".join(toml_repr(o) for o in self.options)
+
+    def __call__(self, v: Any) -> str:
+        if not isinstance(v, str) or v not in self.options:
+            raise Bad(f"must be {self.describe()}")
+        return v
+
+
+@dataclasses.dataclass(frozen=True)
+class Text:
+    """A string (``nonempty``: not blank)."""
+    nonempty: bool = False
+
+    def describe(self) -> str:
+        return "a non-empty string" if self.nonempty else "a string"
+
+    def __call__(self, v: Any) -> str:
+        if not isinstance(v, str):
+            raise Bad(f"must be {self.describe()}, not {_kind(v)}")
+        if self.nonempty and not v.strip():
+            raise Bad(f"must be {self.describe()}")
+        return v
+
+
+@dataclasses.dataclass(frozen=True)
+class ListOf:
+    """A list of ``min_len``..``max_len`` entries, each checked by ``elem``; a bad
+    entry is reported with its 1-based index. Returns a tuple."""
+    elem: Callable
+    min_len: int = 0
+    max_len: int | None = None
+    length: int | None = None
+    noun: str = "entries"
+    desc: str = ""
+
+    def describe(self) -> str:
+        if self.desc:
+            return self.desc
+        inner = getattr(self.elem, "describe", lambda: "values")()
+        if self.length is not None:
+            return f"a list of {self.length} {_plural(inner)}"
+        return f"a list of {_plural(inner)}"
+
+    def __call__(self, v: Any) -> tuple:
+        if not isinstance(v, (list, tuple)):
+            raise Bad(f"must be {self.describe()}, not {_kind(v)}")
+        n = len(v)
+        if self.length is not None and n != self.length:
+            raise Bad(f"must be {self.describe()}, got {n} {self.noun}")
+        if n < self.min_len:
+            raise Bad("must not be empty" if self.min_len == 1 else
+                      f"needs at least {self.min_len} {self.noun}, got {n}")
+        if self.max_len is not None and n > self.max_len:
+            raise Bad(f"has {n} {self.noun}, the limit is {self.max_len}")
+        out = []
+        for k, x in enumerate(v, start=1):
+            try:
+                out.append(self.elem(x))
+            except Bad as exc:
+                if exc.index is not None:       # nested: keep the innermost index
+                    raise Bad(f"entry {k}: {exc.problem}" if n > 1 else exc.problem,
+                              index=k, value=x) from None
+                raise Bad(exc.problem, index=k, value=x) from None
+        return tuple(out)
+
+
+def _plural(desc: str) -> str:
+    for a in ("a ", "an "):
+        if desc.startswith(a):
+            head, _, rest = desc[len(a):].partition(" ")
+            return f"{head}s" + (f" {rest}" if rest else "")
+    return desc
+
+
+@dataclasses.dataclass(frozen=True)
+class Vector:
+    """A per-joint vector: a list of finite numbers (``elem``), or, with ``scalar``,
+    also a single number (broadcast to every joint)."""
+    elem: Number = Number()
+    scalar: bool = False
+    max_len: int = 1000
+
+    def describe(self) -> str:
+        inner = self.elem.describe()
+        return f"{inner} or a list of {_plural(inner)}" if self.scalar else \
+            f"a list of {_plural(inner)}"
+
+    def __call__(self, v: Any):
+        if self.scalar and _is_number(v):
+            try:
+                return self.elem(v)
+            except Bad as exc:
+                raise Bad(exc.problem) from None
+        if not isinstance(v, (list, tuple)):
+            raise Bad(f"must be {self.describe()}, not {_kind(v)}")
+        if not v:
+            raise Bad("must not be empty")
+        if len(v) > self.max_len:
+            raise Bad(f"has {len(v)} entries, the limit is {self.max_len}")
+        out = []
+        for k, x in enumerate(v, start=1):
+            if isinstance(x, (list, tuple, dict)):
+                raise Bad(f"must be a number, not {_kind(x)} (a flat list of numbers is "
+                          f"expected)", index=k, value=x)
+            try:
+                out.append(self.elem(x))
+            except Bad as exc:
+                raise Bad(exc.problem, index=k, value=x) from None
+        return tuple(out)
+
+
+@dataclasses.dataclass(frozen=True)
+class Selection:
+    """``"all"`` or a non-empty list of 1-based indices (arms, joints, followers)."""
+    noun: str = "arm"
+
+    def describe(self) -> str:
+        return f'"all" or a list of 1-based {self.noun} numbers'
+
+    def __call__(self, v: Any):
+        if v == "all":
+            return "all"
+        if not isinstance(v, (list, tuple)):
+            raise Bad(f"must be {self.describe()}, not {_kind(v)}")
+        return IndexList(self.noun, min_len=1)(v)
+
+
+@dataclasses.dataclass(frozen=True)
+class IndexList:
+    """A list of distinct 1-based indices (integers >= 1)."""
+    noun: str = "arm"
+    min_len: int = 0
+
+    def describe(self) -> str:
+        return f"a list of 1-based {self.noun} numbers"
+
+    def __call__(self, v: Any) -> tuple:
+        idx = ListOf(Integer(lo=1, what=f"a {self.noun} number (an integer >= 1)"),
+                     min_len=self.min_len, max_len=100_000, desc=self.describe())(v)
+        seen = set()
+        for k, x in enumerate(idx, start=1):
+            if x in seen:
+                raise Bad(f"{self.noun} {x} is listed twice", index=k, value=x)
+            seen.add(x)
+        return idx
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """A TOML table whose keys are checked by ``keys`` (unknown keys refused)."""
+    keys: dict
+
+    def describe(self) -> str:
+        return "a table"
+
+    def __call__(self, v: Any) -> dict:
+        if not isinstance(v, dict):
+            raise Bad(f"must be a table ({{key = value, ...}}), not {_kind(v)}")
+        out = {}
+        for k, x in v.items():
+            if k not in self.keys:
+                raise Bad(f"unknown key {k!r} (known: {', '.join(self.keys) or 'none'})")
+            try:
+                out[k] = self.keys[k](x)
+            except Bad as exc:
+                raise Bad(f"{k} = {toml_repr(x)}: {exc.problem}") from None
+        return out
+
+
+# ------------------------------------------------------------------ field -> checker
+_BY_ANNOTATION = {"float": Number(), "int": Integer(), "bool": Bool(), "str": Text(),
+                  "float | None": Number()}
+
+
+def checker_for_field(section: str, f: dataclasses.Field, *more: str) -> Callable:
+    """The checker of a component field: the entry of :data:`SECTION_KEYS` if any,
+    else one from the field's annotation (``float`` -> finite number, ``int`` ->
+    integer, ``bool``, ``str``); the component's own ``__post_init__`` then checks
+    ranges and the loader translates its message to the TOML key."""
+    for sec in (section, *more):
+        spec = SECTION_KEYS.get(sec, {}).get(f.name)
+        if spec is not None:
+            return spec
+    ann = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+    return _BY_ANNOTATION.get(ann, lambda v: v)
+
+
+def add_key(section: str, key: str, checker: Callable) -> None:
+    """Register (or refine) the checker of ``[section] key``; see the module docstring."""
+    SECTION_KEYS.setdefault(section, {})[key] = checker
+
+
+_POS = Number(lo=0.0, lo_open=True)
+_NONNEG = Number(lo=0.0)
+_VEC = Vector(scalar=False)
+_VEC_OR_SCALAR = Vector(scalar=True)
+
+#: section -> key -> checker. The plain sections list every key; the component
+#: sections only refine (the rest comes from the parameter dataclass's fields).
+SECTION_KEYS: dict[str, dict[str, Callable]] = {
+    "simulation": {
+        "duration": _POS, "dt": _POS, "log_dt": _POS,
+        "integrator": Choice(("semi-implicit-euler", "rk4")),
+    },
+    "formation": {
+        "arms": ListOf(Text(nonempty=True), min_len=1, max_len=1000, noun="arms",
+                       desc="a list of arm names (Table-2 names, URDF paths, robot names)"),
+        "base_poses": ListOf(ListOf(Number(), length=6, noun="numbers",
+                                    desc="[x, y, z, roll, pitch, yaw] (6 numbers)"),
+                             min_len=1, max_len=1000, noun="poses",
+                             desc="a list of [x, y, z, roll, pitch, yaw] poses"),
+        "gravity": None,            # Choice(GRAVITY_MODES), set by scenario.py
+        "paper_gravity": _VEC,
+        "locked_joints": ListOf(Text(nonempty=True), noun="joint names",
+                                desc="a list of joint names"),
+        "spacing": _POS,
+    },
+    "graph": {
+        "edges": ListOf(ListOf(Integer(lo=1, what="a follower number (an integer >= 1)"),
+                               length=2, noun="numbers",
+                               desc="a pair [from, to] of follower numbers"),
+                        max_len=1_000_000, noun="edges",
+                        desc="a list of [from, to] pairs of follower numbers"),
+        "pinned": IndexList("follower", min_len=1),
+    },
+    "leader": {"amplitude": _VEC_OR_SCALAR, "omega": _NONNEG, "offset": _VEC_OR_SCALAR},
+    "initial": {k: _VEC_OR_SCALAR for k in ("q", "dq", "qhat", "v", "h")},
+    "disturbance": {"amplitude": _VEC_OR_SCALAR, "omega": Number(),
+                    "bias": _VEC_OR_SCALAR, "onset": _NONNEG, "arms": Selection("arm")},
+    "feedforward": {"kind": Choice(("none", "gravity", "nonlinear")), "scale": _NONNEG},
+    # component sections: refinements only
+    "learner": {"L": Integer(lo=1, hi=MAX_REPLAY), "Tw": _POS, "sample_every": _POS},
+    "surface.case3": {"eps": _POS},
+    "faults": {"arms": Selection("arm"), "joints": Selection("joint"), "onset": _NONNEG},
+}
+
+#: the learner's keys that are not parameters of the learner class
+LEARNER_EXTRA = {
+    "basis": Choice(("paper", "sigma")),
+    "basis_options": None,          # depends on basis: see BASIS_OPTIONS
+    "effort": Choice(("torque", "acceleration")),
+}
+
+#: basis kind -> its options table
+BASIS_OPTIONS = {
+    "paper": Table({"eps": _POS}),
+    "sigma": Table({"K": Integer(lo=1, hi=64),
+                    "powers": ListOf(Integer(lo=1, hi=64), min_len=1, max_len=64,
+                                     desc="a list of integers in 1..64"),
+                    "scale": _POS}),
+}
+
+#: re-exported limits (see mmctl._checks)
+LIMITS = {"replay length L": MAX_REPLAY, "IRL window Tw/dt": MAX_WINDOW_SAMPLES}
