@@ -1,19 +1,30 @@
-"""Atomic file writes, shared by every layer that writes results.
+"""Atomic file writes and result folders, shared by every layer that writes results.
 
-Each writer puts the data in a temporary file in the target's folder, flushes and
+Each file writer puts the data in a temporary file in the target's folder, flushes and
 fsyncs it, and moves it into place with :func:`os.replace`: a reader (or a crash) sees
 either the previous complete file or the new complete file, never a half-written one.
+
+A whole result folder is written with :func:`staged_dir` (a fresh folder beside the
+target, swapped in by directory renames at the end), so a folder holding ``COMPLETE``
+holds exactly one run's files; :func:`check_out_dir` checks an output folder before
+any work starts.
 """
 from __future__ import annotations
 
 import contextlib
+import errno
+import fnmatch
+import glob
 import json
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .errors import ParameterError
 
 
 def _read_umask() -> int:
@@ -95,3 +106,206 @@ def atomic_save_npz(path: str | os.PathLike, arrays: dict) -> Path:
         np.savez_compressed(tmp, **arrays)
         _fsync(tmp)
     return path
+
+
+# --------------------------------------------------------------------------- folders
+#: the marker file of a finished result folder
+MARKER = "COMPLETE"
+#: names (fnmatch patterns) of the files a result folder of ``mmctl run`` holds; a
+#: folder holding only these (or holding the marker) is mmctl's and may be replaced
+RUN_FILES = (MARKER, "meta.json", "metrics.json", "trajectory.npz", "fig[0-9][0-9]*.png",
+             "formation*.html", ".*.tmp", ".*.npz", ".*.png", ".*.html")
+_STAGE, _OLD = "staging", "old"
+#: room the staging names need beside the target's own name (NAME_MAX is 255 bytes)
+_NAME_ROOM = 40
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _side_name(target: Path, kind: str) -> str:
+    return f".{target.name}.{kind}-{os.getpid()}-"
+
+
+def clean_stale(target: str | os.PathLike) -> list[Path]:
+    """Remove the staging / set-aside folders a killed writer left beside ``target``
+    (``.<name>.staging-<pid>-*``, ``.<name>.old-<pid>-*`` whose process is gone);
+    returns what was removed. Folders of a live writer are left alone."""
+    target = Path(target)
+    removed = []
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        return removed
+    for kind in (_STAGE, _OLD):
+        head = f".{target.name}.{kind}-"
+        for p in parent.glob(f"{glob.escape(head)}*"):
+            pid = p.name[len(head):].partition("-")[0]
+            if pid.isdigit() and not _pid_alive(int(pid)):
+                shutil.rmtree(p, ignore_errors=True)
+                removed.append(p)
+    return removed
+
+
+def _is_ours(folder: Path, ours: tuple[str, ...]) -> bool:
+    names = [p.name for p in folder.iterdir()]
+    return (not names or MARKER in names
+            or all(any(fnmatch.fnmatchcase(n, pat) for pat in ours) for n in names))
+
+
+def check_out_dir(target: str | os.PathLike, *, force: bool = False,
+                  ours: tuple[str, ...] = RUN_FILES, option: str = "--out") -> Path:
+    """Check, before any work, that ``target`` can become a result folder; create its
+    parent. Raises :class:`~mmctl.errors.ParameterError` (one line, naming ``option``
+    and the folder) for an empty name, an existing file, a parent that is a file or
+    cannot be created or written, a name too long for the file system, or a folder
+    holding files mmctl did not write (unless ``force``)."""
+    raw = os.fspath(target)
+    if not raw.strip():
+        raise ParameterError(f"{option} '': give a folder name")
+    target = Path(raw)
+    if target.name in ("", ".", "..") or target.resolve() == Path.cwd().resolve() \
+            or target.resolve() == Path(target.resolve().anchor):
+        raise ParameterError(f"{option} {raw}: give a folder of its own (not the working "
+                             f"folder, '..' or the root)")
+    if len(target.name.encode()) + _NAME_ROOM > 255:
+        raise ParameterError(f"{option} {raw}: the name is too long (at most "
+                             f"{255 - _NAME_ROOM} bytes)")
+    if target.exists() and not target.is_dir():
+        raise ParameterError(f"{option} {raw}: exists and is not a folder")
+    parent = target.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ParameterError(f"{option} {raw}: {_first_file(parent)} is a file, not a "
+                             f"folder") from None
+    except OSError as exc:
+        raise ParameterError(f"{option} {raw}: cannot create {parent}: "
+                             f"{exc.strerror or exc}") from None
+    _probe(parent, f"{option} {raw}", f".{target.name}.probe-{os.getpid()}-")
+    if target.is_dir():
+        if not os.access(target, os.W_OK | os.X_OK) and not force:
+            raise ParameterError(f"{option} {raw}: the folder is not writable")
+        if not force and not _is_ours(target, ours):
+            raise ParameterError(f"{option} {raw}: the folder holds files mmctl did not write; "
+                                 f"choose another folder or pass --force to replace it")
+    return target
+
+
+def _first_file(p: Path) -> Path:
+    for q in [p, *p.parents]:
+        if q.exists():
+            return q
+    return p
+
+
+@contextlib.contextmanager
+def staged_dir(target: str | os.PathLike, *, force: bool = False,
+               ours: tuple[str, ...] = RUN_FILES, marker: str | None = MARKER):
+    """Write a result folder as one unit: ``with staged_dir(target) as tmp: ...``.
+
+    ``tmp`` is a fresh empty folder beside ``target`` (``.<name>.staging-<pid>-*``);
+    write every file of the result into it. When the block ends normally the marker
+    file (``COMPLETE``, unless ``marker=None``) is written into ``tmp``, then ``tmp``
+    replaces ``target`` by directory renames: the old ``target`` (if any) is renamed
+    aside (``.<name>.old-<pid>-*``), ``tmp`` is renamed to ``target``, the old one is
+    removed. So ``target`` always holds exactly one writer's files, and the marker
+    marks a whole result; a concurrent writer's swap is retried, never merged. If the
+    block raises (or the process is interrupted), ``tmp`` is removed and ``target`` is
+    left as it was; folders left by a killed writer are removed by the next call
+    (:func:`clean_stale`).
+
+    Before anything, :func:`check_out_dir` checks ``target`` (``force`` allows
+    replacing a folder holding files mmctl did not write; ``ours`` are the fnmatch
+    patterns of the files an mmctl folder of this kind holds). Returns (yields) the
+    staging folder as a :class:`~pathlib.Path`; the caller writes relative to it.
+    """
+    target = check_out_dir(target, force=force, ours=ours)
+    clean_stale(target)
+    parent = target.parent
+    tmp = Path(tempfile.mkdtemp(prefix=_side_name(target, _STAGE), dir=parent))
+    os.chmod(tmp, 0o777 & ~_UMASK)
+    try:
+        yield tmp
+        if marker:
+            atomic_write_text(tmp / marker, "")
+        _swap_in(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _swap_in(tmp: Path, target: Path, attempts: int = 20) -> None:
+    """Rename ``tmp`` onto ``target``, moving an existing ``target`` aside first."""
+    for _ in range(attempts):
+        old = None
+        if target.exists() or target.is_symlink():
+            old = Path(tempfile.mkdtemp(prefix=_side_name(target, _OLD), dir=target.parent))
+            try:
+                os.replace(target, old / "x")    # move aside (inside a fresh folder)
+            except FileNotFoundError:             # another writer moved it first
+                pass
+        try:
+            os.rename(tmp, target)
+        except OSError as exc:
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+            if exc.errno in (errno.EEXIST, errno.ENOTEMPTY):   # another writer won: retry
+                continue
+            raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        _fsync_dir(target.parent)
+        return
+    raise OSError(errno.EBUSY, f"could not replace {target}: other writers keep replacing it")
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def check_out_file(path: str | os.PathLike, *, option: str = "--out") -> Path:
+    """Check, before any work, that a single output file can be written at ``path``
+    (not empty, not a folder, a parent that is a folder or can be created and is
+    writable, a name the file system accepts); creates the parent."""
+    raw = os.fspath(path)
+    if not raw.strip():
+        raise ParameterError(f"{option} '': give a file name")
+    p = Path(raw)
+    if p.is_dir():
+        raise ParameterError(f"{option} {raw}: is a folder, give a file name")
+    if len(p.name.encode()) + _NAME_ROOM > 255:
+        raise ParameterError(f"{option} {raw}: the name is too long (at most "
+                             f"{255 - _NAME_ROOM} bytes)")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ParameterError(f"{option} {raw}: {_first_file(p.parent)} is a file, not a "
+                             f"folder") from None
+    except OSError as exc:
+        raise ParameterError(f"{option} {raw}: cannot create {p.parent}: "
+                             f"{exc.strerror or exc}") from None
+    _probe(p.parent, f"{option} {raw}", f".{p.name}.probe-{os.getpid()}-")
+    return p
+
+
+def _probe(folder: Path, label: str, prefix: str) -> None:
+    """Create and remove a folder in ``folder``: the one test of writability that
+    holds everywhere (root, /proc, read-only mounts, ACLs)."""
+    try:
+        probe = tempfile.mkdtemp(prefix=prefix, dir=folder)
+    except OSError as exc:
+        raise ParameterError(f"{label}: cannot write in {folder}: "
+                             f"{exc.strerror or exc}") from None
+    os.rmdir(probe)

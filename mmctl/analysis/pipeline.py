@@ -1,11 +1,20 @@
-"""Run a scenario and write its result folder (trajectory, metrics, figures, HTML)."""
+"""Run a scenario and write its result folder (trajectory, metrics, figures, HTML).
+
+A result folder is one run or nothing: :func:`save_result` writes every file into a
+fresh staging folder and swaps it in at the end (:func:`mmctl._io.staged_dir`), so a
+folder holding ``COMPLETE`` holds exactly one run's files. The output folder is
+checked (:func:`mmctl._io.check_out_dir`) and the run's size bounded before the
+simulation starts.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..sim import results as rio
-from ..sim.engine import SimulationResult, simulate
-from ..sim.scenario import Scenario
+from .._io import atomic_save_npz, atomic_write_json, check_out_dir, staged_dir
+from ..errors import MmctlError, ScenarioError
+from ..models.table2 import TABLE2
+from ..sim.engine import SimulationResult, System, simulate
+from ..sim.scenario import Scenario, check_dof, horizon_steps
 from .metrics import compute_metrics
 
 
@@ -14,29 +23,56 @@ def default_out_dir(scenario: Scenario) -> Path:
 
 
 def save_result(res: SimulationResult, out_dir: Path, *, figures: bool = True,
-                html: bool = False) -> dict:
-    """Write ``res`` into ``out_dir`` atomically; returns the metrics dict."""
-    out = rio.begin(out_dir)
+                html: bool = False, force: bool = False) -> dict:
+    """Write ``res`` into ``out_dir`` as one unit (staged folder, swapped in at the
+    end); returns the metrics dict. ``force``: replace a folder holding files mmctl
+    did not write."""
     meta = dict(res.meta)
     metrics = compute_metrics(res.traj, meta, Ta=res.scenario.qppc.Ta, integrals=res.integrals)
-    rio.atomic_save_npz(out / "trajectory.npz", res.traj)
-    rio.atomic_write_json(out / "meta.json", meta)
-    rio.atomic_write_json(out / "metrics.json", metrics)
-    if figures and len(res.traj.get("t", ())) > 1:
-        from .figures import save_run_figures
-        save_run_figures(res.traj, meta, out)
-    if html and len(res.traj.get("t", ())) > 1:
-        from ..viz.meshcat_html import render_run_html
-        render_run_html(out, out / "formation.html")
-    rio.finish(out)
+    with staged_dir(out_dir, force=force) as out:
+        atomic_save_npz(out / "trajectory.npz", res.traj)
+        atomic_write_json(out / "meta.json", meta)
+        atomic_write_json(out / "metrics.json", metrics)
+        if figures and len(res.traj.get("t", ())) > 1:
+            from .figures import save_run_figures
+            save_run_figures(res.traj, meta, out)
+        if html and len(res.traj.get("t", ())) > 1:
+            from ..viz.meshcat_html import render_run_html
+            render_run_html(out, out / "formation.html")
     return metrics
+
+
+def build_system(scenario: Scenario) -> System:
+    """The scenario's :class:`System`, after checking the per-joint vectors against the
+    arms' joint count (known only once a URDF / example-robot-data model is loaded);
+    errors name the scenario file and key."""
+    if not all(a in TABLE2 for a in scenario.formation.arms):
+        from ..models.robot import load_arm
+        lock = scenario.formation.locked_joints
+        first = load_arm(scenario.formation.arms[0], locked_joints=lock) if lock else \
+            load_arm(scenario.formation.arms[0])
+        check_dof(scenario, first.nv)
+    try:
+        return System(scenario)
+    except ScenarioError as exc:
+        msg = str(exc)
+        raise ScenarioError(msg if msg.startswith(scenario.source) else
+                            f"{scenario.source}: {msg}") from None
+    except MmctlError as exc:
+        raise type(exc)(f"{scenario.source}: {exc}") from None
 
 
 def run_and_save(scenario: Scenario, out_dir: Path | None = None, *,
                  duration: float | None = None, progress: bool | None = None,
-                 figures: bool = True, html: bool = False) -> tuple[SimulationResult, dict, Path]:
-    """Simulate ``scenario`` and save it; returns (result, metrics, folder)."""
-    res = simulate(scenario, duration=duration, progress=progress)
-    out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
-    metrics = save_result(res, out, figures=figures, html=html)
+                 figures: bool = True, html: bool = False,
+                 force: bool = False) -> tuple[SimulationResult, dict, Path]:
+    """Check the output folder and the horizon, simulate ``scenario`` and save it;
+    returns (result, metrics, folder)."""
+    out = check_out_dir(out_dir if out_dir is not None else default_out_dir(scenario),
+                        force=force)
+    if duration is not None:
+        horizon_steps(scenario, duration)
+    system = build_system(scenario)
+    res = simulate(scenario, duration=duration, progress=progress, system=system)
+    metrics = save_result(res, out, figures=figures, html=html, force=force)
     return res, metrics, out

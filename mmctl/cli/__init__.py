@@ -3,13 +3,17 @@
 Each sub-command lives in its own module ``mmctl.cli.<name>_cmd`` exposing
 ``add_parser(subparsers)`` (which registers the sub-parser and sets ``func``) and the
 function it points to, ``run(args) -> int``. Errors that mmctl raises on purpose
-(:class:`mmctl.errors.MmctlError`) are printed as one line on stderr with exit code 2;
-anything else is a bug and keeps its traceback.
+(:class:`mmctl.errors.MmctlError`) are printed as one line on stderr with exit code 2
+(as are argparse's usage errors: an unknown option, a missing COMMAND); Ctrl-C exits
+130 with "interrupted"; a closed pipe (``mmctl model ur5 | head -1``) exits 141
+quietly; anything else is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
+import os
 import sys
 
 from ..errors import MmctlError
@@ -18,20 +22,51 @@ from ..errors import MmctlError
 COMMANDS = ("urdf", "validate", "model", "run", "bench", "compare", "view")
 
 
+def finite_number(text: str) -> float:
+    """argparse type: a finite float, with the message the CLI prints on a bad value."""
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return x
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mmctl",
         description="Model-driven fault-tolerant cooperative control of multiple robot arms.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
+    sub.required = False          # checked in main(), after unknown options
     for name in COMMANDS:
         importlib.import_module(f"mmctl.cli.{name}_cmd").add_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        # the reader went away (``| head``): stop quietly, and keep Python from
+        # complaining again when it flushes stdout at exit
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), sys.stdout.fileno())
+        return 141
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        unknown = [a for a in extra if a.startswith("-")] or extra
+        what = "option" if unknown[0].startswith("-") else "argument"
+        prog = f"mmctl {args.command}" if args.command else "mmctl"
+        parser.exit(2, f"{prog}: error: unknown {what} {unknown[0]!r} "
+                       f"(see {prog} --help)\n")
+    if args.command is None:
+        parser.exit(2, f"mmctl: error: give a COMMAND, one of {', '.join(COMMANDS)} "
+                       f"(see mmctl --help)\n")
     try:
         return int(args.func(args) or 0)
     except MmctlError as exc:

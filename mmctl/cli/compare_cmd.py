@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import os
 
+from .._io import RUN_FILES
 from ..errors import ParameterError
+from . import finite_number
+
+#: what a study folder of ``mmctl compare`` holds (a folder holding only these, or
+#: COMPLETE, may be replaced)
+STUDY_FILES = RUN_FILES + ("runs", "table5*.csv", "table5*.md", "claims*.json", "report.md",
+                           "summary.json", "fig1[0-9]*.png", "fig1[0-9]*.html")
 
 
 def add_parser(sub) -> None:
@@ -22,7 +29,9 @@ def add_parser(sub) -> None:
                    help="built-in name (paper, paper-literal, ...) or a .toml file (default: paper)")
     p.add_argument("--out", metavar="DIR", default="results/compare",
                    help="output folder (default results/compare/)")
-    p.add_argument("--duration", type=float, metavar="S",
+    p.add_argument("--force", action="store_true",
+                   help="replace DIR even if it holds files mmctl did not write")
+    p.add_argument("--duration", type=finite_number, metavar="S",
                    help="simulated seconds per run (default: the scenario's, 350 s)")
     p.add_argument("--strategies", metavar="a,b,...",
                    help=f"comma-separated subset of {','.join(STRATEGIES)} (default: all)")
@@ -36,8 +45,12 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from ..analysis.compare import STRATEGY_LABELS, parse_strategies, run_comparison
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0, got {args.duration}")
+    from .._io import check_out_dir
+    from ..sim.scenario import horizon_steps, load_scenario
+    scen = load_scenario(args.scenario)               # fail on a bad file before any run
+    if args.duration is not None:
+        horizon_steps(scen, args.duration)
+    check_out_dir(args.out, force=args.force, ours=STUDY_FILES)
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers must be >= 1, got {args.workers}")
     strategies = parse_strategies(args.strategies)      # fail before any run starts

@@ -6,9 +6,10 @@ import sys
 
 import numpy as np
 
+from .._io import MARKER
 from ..analysis.pipeline import run_and_save
-from ..errors import ParameterError
-from ..sim.scenario import load_scenario
+from ..sim.scenario import horizon_steps, load_scenario
+from . import finite_number
 
 
 def add_parser(sub) -> None:
@@ -17,8 +18,13 @@ def add_parser(sub) -> None:
                                    "meta.json and the figures into DIR (default results/<name>/).")
     p.add_argument("scenario", nargs="?", default="paper",
                    help="built-in name (paper, paper-literal, ur5-formation) or a .toml file")
-    p.add_argument("--out", metavar="DIR", help="result folder (default results/<scenario>/)")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default: the file's)")
+    p.add_argument("--out", metavar="DIR", help="result folder (default results/<scenario>/); "
+                                                "replaced as a whole when the run is saved")
+    p.add_argument("--force", action="store_true",
+                   help="replace DIR even if it holds files mmctl did not write (they are "
+                        "deleted)")
+    p.add_argument("--duration", type=finite_number, metavar="S",
+                   help="simulated seconds (default: the file's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--html", action="store_true", help="also write formation.html (Meshcat)")
@@ -27,12 +33,13 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0, got {args.duration}")
     scen = load_scenario(args.scenario)
+    if args.duration is not None:
+        horizon_steps(scen, args.duration)
     res, metrics, out = run_and_save(scen, args.out, duration=args.duration,
                                      progress=False if args.quiet else None,
-                                     figures=not args.no_figures, html=args.html)
+                                     figures=not args.no_figures, html=args.html,
+                                     force=args.force)
     if args.json:
         print(json.dumps(metrics, indent=2))
     elif not args.quiet:
@@ -99,4 +106,5 @@ def _summary(scen, res, m, out) -> None:
     for label, val in rows:
         if val is not None:
             print(f"  {label}: {val:.4g}" if isinstance(val, float) else f"  {label}: {val}")
-    print(f"  results: {out}")
+    files = sorted(p.name for p in out.iterdir() if p.name != MARKER) if out.is_dir() else []
+    print(f"  results: {out}/ ({len(files)} files: {', '.join(files)})")
