@@ -1,22 +1,58 @@
 """A minimal progress bar: drawn on a terminal, silent otherwise."""
 from __future__ import annotations
 
+import math
 import sys
 import time
 
 
 class Progress:
     """``Progress(total, enabled=None)``: ``enabled=None`` draws only when stderr is a
-    tty; ``update(k)`` redraws at most 10 times a second; ``close()`` ends the line."""
+    tty; ``update(k)`` redraws at most 10 times a second; ``close()`` ends the line.
+
+    ``start(k=0)`` (re)starts the clock at step ``k``: call it once the loop really
+    begins (after JIT compilation / warm-up), so that neither the elapsed time nor the
+    ETA counts the warm-up. Without ``start()`` the clock runs from construction. The
+    ETA is ``(total - k) / rate`` with the rate measured since the start; it reads
+    ``--`` until a rate exists (never ``nan``).
+    """
 
     def __init__(self, total: int, *, enabled: bool | None = None, label: str = "",
                  stream=None, width: int = 30):
         self.stream = stream or sys.stderr
         self.enabled = (self.stream.isatty() if enabled is None else bool(enabled))
         self.total, self.label, self.width = max(1, int(total)), label, width
-        self._t0 = time.perf_counter()
         self._last = 0.0
         self._drawn = False
+        self.start(0)
+
+    def start(self, k: int = 0) -> "Progress":
+        """Start (or restart) the clock now, at step ``k``; returns self."""
+        self._t0 = time.perf_counter()
+        self._k0 = int(k)
+        self._last = 0.0
+        return self
+
+    def eta(self, k: int, now: float | None = None) -> float | None:
+        """Seconds left at step ``k`` from the rate since :meth:`start`, or None while
+        no step has been timed."""
+        now = time.perf_counter() if now is None else now
+        el, done = now - self._t0, k - self._k0
+        if el <= 0 or done <= 0:
+            return None
+        eta = (self.total - k) / (done / el)
+        return max(0.0, eta) if math.isfinite(eta) else None
+
+    def line(self, k: int, now: float | None = None) -> str:
+        """The text of the bar at step ``k``."""
+        now = time.perf_counter() if now is None else now
+        frac = min(1.0, max(0.0, k / self.total))
+        fill = int(frac * self.width)
+        el = now - self._t0
+        eta = self.eta(k, now)
+        eta_s = f"{eta:6.1f}s" if eta is not None else "    --"
+        return (f"{self.label} [{'#' * fill}{'.' * (self.width - fill)}] "
+                f"{100 * frac:5.1f}%  {el:6.1f}s elapsed, ETA {eta_s}")
 
     def update(self, k: int) -> None:
         if not self.enabled:
@@ -25,12 +61,7 @@ class Progress:
         if now - self._last < 0.1 and k < self.total:
             return
         self._last = now
-        frac = min(1.0, k / self.total)
-        fill = int(frac * self.width)
-        el = now - self._t0
-        eta = el / frac - el if frac > 0 else float("nan")
-        self.stream.write(f"\r{self.label} [{'#' * fill}{'.' * (self.width - fill)}] "
-                          f"{100 * frac:5.1f}%  {el:6.1f}s elapsed, ETA {eta:6.1f}s")
+        self.stream.write("\r" + self.line(k, now))
         self.stream.flush()
         self._drawn = True
 
