@@ -107,7 +107,7 @@ CASES = [
     ({"graph": {"edges": [[1, 2], [1, 2]]}}, "[graph] edges[2] = [1, 2]: the same edge as edges[1]"),
     ({"graph": {"edges": [[2, 2]]}}, "[graph] edges[1] = [2, 2]"),
     ({"disturbance": {"arms": [9]}}, "[disturbance] arms[1] = 9: arm 9 outside 1..7"),
-    ({"graph": {"edges": [[1, 2]], "pinned": [1]}}, "[graph] the leader does not reach "
+    ({"graph": {"edges": [[1, 2]], "pinned": [1]}}, "[graph] edges, pinned: the leader does not reach "
                                                       "follower(s) 3, 4, 5, 6, 7"),
     # shapes
     ({"initial": {"q": [[2.0], [2.0]]}}, "[initial] q[1] = [2.0]: must be a number, not a list"),

@@ -494,7 +494,13 @@ def _faults(raw: dict, n: int, N: int | None) -> tuple[FaultParams, ...]:
 def _in_range(where: str, key: str, values, count: int, noun: str) -> None:
     for i, x in enumerate(values, start=1):
         if not 1 <= x <= count:
-            raise ScenarioError(f"{where} {key}[{i}] = {x}: {noun} {x} outside 1..{count}")
+            raise ScenarioError(f"{where} {key}[{i}] = {x}: {noun} {x} outside 1..{count}"
+                                f"{_COUNT_SOURCE.get(noun, '').format(n=count)}")
+
+
+#: where a count comes from, for the messages
+_COUNT_SOURCE = {"arm": " ([formation] arms lists {n})", "follower": " ([formation] arms lists {n})",
+                 "joint": " (the arms have {n} joints)"}
 
 
 def _scenario_from_dict(raw: dict, source: str, name: str | None) -> Scenario:
@@ -586,7 +592,7 @@ def _check_cross(s: Scenario, N: int | None) -> None:
         for x in (a, b):
             if x > n:
                 raise ScenarioError(f"[graph] edges[{k}] = {toml_repr([a, b])}: follower {x} "
-                                    f"outside 1..{n}")
+                                    f"outside 1..{n} ([formation] arms lists {n})")
         if a == b:
             raise ScenarioError(f"[graph] edges[{k}] = {toml_repr([a, b])}: a follower cannot "
                                 f"receive from itself")
@@ -602,7 +608,8 @@ def _check_cross(s: Scenario, N: int | None) -> None:
         if lost is None:
             raise ScenarioError(f"[graph] {_translate(str(exc), '', {}, None)[2:]}") from None
         names = ", ".join(str(i + 1) for i in lost)
-        raise ScenarioError(f"[graph] the leader does not reach follower(s) {names}: no directed "
+        raise ScenarioError(f"[graph] edges, pinned: the leader does not reach follower(s) "
+                            f"{names} of the {n} in [formation] arms: no directed "
                             f"path from a pinned follower (pinned = {list(s.graph.pinned)}); pin "
                             f"one of them or add an edge from a reachable follower") from None
     lp = s.learner.params

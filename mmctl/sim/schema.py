@@ -27,6 +27,7 @@ its key table here.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from typing import Any, Callable
 
@@ -50,7 +51,8 @@ def toml_repr(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        text = json.dumps(v, ensure_ascii=False)     # TOML basic-string escapes
+        return "".join(c if c.isprintable() else f"\\u{ord(c):04x}" for c in text)
     if isinstance(v, float):
         if math.isnan(v):
             return "nan"
