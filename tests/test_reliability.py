@@ -184,7 +184,7 @@ def test_size_limits_for_duration_override():
     (["run", "--duration", "1e12"], "exceeds the limit"),
     (["run", "--out", ""], "--out '': give a folder name"),
     (["compare", "--duration", "-1"], "must be a finite number > 0"),
-    (["view", "/nonexistent/x"], "not found"),
+    (["view", "/nonexistent/x"], "does not exist"),
 ])
 def test_cli_bad_arguments_exit_2_with_one_line(argv, expected, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -9,7 +9,6 @@ from pathlib import Path
 
 from .._io import MARKER, check_out_file
 from ..errors import ParameterError
-from . import finite_number as number
 
 
 def add_parser(sub) -> None:
@@ -24,16 +23,26 @@ def add_parser(sub) -> None:
     p.add_argument("--out", metavar="FILE.html",
                    help="output file (default RESULT_DIR/formation.html, or "
                         "RESULT_DIR/formation_t<T>s.html with --snapshot)")
-    p.add_argument("--fps", type=number, default=20.0, metavar="N",
+    p.add_argument("--fps", type=_number, default=20.0, metavar="N",
                    help="animation frames per second of run time (default 20; the logged "
                         "samples nearest to each frame time are used)")
-    p.add_argument("--snapshot", type=number, default=None, metavar="T",
+    p.add_argument("--snapshot", type=_number, default=None, metavar="T",
                    help="write a still scene at run time T (s) instead of the animation")
     p.add_argument("--ghost", choices=("first", "all", "none"), default="first",
                    help="where the leader's ghost arm is drawn: at the first arm's base "
                         "(default), at every base, or not at all")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=run)
+
+
+def _number(text: str) -> float:
+    """argparse type: a float (range checks, with their own messages, come later)."""
+    try:
+        return float(text)
+    except ValueError:
+        import argparse
+
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
 def run(args) -> int:
@@ -47,16 +56,13 @@ def run(args) -> int:
                              f"{Path(args.out) / 'formation.html'}")
     if args.out is not None:
         check_out_file(args.out)
-    folder = Path(args.result_dir)
-    if not folder.is_dir():
-        raise ParameterError(f"RESULT_DIR {args.result_dir}: " +
-                             ("not a folder" if folder.exists() else "not found"))
-    if not (folder / MARKER).is_file():
-        print(f"mmctl view: warning: {folder} has no {MARKER} marker: the run was not saved "
-              f"completely (interrupted, or not written by mmctl run)", file=sys.stderr)
     t0 = time.perf_counter()
     out = render_run_html(args.result_dir, out=args.out, fps=fps,
                           snapshot_time=args.snapshot, ghost=args.ghost)
+    folder = Path(args.result_dir)
+    if not (folder / MARKER).is_file():
+        print(f"mmctl view: warning: {folder} has no {MARKER} marker: the run was not saved "
+              f"completely (interrupted, or not written by mmctl run)", file=sys.stderr)
     if not args.quiet:
         kind = "snapshot" if args.snapshot is not None else "animation"
         size = out.stat().st_size / 1e6
