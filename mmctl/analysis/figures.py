@@ -46,6 +46,7 @@ __all__ = [
 ]
 
 MAX_POINTS = 4000          # per plotted line after decimation
+_TAU_BINS = 60             # fig07 right: bins longer than the disturbance period (2 pi / 3 s)
 DPI = 110
 
 RUN_FIGURES = ("fig03_graph", "fig05_angle_tracking", "fig06_tracking_errors",
@@ -124,6 +125,38 @@ def _plot(ax, t, y, **kw):
         tk = td[:, k] if td.ndim == 2 else td
         lines += ax.plot(tk, yd[:, k], **kw)
     return lines
+
+
+def bin_stats(t: np.ndarray, y: np.ndarray, nbins: int = 300):
+    """Per time bin (``nbins`` equal bins over ``[t[0], t[-1]]``) of ``y`` (T,) or
+    (T, m): the bin centres and the NaN-ignoring minimum, maximum and mean. Empty bins
+    are dropped. This is the envelope the right panels of Figures 6-7 draw: chatter
+    becomes a readable band, the trend a line."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.size == 0:
+        e = np.empty((0,) + y.shape[1:])
+        return np.empty(0), e, e, e
+    edges = np.linspace(t[0], t[-1], max(1, int(nbins)) + 1)
+    start = np.unique(np.searchsorted(t, edges[:-1], side="left"))
+    start = start[start < t.size]
+    stop = np.append(start[1:], t.size)
+    tc = 0.5 * (t[start] + t[stop - 1])
+    mn = np.fmin.reduceat(y, start, axis=0)
+    mx = np.fmax.reduceat(y, start, axis=0)
+    ok = np.isfinite(y)
+    cnt = np.add.reduceat(ok.astype(float), start, axis=0)
+    tot = np.add.reduceat(np.where(ok, y, 0.0), start, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+    return tc, mn, mx, mean
+
+
+def _bin_width(t: np.ndarray, nbins: int = 300) -> str:
+    """The width of the bins of :func:`bin_stats` as text ("1.2 s bin")."""
+    t = np.asarray(t, dtype=float)
+    w = (t[-1] - t[0]) / nbins if t.size > 1 else 0.0
+    return f"{w:.2g} s bin"
 
 
 def _colors(n: int) -> list:
@@ -297,9 +330,10 @@ def fig06_tracking_errors(traj: Mapping, meta: Mapping) -> Figure:
     emax = float(np.nanmax(np.abs(E))) if E.size else 1.0
     for s in range(N):
         ax, axl = axes[s, 0], axes[s, 1]
+        tc, _, amp, _ = bin_stats(t, np.abs(E[:, :, s]))
         for i in range(n):
             ln = _plot(ax, t, E[:, i, s], color=cols[i], lw=0.9)
-            _plot(axl, t, np.abs(E[:, i, s]) + 1e-300, color=cols[i], lw=0.9)
+            axl.plot(tc, amp[:, i] + 1e-300, color=cols[i], lw=1.0)   # upper envelope
             if s == 0:
                 handles.append(ln[0])
         le = ax.plot(t, env, color="r", ls="--", lw=1.4)
@@ -310,20 +344,19 @@ def fig06_tracking_errors(traj: Mapping, meta: Mapping) -> Figure:
         ylim = max(1.05 * emax, 1.5 * ef if ef else 0.0, 1e-6)
         ax.set_ylim(-ylim, ylim)
         axl.set_yscale("log")
-        pos = np.abs(E[:, :, s])
-        pos = pos[np.isfinite(pos) & (pos > 0)]
+        pos = amp[np.isfinite(amp) & (amp > 0)]
         if pos.size:
-            axl.set_ylim(max(float(np.percentile(pos, 2)), 1e-12) / 2,
+            axl.set_ylim(max(float(np.min(pos)), 1e-12) / 2,
                          max(float(pos.max()), ef or 0) * 2)
         ax.set_ylabel(f"E_{s + 1} (rad)")
-        axl.set_ylabel(f"|E_{s + 1}| (rad)")
+        axl.set_ylabel(f"max |E_{s + 1}| per {_bin_width(t)} (rad)")
         for a in (ax, axl):
             a.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time t (s)")
     axes[-1, 1].set_xlabel("time t (s)")
     _legend_right(fig, handles, ["QPPC envelope ±tan(πβ/2)"] + labels)
-    fig.suptitle("Figure 6: tracking errors E = q − q̂ with the QPPC envelope" + _status_suffix(meta),
-                 fontsize=11)
+    fig.suptitle("Figure 6: tracking errors E = q − q̂ and the QPPC envelope (right: max |E| "
+                 "per bin)" + _status_suffix(meta), fontsize=11)
     return fig
 
 
@@ -340,12 +373,18 @@ def fig07_control_inputs(traj: Mapping, meta: Mapping, *, key: str = "tau_cmd") 
     handles = []
     for s in range(N):
         ax, az = axes[s, 0], axes[s, 1]
+        if after.sum() > 1:
+            tc, mn, mx, mean = bin_stats(t[after], tau[after, :, s], _TAU_BINS)
+            band = az.fill_between(tc, np.nanmin(mn, axis=1), np.nanmax(mx, axis=1),
+                                   color="0.6", alpha=0.35, lw=0)
+            for i in range(n):
+                az.plot(tc, mean[:, i], color=cols[i], lw=1.0)
         for i in range(n):
             ln = _plot(ax, t, tau[:, i, s], color=cols[i], lw=0.8)
-            if after.sum() > 1:
-                _plot(az, t[after], tau[after, i, s], color=cols[i], lw=0.8)
             if s == 0:
                 handles.append(ln[0])
+        if s == 0 and after.sum() > 1:
+            handles.append(band)
         ax.set_ylabel(f"τ_{s + 1} (N·m)")
         az.set_ylabel(f"τ_{s + 1} (N·m), t ≥ Ta")
         for a in (ax, az):
@@ -354,9 +393,12 @@ def fig07_control_inputs(traj: Mapping, meta: Mapping, *, key: str = "tau_cmd") 
             az.text(0.5, 0.5, "no samples after Ta", transform=az.transAxes, ha="center")
     axes[-1, 0].set_xlabel("time t (s)")
     axes[-1, 1].set_xlabel("time t (s)")
-    _legend_right(fig, handles, labels)
-    fig.suptitle(f"Figure 7: control inputs (commanded torque {key}); right: after Ta = {Ta:g} s"
-                 + _status_suffix(meta), fontsize=11)
+    bw = _bin_width(t[after], _TAU_BINS) if after.sum() > 1 else "bin"
+    _legend_right(fig, handles, labels + ([f"right: min-max per {bw},\nall arms; lines: "
+                                           f"mean per bin"]
+                                          if len(handles) > len(labels) else []))
+    fig.suptitle(f"Figure 7: control inputs (commanded torque {key}); right: t ≥ Ta = {Ta:g} s, "
+                 f"binned" + _status_suffix(meta), fontsize=11)
     return fig
 
 
