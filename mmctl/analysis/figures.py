@@ -13,8 +13,9 @@ Per-run figures (:func:`save_run_figures`): ``fig03_graph``, ``fig05_angle_track
 
 Comparison figures (:func:`save_comparison_figures`, ``runs = {label: (traj, meta)}``):
 
-* ``kind="surfaces"``: fig10/fig11 convergence 0-10 s (joint 1 / joint 2): top, arm 1's
-  angle q against the leader's q_L; bottom, the mean over arms of |E|; fig12/fig13
+* ``kind="surfaces"``: fig10/fig11 convergence from 0 s until 1.25x the latest settling
+  time of the strategies (at least 10 s; joint 1 / joint 2): top, arm 1's angle q
+  against the leader's q_L; bottom, the mean over arms of |E| with each settling time; fig12/fig13
   error domain 20-350 s: the band [min, max] over arms of E and, on a log scale,
   max over arms of |E| with the QPPC envelope tan(π β / 2); fig14/fig15 control inputs
   tau_cmd 20-350 s, one panel per strategy, every arm.
@@ -42,7 +43,8 @@ __all__ = [
     "fig03_graph", "fig05_angle_tracking", "fig06_tracking_errors", "fig07_control_inputs",
     "fig08_observer_errors", "fig09_critic_weights", "save_run_figures", "save_figure",
     "fig_convergence", "fig_error_domain", "fig_control_inputs", "save_comparison_figures",
-    "decimate", "RUN_FIGURES", "COMPARISON_FIGURES",
+    "decimate", "RUN_FIGURES", "COMPARISON_FIGURES", "bin_stats", "settling_time_of",
+    "convergence_window",
 ]
 
 MAX_POINTS = 4000          # per plotted line after decimation
@@ -414,10 +416,24 @@ def fig08_observer_errors(traj: Mapping, meta: Mapping) -> Figure:
     cols = _colors(n)
     labels = _follower_labels(meta, n)
     handles = []
+    tz = _transient_end(t, np.concatenate([ep.reshape(len(t), -1), ev.reshape(len(t), -1)],
+                                          axis=1))
     for s in range(N):
+        insets = []
+        for row in (0, 1):
+            if tz is not None:
+                ins = axes[row, s].inset_axes([0.35, 0.3, 0.6, 0.6])
+                ins.set_xlim(t[0], tz)
+                ins.grid(alpha=0.3)
+                ins.tick_params(labelsize=7)
+                ins.set_title(f"first {tz - t[0]:.2g} s", fontsize=7, pad=2)
+                insets.append(ins)
+        zoom = t <= tz if tz is not None else None
         for i in range(n):
             ln = _plot(axes[0, s], t, ep[:, i, s], color=cols[i], lw=0.9)
             _plot(axes[1, s], t, ev[:, i, s], color=cols[i], lw=0.9)
+            for ins, y in zip(insets, (ep, ev)):
+                ins.plot(t[zoom], y[zoom, i, s], color=cols[i], lw=0.9)
             if s == 0:
                 handles.append(ln[0])
         axes[0, s].set_ylabel(f"q̂_{s + 1} − q_L,{s + 1} (rad)")
@@ -427,9 +443,26 @@ def fig08_observer_errors(traj: Mapping, meta: Mapping) -> Figure:
         for a in axes[:, s]:
             a.grid(alpha=0.3)
     _legend_right(fig, handles, labels)
-    fig.suptitle("Figure 8: observer errors (position q̂ − q_L, velocity v − v_0)" + _status_suffix(meta),
+    fig.suptitle("Figure 8: observer errors (position q̂ − q_L, velocity v − v_0)"
+                 + (", insets: the transient" if tz is not None else "") + _status_suffix(meta),
                  fontsize=11)
     return fig
+
+
+def _transient_end(t: np.ndarray, err: np.ndarray, frac: float = 0.01) -> float | None:
+    """End of the initial transient of ``err`` (T, m): 1.5x the last time any |entry|
+    exceeds ``frac`` of its peak, or None when that is not much shorter than the run
+    (then no zoom is needed)."""
+    t = np.asarray(t, dtype=float)
+    a = np.abs(np.asarray(err, dtype=float))
+    if t.size < 3 or not np.isfinite(a).any():
+        return None
+    peak = np.nanmax(a, axis=0)
+    over = np.flatnonzero(np.any(a > frac * np.where(peak > 0, peak, np.inf), axis=1))
+    k = int(over[-1]) if over.size else 0
+    span = t[-1] - t[0]
+    tz = t[0] + max(1.5 * (t[k] - t[0]), 20 * (t[1] - t[0]))
+    return float(tz) if tz < t[0] + 0.2 * span else None
 
 
 def fig09_critic_weights(traj: Mapping, meta: Mapping, *, arm: int = 0) -> Figure:
@@ -522,10 +555,55 @@ def _legend_label(label: str, meta: Mapping, traj: Mapping | None = None) -> str
     return f"{label} (stopped at t = {t_end:.4g} s)" if t_end is not None else f"{label} (stopped)"
 
 
+#: fraction of the final QPPC envelope tan(π β∞ / 2) that counts as "settled" (the
+#: settling time of the metrics, docs/metrics)
+SETTLE_BAND = 0.02
+
+
+def settling_time_of(traj: Mapping, meta: Mapping, joint: int | None = None) -> float | None:
+    """First logged time after which |E| stays below ``SETTLE_BAND`` x the final QPPC
+    envelope on every arm (of ``joint``, or of every joint) until the end; None if the
+    run never settles (or stopped)."""
+    t = np.asarray(traj["t"], dtype=float)
+    E = np.asarray(traj["E"], dtype=float)
+    if t.size < 2:
+        return None
+    E = E[:, :, joint] if joint is not None else E.reshape(t.size, -1)
+    env = _finite_env(envelope_from(traj, meta))
+    fin = env[np.isfinite(env)]
+    if not fin.size:
+        return None
+    inside = np.all(np.abs(E.reshape(t.size, -1)) < SETTLE_BAND * float(fin[-1]), axis=1)
+    if not inside[-1]:
+        return None
+    out = np.flatnonzero(~inside)
+    return float(t[0 if out.size == 0 else int(out[-1]) + 1])
+
+
+def convergence_window(runs: Mapping[str, tuple], joint: int | None = None, *,
+                       minimum: float = 10.0, margin: float = 1.25) -> tuple[float, float]:
+    """The window of a convergence figure: from 0 to ``margin`` x the latest settling
+    time (of ``joint``, or of all joints) among the runs that settle, rounded up to 5 s,
+    at least ``minimum`` s and at most the longest run."""
+    ends, settle = [], []
+    for traj, meta in runs.values():
+        t = np.asarray(traj["t"], dtype=float)
+        if t.size:
+            ends.append(float(t[-1]))
+        ts = settling_time_of(traj, meta, joint)
+        if ts is not None:
+            settle.append(ts)
+    hi = max([minimum] + [5.0 * math.ceil(margin * x / 5.0) for x in settle])
+    if ends:
+        hi = min(hi, max(ends))
+    return (0.0, float(hi))
+
+
 def fig_convergence(runs: Mapping[str, tuple], joint: int, *, window=(0.0, 10.0),
                     fig_no: int | None = None, what: str = "strategies") -> Figure:
     """Convergence over ``window``: top, arm 1's q_{1,s} of each run and the leader's q_L;
-    bottom, the mean over arms of |E_{i,s}| of each run."""
+    bottom, the mean over arms of |E_{i,s}| of each run (log scale) with each run's
+    settling time (:func:`settling_time_of`) marked."""
     _check_runs(runs, joint, "fig_convergence")
     fig = _new_figure(11.5, 6.2)
     ax, ae = fig.subplots(2, 1, sharex=True)
@@ -539,16 +617,25 @@ def fig_convergence(runs: Mapping[str, tuple], joint: int, *, window=(0.0, 10.0)
         if w.sum() < 2:
             continue
         _plot(ax, t[w], np.asarray(traj["q"], dtype=float)[w, 0, joint], label=lab, **st)
-        _plot(ae, t[w], np.mean(np.abs(np.asarray(traj["E"], dtype=float)[w, :, joint]), axis=1),
-              label=lab, **st)
+        _plot(ae, t[w], np.mean(np.abs(np.asarray(traj["E"], dtype=float)[w, :, joint]), axis=1)
+              + 1e-300, label=lab, **st)
+        ts = settling_time_of(traj, meta, joint)
+        if ts is not None and lo <= ts <= hi:
+            ae.axvline(ts, color=st["color"], ls=":", lw=1.2)
+            ae.annotate(f"{ts:.3g} s", (ts, 1.0), xycoords=("data", "axes fraction"),
+                        color=st["color"], fontsize=7, ha="left", va="top", rotation=90)
         if not leader_drawn and "q_L" in traj:
             _plot(ax, t[w], np.asarray(traj["q_L"], dtype=float)[w, joint], color="k", ls="--",
                   lw=1.5, label="leader q_L", zorder=1)
             leader_drawn = True
+    if any(ln.get_linestyle() == ":" for ln in ae.lines):
+        ax.plot([], [], color="0.3", ls=":", lw=1.2, label="settling time (below)")
     ax.set_ylabel(f"q_1,{joint + 1} of arm 1 (rad)")
     ae.set_ylabel(f"mean over arms |E_{joint + 1}| (rad)")
+    if ae.lines:
+        ae.set_yscale("log")
     _finish_two_panels(fig, ax, ae, ax, (lo, hi), fig_no,
-                       f"convergence from {lo:g} to {hi:g} s for the {len(runs)} {what}, "
+                       f"convergence from {lo:.3g} to {hi:.3g} s for the {len(runs)} {what}, "
                        f"joint {joint + 1}")
     return fig
 
@@ -660,7 +747,8 @@ def save_comparison_figures(runs: Mapping[str, tuple], out_dir: str | os.PathLik
                             domain_window: tuple[float, float] = (20.0, 350.0)) -> list[Path]:
     """Write the comparison figures of several runs ``{label: (traj, meta)}``.
 
-    ``kind="surfaces"``: fig10-fig15 (convergence 0-10 s, error domain and control inputs
+    ``kind="surfaces"``: fig10-fig15 (convergence from 0 s until after the latest
+    settling time, :func:`convergence_window`, at least 10 s; error domain and control inputs
     20-350 s, joints 1 and 2); ``kind="learners"``: fig16-fig19 (convergence 0-20 s,
     error domain 20-350 s). Only the joints the runs have are drawn (joint 1 -> the even
     figure number of each pair, joint 2 -> the odd one)."""
@@ -675,8 +763,8 @@ def save_comparison_figures(runs: Mapping[str, tuple], out_dir: str | os.PathLik
     names = COMPARISON_FIGURES[kind]
     written = []
     if kind == "surfaces":
-        cw = conv_window or (0.0, 10.0)
         for j in joints:
+            cw = conv_window or convergence_window(runs, j)
             written.append(save_figure(fig_convergence(runs, j, window=cw, fig_no=10 + j),
                                        out / f"{names[j]}.png", dpi=dpi))
         for j in joints:
