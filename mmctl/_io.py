@@ -174,21 +174,9 @@ def check_out_dir(target: str | os.PathLike, *, force: bool = False,
             or target.resolve() == Path(target.resolve().anchor):
         raise ParameterError(f"{option} {raw}: give a folder of its own (not the working "
                              f"folder, '..' or the root)")
-    if len(target.name.encode()) + _NAME_ROOM > 255:
-        raise ParameterError(f"{option} {raw}: the name is too long (at most "
-                             f"{255 - _NAME_ROOM} bytes)")
     if target.exists() and not target.is_dir():
         raise ParameterError(f"{option} {raw}: exists and is not a folder")
-    parent = target.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        raise ParameterError(f"{option} {raw}: {_first_file(parent)} is a file, not a "
-                             f"folder") from None
-    except OSError as exc:
-        raise ParameterError(f"{option} {raw}: cannot create {parent}: "
-                             f"{exc.strerror or exc}") from None
-    _probe(parent, f"{option} {raw}", f".{target.name}.probe-{os.getpid()}-")
+    _writable_parent(target, f"{option} {raw}")
     if target.is_dir():
         if not os.access(target, os.W_OK | os.X_OK) and not force:
             raise ParameterError(f"{option} {raw}: the folder is not writable")
@@ -285,19 +273,24 @@ def check_out_file(path: str | os.PathLike, *, option: str = "--out") -> Path:
     p = Path(raw)
     if p.is_dir():
         raise ParameterError(f"{option} {raw}: is a folder, give a file name")
-    if len(p.name.encode()) + _NAME_ROOM > 255:
-        raise ParameterError(f"{option} {raw}: the name is too long (at most "
-                             f"{255 - _NAME_ROOM} bytes)")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        raise ParameterError(f"{option} {raw}: {_first_file(p.parent)} is a file, not a "
-                             f"folder") from None
-    except OSError as exc:
-        raise ParameterError(f"{option} {raw}: cannot create {p.parent}: "
-                             f"{exc.strerror or exc}") from None
-    _probe(p.parent, f"{option} {raw}", f".{p.name}.probe-{os.getpid()}-")
+    _writable_parent(p, f"{option} {raw}")
     return p
+
+
+def _writable_parent(path: Path, label: str) -> None:
+    """``path``'s name fits the file system and its parent is (or can be made) a
+    writable folder; creates the parent. ``label`` starts every message."""
+    if len(path.name.encode()) + _NAME_ROOM > 255:
+        raise ParameterError(f"{label}: the name is too long (at most "
+                             f"{255 - _NAME_ROOM} bytes)")
+    parent = path.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ParameterError(f"{label}: {_first_file(parent)} is a file, not a folder") from None
+    except OSError as exc:
+        raise ParameterError(f"{label}: cannot create {parent}: {exc.strerror or exc}") from None
+    _probe(parent, label, f".{path.name}.probe-{os.getpid()}-")
 
 
 def _probe(folder: Path, label: str, prefix: str) -> None:
