@@ -166,9 +166,7 @@ def check_out_dir(target: str | os.PathLike, *, force: bool = False,
     and the folder) for an empty name, an existing file, a parent that is a file or
     cannot be created or written, a name too long for the file system, or a folder
     holding files mmctl did not write (unless ``force``)."""
-    raw = os.fspath(target)
-    if not raw.strip():
-        raise ParameterError(f"{option} '': give a folder name")
+    raw = _path_text(target, option, "folder")
     target = Path(raw)
     if target.name in ("", ".", "..") or target.resolve() == Path.cwd().resolve() \
             or target.resolve() == Path(target.resolve().anchor):
@@ -267,13 +265,38 @@ def check_out_file(path: str | os.PathLike, *, option: str = "--out") -> Path:
     """Check, before any work, that a single output file can be written at ``path``
     (not empty, not a folder, a parent that is a folder or can be created and is
     writable, a name the file system accepts); creates the parent."""
-    raw = os.fspath(path)
-    if not raw.strip():
-        raise ParameterError(f"{option} '': give a file name")
+    raw = _path_text(path, option, "file")
     p = Path(raw)
     if p.is_dir():
         raise ParameterError(f"{option} {raw}: is a folder, give a file name")
     _writable_parent(p, f"{option} {raw}")
+    return p
+
+
+def _path_text(path: str | os.PathLike, option: str, what: str) -> str:
+    raw = os.fspath(path)
+    if not raw.strip():
+        raise ParameterError(f"{option} {raw!r}: give a {what} name")
+    if "\x00" in raw:
+        raise ParameterError(f"{option} {raw!r}: a path cannot hold a NUL character")
+    return raw
+
+
+def check_folder(path: str | os.PathLike, *, option: str = "--out") -> Path:
+    """Check, before any work, that files can be written into the folder ``path``
+    (created if missing; it may be the working folder); for writers of plain files
+    such as ``mmctl urdf``, not for result folders (see :func:`check_out_dir`)."""
+    raw = _path_text(path, option, "folder")
+    p = Path(raw)
+    if p.exists() and not p.is_dir():
+        raise ParameterError(f"{option} {raw}: exists and is not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ParameterError(f"{option} {raw}: {_first_file(p)} is a file, not a folder") from None
+    except OSError as exc:
+        raise ParameterError(f"{option} {raw}: cannot create it: {exc.strerror or exc}") from None
+    _probe(p, f"{option} {raw}", f".probe-{os.getpid()}-")
     return p
 
 

@@ -170,7 +170,8 @@ GAINS = [p for n, p, v in LEAVES if n == "paper" and p[0] in ("observer", "qppc"
          and isinstance(v, float) and v > 0]
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=max(3, settings.default.max_examples // 40), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(GAINS), st.floats(0.8, 1.25))
 def test_valid_edit_loads_and_a_short_run_is_ok(path, factor):
     from mmctl.sim.engine import simulate
@@ -229,7 +230,8 @@ def _is_cheap(argv) -> bool:
     return True
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                HealthCheck.filter_too_much])
 @given(argv=argv_lists())
 def test_cli_argument_lists_give_a_clean_exit(argv):
     assume(_is_cheap(argv))

@@ -2,6 +2,7 @@
 COMPLETE always holds exactly one run's files."""
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -18,9 +19,14 @@ import pytest
 from mmctl import _io
 from mmctl._checks import MAX_REPLAY, MAX_STEPS
 from mmctl.cli import main
-from mmctl.errors import MmctlError, ParameterError, ScenarioError
+from mmctl.errors import ParameterError, ScenarioError
 from mmctl.sim.progress import Progress
-from mmctl.sim.scenario import (_deep_merge, builtin_path, load_scenario, scenario_from_dict)
+from mmctl.sim.scenario import (
+    _deep_merge,
+    builtin_path,
+    load_scenario,
+    scenario_from_dict,
+)
 
 #: internal names that must never reach a user
 INTERNAL = re.compile(r"\b\w+Params\b|\w+Config\b|CommGraph|SinusoidLeader|make_basis|"
@@ -325,6 +331,10 @@ def test_killed_save_leaves_the_old_run_and_no_stale_files(tmp_path):
     assert not any(p.name.startswith(".") for p in d.iterdir())
 
 
+def _open_in(dir_fd: int, path: str, flags: int) -> int:
+    return os.open(path, flags, dir_fd=dir_fd)
+
+
 def test_two_writers_a_reader_never_sees_two_runs(tmp_path):
     """Two processes keep saving into the same folder; a reader holding the folder
     open (one inode) never sees COMPLETE beside files of two runs."""
@@ -352,7 +362,7 @@ def test_two_writers_a_reader_never_sees_two_runs(tmp_path):
                     ids = set()
                     for n in names:
                         if n.startswith("fig") or n == "meta.json":
-                            with open(n, opener=lambda p, f: os.open(p, f, dir_fd=fd)) as fh:
+                            with open(n, opener=functools.partial(_open_in, fd)) as fh:
                                 text = fh.read()
                             ids.add(json.loads(text)["run"] if n == "meta.json" else text)
                     assert len(ids) == 1, (names, ids)
@@ -385,7 +395,7 @@ def test_view_warns_without_complete(tmp_path, capsys):
 def test_run_summary_lists_the_files(tmp_path, capsys):
     assert main(["run", "--duration", "0.05", "--no-figures", "--html",
                  "--out", str(tmp_path / "r")]) == 0
-    line = [s for s in capsys.readouterr().out.splitlines() if "results:" in s][0]
+    line = next(s for s in capsys.readouterr().out.splitlines() if "results:" in s)
     for f in ("formation.html", "meta.json", "metrics.json", "trajectory.npz"):
         assert f in line
 

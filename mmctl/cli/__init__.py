@@ -56,6 +56,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
+    args_in = sys.argv[1:] if argv is None else list(argv)
+    for k, a in enumerate(args_in, start=1):
+        if "\x00" in a:        # no path or value can hold one; refuse before anything
+            print(f"mmctl: error: argument {k} ({a!r}) contains a NUL character",
+                  file=sys.stderr)
+            return 2
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import json
 
-from ..errors import ParameterError
 from ..sim.bench import bench
-from ..sim.scenario import load_scenario
+from ..sim.scenario import horizon_steps, load_scenario
+from . import finite_number
 
 
 def add_parser(sub) -> None:
@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
                                    "only the Pinocchio calls the engine needs per step; report "
                                    "wall times, their ratio and the real-time factor.")
     p.add_argument("scenario", nargs="?", default="paper")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
+    p.add_argument("--duration", type=finite_number, metavar="S", help="simulated seconds")
     p.add_argument("--path", choices=("auto", "fast", "generic"), default="auto",
                    help="engine path: auto (fast when the scenario allows it, default), "
                         "fast (error if impossible) or generic")
@@ -23,10 +23,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0, got {args.duration}")
+    scen = load_scenario(args.scenario)
+    if args.duration is not None:
+        horizon_steps(scen, args.duration)       # > 0, >= dt, within the size limits
     fast = {"auto": None, "fast": True, "generic": False}[getattr(args, "path", "auto")]
-    r = bench(load_scenario(args.scenario), duration=args.duration, fast=fast)
+    r = bench(scen, duration=args.duration, fast=fast)
     if args.json:
         keys = ("scenario", "steps", "engine", "engine_wall_s", "floor_wall_s", "ratio",
                 "realtime_factor", "floor_generic_wall_s", "ratio_generic_floor",

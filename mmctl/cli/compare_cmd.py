@@ -44,8 +44,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..analysis.compare import STRATEGY_LABELS, parse_strategies, run_comparison
     from .._io import check_out_dir
+    from ..analysis.compare import STRATEGY_LABELS, parse_strategies, run_comparison
     from ..sim.scenario import horizon_steps, load_scenario
     scen = load_scenario(args.scenario)               # fail on a bad file before any run
     if args.duration is not None:

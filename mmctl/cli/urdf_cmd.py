@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .._io import check_folder
 from ..models.table2 import TABLE2
 from ..models.urdf import package_urdf_dir, table2_urdf_string, write_table2_urdfs
 
@@ -45,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
         if not stale:
             print(f"up to date: {', '.join(str(d) for d in dirs)}")
         return 1 if stale else 0
+    check_folder(args.out)                       # before writing anything
     for d in dirs:
         for path in write_table2_urdfs(d):
             print(path)

@@ -26,7 +26,7 @@ class Progress:
         self._drawn = False
         self.start(0)
 
-    def start(self, k: int = 0) -> "Progress":
+    def start(self, k: int = 0) -> Progress:
         """Start (or restart) the clock now, at step ``k``; returns self."""
         self._t0 = time.perf_counter()
         self._k0 = int(k)

@@ -29,7 +29,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from .._checks import MAX_REPLAY, MAX_WINDOW_SAMPLES
 
