@@ -25,6 +25,8 @@ MAX_LOG_SAMPLES = 2_000_000
 MAX_REPLAY = 10_000
 #: samples in one IRL window (Tw / dt)
 MAX_WINDOW_SAMPLES = 1_000_000
+#: largest magnitude of any number in a scenario file (a gain of 1e300 only overflows)
+MAX_MAGNITUDE = 1e9
 #: random states per arm of ``mmctl validate --states``
 MAX_VALIDATE_STATES = 10_000_000
 

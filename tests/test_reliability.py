@@ -78,8 +78,11 @@ CASES = [
     ({"formation": {"spacing": "abc"}}, '[formation] spacing = "abc"'),
     # sizes: the message gives the limit
     ({"simulation": {"dt": 1e-300}}, f"exceeds the limit of {MAX_STEPS:,}"),
-    ({"learner": {"Tw": 1e300}}, "[learner] Tw = 1e+300: the IRL window"),
-    ({"simulation": {"log_dt": 1e300}}, "[simulation] log_dt = 1e+300: must be <= duration"),
+    ({"learner": {"Tw": 1e300}}, "[learner] Tw = 1e+300: must be a number of magnitude"),
+    ({"learner": {"Tw": 1e4}}, "[learner] Tw = 10000.0: the IRL window Tw / dt = 1e+07 exceeds "
+                               "the limit of 1,000,000"),
+    ({"simulation": {"log_dt": 1e300}}, "[simulation] log_dt = 1e+300: must be a number of"),
+    ({"simulation": {"log_dt": 1000.0}}, "[simulation] log_dt = 1000.0: must be <= duration"),
     ({"simulation": {"duration": 1e300}}, "[simulation] duration = 1e+300"),
     ({"learner": {"L": 10**12}}, f"[learner] L = 1000000000000: must be an integer in "
                                  f"1..{MAX_REPLAY}"),
@@ -135,6 +138,8 @@ CASES = [
     ({"faults": [{"Phi": 1.5}]}, "[[faults]] #1 Phi = 1.5: must be in (0, 1]"),
     ({"observer": {"g9": 1.0}}, "[observer]: unknown key 'g9'"),
     ({"description": 3}, "description = 3: must be a string"),
+    ({"surface": {"agitsmc": {"a2": 1e300}}}, "[surface.agitsmc] a2 = 1e+300: must be a number "
+                                              "of magnitude at most 1e+09"),
 ]
 
 

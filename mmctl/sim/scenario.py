@@ -482,7 +482,8 @@ def _scenario_from_dict(raw: dict, source: str, name: str | None) -> Scenario:
     try:
         check_folder_name(name)
     except Bad as exc:
-        raise ScenarioError(f"name = {toml_repr(name)}: {exc.problem}") from None
+        origin = "" if "name" in raw else " (from the file name; set name = \"...\")"
+        raise ScenarioError(f"name = {toml_repr(name)}{origin}: {exc.problem}") from None
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ScenarioError(f"description = {toml_repr(description)}: must be a string, "

@@ -32,7 +32,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from .._checks import MAX_REPLAY, MAX_WINDOW_SAMPLES
+from .._checks import MAX_MAGNITUDE, MAX_REPLAY, MAX_WINDOW_SAMPLES
 
 __all__ = ["Bad", "Number", "Integer", "Bool", "Choice", "Text", "Vector", "ListOf",
            "Selection", "Table", "SECTION_KEYS", "add_key", "toml_repr", "checker_for_field"]
@@ -115,6 +115,8 @@ class Number:
         f = float(v)
         if not math.isfinite(f):
             raise Bad(f"must be a finite number, not {toml_repr(f)}")
+        if abs(f) > MAX_MAGNITUDE:
+            raise Bad(f"must be a number of magnitude at most {MAX_MAGNITUDE:g}")
         if self.lo is not None and (f <= self.lo if self.lo_open else f < self.lo):
             raise Bad(f"must be {self.describe()}")
         if self.hi is not None and (f >= self.hi if self.hi_open else f > self.hi):
@@ -142,6 +144,8 @@ class Integer:
     def __call__(self, v: Any) -> int:
         if isinstance(v, bool) or not isinstance(v, int):
             raise Bad(f"must be {self.describe()}, not {_kind(v)}")
+        if abs(v) > MAX_MAGNITUDE and self.hi is None:
+            raise Bad(f"must be {self.describe()} of magnitude at most {MAX_MAGNITUDE:g}")
         if (self.lo is not None and v < self.lo) or (self.hi is not None and v > self.hi):
             raise Bad(f"must be {self.describe()}")
         return int(v)
