@@ -419,3 +419,33 @@ def test_progress_eta_from_the_rate_after_start():
     p.start(k=20)                          # restarted at step 20
     assert p.eta(60, now=p._t0 + 4.0) == pytest.approx(4.0)    # 40 left at 10/s
     assert "nan" not in p.line(100, now=p._t0)
+
+
+def test_a_registered_key_checker_refines_the_check(monkeypatch):
+    """The schema is data: one entry changes what a key accepts (the documented way to
+    add or refine a key)."""
+    from mmctl.sim import schema
+    assert _load({"qppc": {"Ta": 200.0}}).qppc.Ta == 200.0
+    monkeypatch.setitem(schema.SECTION_KEYS, "qppc", {"Ta": schema.Number(lo=0.0, hi=100.0)})
+    assert "[qppc] Ta = 200.0: must be a number >= 0 and <= 100" in _error({"qppc": {"Ta": 200.0}})
+
+
+def test_per_joint_vectors_checked_against_urdf_arms_before_the_run(tmp_path):
+    """For arms whose joint count is known only from the model (UR5: 6), the check runs
+    when the system is built, before any step, and names the file and key."""
+    from mmctl.analysis.pipeline import run_and_save
+    raw = _deep_merge(load_scenario("ur5-formation").raw, {"initial": {"q": [0.1, 0.2]}})
+    # against the other per-joint vectors of the file: at load
+    with pytest.raises(ScenarioError, match=r"^ur5\.toml: \[initial\] q = \[0\.1, 0\.2\]: has 2 "
+                                            r"entries but \[leader\] amplitude has 6"):
+        scenario_from_dict(raw, source="ur5.toml", name="ur5")
+    # all consistent with each other but not with the UR5: when the system is built
+    all2 = {k: [0.0, 0.0] for k in ("q", "dq", "qhat", "v", "h")}
+    raw2 = _deep_merge(load_scenario("ur5-formation").raw,
+                       {"initial": all2, "leader": {"amplitude": 0.3, "offset": 0.0},
+                        "disturbance": {"amplitude": 0.1, "bias": 0.0}})
+    s2 = scenario_from_dict(raw2, source="ur5.toml", name="ur5")
+    with pytest.raises(ScenarioError, match=r"^ur5\.toml: \[initial\] q = \[0\.0, 0\.0\]: has 2 "
+                                            r"entries, the arms have 6 joints$"):
+        run_and_save(s2, tmp_path / "r", duration=0.01, progress=False, figures=False)
+    assert not (tmp_path / "r").exists()
