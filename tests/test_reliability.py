@@ -196,6 +196,10 @@ def test_size_limits_for_duration_override():
     (["run", "--out", ""], "--out '': give a folder name"),
     (["compare", "--duration", "-1"], "must be a finite number > 0"),
     (["view", "/nonexistent/x"], "does not exist"),
+    (["view", ".", "--out", ""], "--out '': give a file name"),
+    (["compare", "--out", ""], "--out '': give a folder name"),
+    (["urdf", "--out", ""], "--out '': give a folder name"),
+    (["run", "--out", "a\x00b"], "contains a NUL character"),
 ])
 def test_cli_bad_arguments_exit_2_with_one_line(argv, expected, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

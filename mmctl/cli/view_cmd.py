@@ -51,7 +51,7 @@ def run(args) -> int:
     fps = args.fps
     if not math.isfinite(fps) or fps <= 0 or fps > MAX_FPS:
         raise ParameterError(f"--fps must be in (0, {MAX_FPS:g}], got {fps:g}")
-    if args.out is not None and Path(args.out).is_dir():
+    if args.out is not None and args.out.strip() and Path(args.out).is_dir():
         raise ParameterError(f"--out {args.out} is a folder; give a file name such as "
                              f"{Path(args.out) / 'formation.html'}")
     if args.out is not None:
