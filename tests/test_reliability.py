@@ -453,3 +453,13 @@ def test_per_joint_vectors_checked_against_urdf_arms_before_the_run(tmp_path):
                                             r"entries, the arms have 6 joints$"):
         run_and_save(s2, tmp_path / "r", duration=0.01, progress=False, figures=False)
     assert not (tmp_path / "r").exists()
+
+
+def test_arms_with_different_joint_counts_named_1_based(tmp_path):
+    from mmctl.analysis.pipeline import build_system
+    raw = _deep_merge(PAPER, {"formation": {"arms": ["R-1", "R-2", "R-3", "ur5", "R-5", "R-6",
+                                                     "R-7"]}})
+    s = scenario_from_dict(raw, source="mix.toml", name="mix")
+    with pytest.raises(ScenarioError, match=r'^mix\.toml: \[formation\] arms\[4\] = "ur5" has 6 '
+                                            r'joints, arms\[1\] = "R-1" has 2'):
+        build_system(s)

@@ -46,12 +46,22 @@ def build_system(scenario: Scenario) -> System:
     """The scenario's :class:`System`, after checking the per-joint vectors against the
     arms' joint count (known only once a URDF / example-robot-data model is loaded);
     errors name the scenario file and key."""
-    if not all(a in TABLE2 for a in scenario.formation.arms):
+    arms = scenario.formation.arms
+    if not all(a in TABLE2 for a in arms):
         from ..models.robot import load_arm
         lock = scenario.formation.locked_joints
-        first = load_arm(scenario.formation.arms[0], locked_joints=lock) if lock else \
-            load_arm(scenario.formation.arms[0])
-        check_dof(scenario, first.nv)
+        try:
+            nv = {spec: (load_arm(spec, locked_joints=lock) if lock else load_arm(spec)).nv
+                  for spec in dict.fromkeys(arms)}
+        except MmctlError as exc:
+            raise type(exc)(f"{scenario.source}: [formation] arms: {exc}") from None
+        for k, spec in enumerate(arms, start=1):
+            if nv[spec] != nv[arms[0]]:
+                raise ScenarioError(
+                    f"{scenario.source}: [formation] arms[{k}] = \"{spec}\" has {nv[spec]} "
+                    f"joints, arms[1] = \"{arms[0]}\" has {nv[arms[0]]}: every arm needs the "
+                    f"same number of joints")
+        check_dof(scenario, nv[arms[0]])
     try:
         return System(scenario)
     except ScenarioError as exc:
