@@ -166,16 +166,17 @@ def test_interrupted_write_leaves_no_half_file(tmp_path):
     assert all(p.name.startswith(".") for p in out.iterdir())
 
 
-@pytest.mark.parametrize("fast", [True, False])
-def test_disturbance_and_fault_on_one_arm_only(fast):
+@pytest.mark.parametrize("integrator", ["semi-implicit-euler", "rk4"])
+def test_disturbance_and_fault_on_one_arm_only(integrator):
     """Γ and a fault on arm 3 from t = 1 s: the other arms are bit-identical to the run
     without them (each arm's plant and controller see only the shared observer), and
     arm 3 is identical until the onset and different after it."""
     calm = {"disturbance": {"amplitude": [0.0, 0.0]}, "faults": []}
     hit = {"disturbance": {"amplitude": [0.5, 0.5], "arms": [3], "onset": 1.0},
            "faults": [{"Phi": 0.7, "onset": 1.0, "arms": [3]}]}
-    a = simulate(_scen(calm), duration=2.0, progress=False, fast=fast)
-    b = simulate(_scen(hit), duration=2.0, progress=False, fast=fast)
+    calm["simulation"] = hit["simulation"] = {"integrator": integrator}
+    a = simulate(_scen(calm), duration=2.0, progress=False)
+    b = simulate(_scen(hit), duration=2.0, progress=False)
     assert a.ok and b.ok
     others = [0, 1, 3, 4, 5, 6]
     np.testing.assert_array_equal(a.traj["q"][:, others], b.traj["q"][:, others])

@@ -373,41 +373,20 @@ def learner_flops(kind: str, K: int = 7, M: int = 50, L: int = 10) -> dict:
             "terms": terms, "total": int(sum(terms.values()))}
 
 
-class _Recorder:
-    """Wraps a learner; records the arguments of ``control`` and ``theta_dot``."""
-
-    def __init__(self, inner):
-        self._inner = inner
-        self.rec = []          # (t, sigma, F, grad_phi, phi)
-        self._pending = None
-
-    def __getattr__(self, name):
-        return getattr(self._inner, name)
-
-    def control(self, sigma, F, grad_phi, theta):
-        self._pending = (np.array(sigma, float), np.array(F, float), np.array(grad_phi, float))
-        return self._inner.control(sigma, F, grad_phi, theta)
-
-    def theta_dot(self, t, sigma, tau_h, phi, theta):
-        if self._pending is not None:
-            s, F, g = self._pending
-            self.rec.append((float(t), s, F, g, np.array(phi, float)))
-            self._pending = None
-        return self._inner.theta_dot(t, sigma, tau_h, phi, theta)
-
-
 def _record_learner_inputs(spec, duration: float) -> tuple[dict, Any]:
     """σ, F, ∇φ, φ as the controller hands them to the learner, over ``duration`` s of
     the scenario with AGITSMC and CNNODP."""
-    from ..sim.engine import System, simulate
+    from ..sim.engine import simulate
     scen = _build_scenario(spec, strategy_overrides("agitsmc"))
-    sysm = System(scen)
-    rec = _Recorder(sysm.controller.learner)
-    sysm.controller.learner = rec
+    rec = []
+
+    def record(k, t, view):                    # the learner's inputs of every step
+        s, gain, grad, phi = view.learner_inputs()
+        rec.append((float(t), s, gain, grad, phi))
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
-        res = simulate(scen, duration=duration, progress=False, system=sysm)
-    keep = [r for r in rec.rec
+        res = simulate(scen, duration=duration, progress=False, monitor=record)
+    keep = [r for r in rec
             if all(np.isfinite(a).all() for a in r[1:])]
     if len(keep) < 10:
         raise MmctlError(f"learner cost: the recording run stopped too early ({res.status})")

@@ -1,50 +1,65 @@
-"""``mmctl bench [SCENARIO] [--duration S] [--path auto|fast|generic] [--json]``."""
+"""``mmctl bench [SCENARIO] [--duration S] [--arms N] [--graph chain|tree|ring]
+[--threads T] [--json]``: the engine against its Pinocchio floor."""
 from __future__ import annotations
 
 import json
+import math
 
 from ..errors import ParameterError
-from ..sim.bench import bench
-from ..sim.scenario import load_scenario
+
+#: the keys of ``--json`` (issue 10), then the extra ones
+JSON_KEYS = ("arms", "steps", "build_s", "engine_wall_s", "floor_wall_s", "ratio",
+             "us_per_arm_step", "peak_rss_mb", "threads")
+EXTRA_KEYS = ("scenario", "simulated_s", "engine_cpu_s", "floor_cpu_s", "ratio_cpu",
+              "us_per_step_engine", "us_per_step_floor", "realtime_factor", "jit_load_s",
+              "status")
 
 
 def add_parser(sub) -> None:
+    from ..sim.bench import GRAPHS
     p = sub.add_parser("bench", help="time the engine against its Pinocchio floor",
-                       description="Run a scenario (default: paper, full horizon) and a loop of "
-                                   "only the Pinocchio calls the engine needs per step; report "
-                                   "wall times, their ratio and the real-time factor.")
+                       description="Build and run a scenario (default: paper, full horizon) and "
+                                   "a loop of only the Pinocchio calls the engine makes per "
+                                   "step; report build time, wall and CPU times, their ratio, "
+                                   "the cost per arm-step and the peak memory. --arms N tiles "
+                                   "the Table-2 arms R-1..R-7 over N arms on a --graph.")
     p.add_argument("scenario", nargs="?", default="paper")
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
-    p.add_argument("--path", choices=("auto", "fast", "generic"), default="auto",
-                   help="engine path: auto (fast when the scenario allows it, default), "
-                        "fast (error if impossible) or generic")
+    p.add_argument("--arms", type=int, metavar="N", help="tile the Table-2 arms over N arms")
+    p.add_argument("--graph", default="chain", choices=GRAPHS,
+                   help="graph of the tiled formation (default chain; leader pinned to arm 1)")
+    p.add_argument("--threads", type=int, default=1, metavar="T",
+                   help="threads of the batched dynamics (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0, got {args.duration}")
-    fast = {"auto": None, "fast": True, "generic": False}[getattr(args, "path", "auto")]
-    r = bench(load_scenario(args.scenario), duration=args.duration, fast=fast)
+    from ..sim.bench import bench, tiled_scenario
+    from ..sim.scenario import load_scenario
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError(f"--duration must be a finite number of seconds > 0, "
+                             f"got {args.duration}")
+    if args.arms is not None and args.arms < 1:
+        raise ParameterError(f"--arms must be a whole number >= 1, got {args.arms}")
+    if args.threads < 1:
+        raise ParameterError(f"--threads must be >= 1, got {args.threads}")
+    scen = load_scenario(args.scenario)
+    if args.arms is not None:
+        scen = tiled_scenario(scen, args.arms, args.graph)
+    if args.threads != 1:
+        scen = scen.with_overrides({"simulation": {"threads": args.threads}})
+    r = bench(scen, duration=args.duration)
     if args.json:
-        keys = ("scenario", "steps", "engine", "engine_wall_s", "floor_wall_s", "ratio",
-                "realtime_factor", "floor_generic_wall_s", "ratio_generic_floor",
-                "simulate_call_s", "jit_load_s")
-        print(json.dumps({k: r[k] for k in keys} | {"status": r["status"]}))
-    else:
-        steps = r["steps"]
-        print(f"scenario {r['scenario']}: {steps} steps ({r['simulated_s']} s simulated), "
-              f"{r['engine']} path")
-        print(f"  engine {r['engine_wall_s']:.2f} s ({r['us_per_step_engine']:.1f} us/step), "
-              f"floor {r['floor_wall_s']:.2f} s ({r['us_per_step_floor']:.1f} us/step, "
-              f"the {r['engine']} path's Pinocchio calls)")
-        print(f"  ratio engine/floor {r['ratio']:.2f}, real-time factor {r['realtime_factor']:.1f}")
-        print(f"  generic floor (inverse_mass + forward_dynamics) "
-              f"{r['floor_generic_wall_s']:.2f} s "
-              f"({1e6 * r['floor_generic_wall_s'] / steps:.1f} us/step): "
-              f"ratio {r['ratio_generic_floor']:.2f}")
-        print(f"  simulate() call {r['simulate_call_s']:.2f} s incl. JIT load "
-              f"{r['jit_load_s']:.2f} s")
-        print(f"  run status: {r['status']}")
+        print(json.dumps({k: r[k] for k in JSON_KEYS + EXTRA_KEYS}))
+        return 0
+    steps = r["steps"]
+    print(f"scenario {r['scenario']}: {r['arms']} arms, {steps} steps "
+          f"({r['simulated_s']:g} s simulated), built in {r['build_s']:.2f} s")
+    print(f"  engine {r['engine_wall_s']:.2f} s wall ({r['us_per_step_engine']:.1f} us/step, "
+          f"{r['us_per_arm_step']:.2f} us per arm-step), floor {r['floor_wall_s']:.2f} s "
+          f"({r['us_per_step_floor']:.1f} us/step: the engine's Pinocchio calls)")
+    print(f"  ratio engine/floor {r['ratio']:.2f} wall, {r['ratio_cpu']:.2f} CPU; "
+          f"real-time factor {r['realtime_factor']:.1f}; peak RSS {r['peak_rss_mb']:.0f} MB")
+    print(f"  JIT load {r['jit_load_s']:.2f} s; run status: {r['status']}")
     return 0

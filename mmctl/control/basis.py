@@ -25,6 +25,7 @@ import numpy as np
 
 from .._checks import choice, positive, positive_int
 from .._jit import flat
+from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
 from . import kernels as _k
 
@@ -105,6 +106,12 @@ class PaperBasis:
     def __post_init__(self) -> None:
         positive("PaperBasis", "eps", self.eps)
 
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: ``[eps, 1, 0 × K]``, ``[BASIS_PAPER, K]`` (slots ``BS_*``/``IBS_*``)."""
+        return KernelData(prm=pack(self.eps, 1.0, np.zeros(self.K)),
+                          iprm=ipack(_k.BASIS_PAPER, self.K))
+
     @property
     def K(self) -> int:
         return 7
@@ -149,6 +156,12 @@ class SigmaBasis:
             raise ParameterError(f"SigmaBasis.powers must be distinct, got {self.powers!r}")
         positive("SigmaBasis", "scale", self.scale)
         object.__setattr__(self, "_powers", np.array(self.powers, dtype=np.float64))
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: ``[0, scale, powers]``, ``[BASIS_SIGMA, K]`` (slots ``BS_*``)."""
+        return KernelData(prm=pack(0.0, self.scale, self._powers),
+                          iprm=ipack(_k.BASIS_SIGMA, self.K))
 
     @classmethod
     def even(cls, K: int = 1, scale: float = 1.0) -> "SigmaBasis":

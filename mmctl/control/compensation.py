@@ -37,6 +37,7 @@ import numpy as np
 
 from .._checks import finite, nonnegative, positive
 from .._jit import flat
+from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
 from . import kernels as _k
 
@@ -84,6 +85,13 @@ class FaultCompensator:
     @property
     def enabled(self) -> bool:
         return bool(self.params.enabled)
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: ``[k11, k12, k21, k22, floor]``, ``[enabled]`` (``CP_*``/``ICP_*``)."""
+        p = self.params
+        return KernelData(prm=pack(p.k11, p.k12, p.k21, p.k22, p.boundary_floor),
+                          iprm=ipack(int(bool(p.enabled))))
 
     def initial_state(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """(γ̂1(0), γ̂2(0)) filled with gamma1_0, gamma2_0."""

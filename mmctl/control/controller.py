@@ -17,6 +17,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._kdata import KernelData, ipack
+from . import kernels as _k
 from .basis import BasisInputs
 from ..errors import ParameterError
 from .qppc import QPPC
@@ -104,3 +106,30 @@ class FormationController:
         return ControllerOutput(tau_gamma=tau_gamma, tau_h=tau_h, alpha=alpha, sigma=out.sigma,
                                 F=out.F, E=E, Edot=Edot, e=e, phi=phi, surface_dot=out.state_dot,
                                 theta_dot=theta_dot, gamma1_dot=g1dot, gamma2_dot=g2dot)
+
+    # ------------------------------------------------------------------ kernel data
+    #: the sub-components, in the order :func:`mmctl.control.kernels.controller_calc`
+    #: takes their segments
+    PARTS = ("qppc", "surface", "basis", "learner", "compensator")
+
+    def kernel_data(self, n: int, N: int, dt: float) -> KernelData:
+        """The controller's kernel data: its own ``[effort]`` (``ICT_*``), its state rows
+        at t = 0 (surface integral, γ̂1, γ̂2: ``CX_*``), and in ``parts`` the segments of
+        its sub-components (each built by the component itself). ``memory`` is
+        ``(TH, ring, wd, ist, fst)``: the learner's θ̂ / θ̂̇ / φ / ∇φ block (``TH_*``, θ̂(0)
+        from the learner) and its IRL window."""
+        m = n * N
+        parts = {name: getattr(self, name).kernel_data(n, N, dt) for name in self.PARTS}
+        lr = self.learner
+        KW = int(lr.n_weights)
+        WK = max(int(self.basis.K), KW, 1)
+        TH = np.zeros((4, m, WK))
+        TH[_k.TH_THETA, :, :KW] = np.asarray(lr.initial_theta(), dtype=float).reshape(m, KW)
+        X0 = np.zeros((_k.CX_ROWS, m))
+        g1, g2 = self.compensator.initial_state((n, N))
+        X0[_k.CX_G1], X0[_k.CX_G2] = g1.reshape(-1), g2.reshape(-1)
+        kd = KernelData(iprm=ipack(0 if self.effort == "torque" else 1), state0=X0,
+                        memory=(TH,) + tuple(parts["learner"].memory))
+        kd.parts = parts
+        kd.n_weights = KW
+        return kd

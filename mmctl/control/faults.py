@@ -25,10 +25,11 @@ import numpy as np
 
 from .._checks import finite, nonnegative
 from .._jit import flat
+from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
 from . import kernels as _k
 
-__all__ = ["FaultParams", "ActuatorFault", "NoFault", "PHI_READINGS"]
+__all__ = ["FaultParams", "ActuatorFault", "NoFault", "PHI_READINGS", "faults_kernel_data"]
 
 #: A-1 readings of Table 3's "Φ = 0.01": remaining effectiveness 0.01, or a 1 % loss
 PHI_READINGS = {"literal": 0.01, "loss": 0.99}
@@ -179,6 +180,16 @@ class ActuatorFault:
         _k.fault_apply(t, float(p.Phi), float(p.delta_bias), float(p.delta_amp),
                        float(p.delta_omega), float(p.onset), self._mask_f, tau, out)
 
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: ``[Phi, bias, amp, omega, onset, mask (n*N)]`` (``FT_*``)."""
+        if n is not None:
+            self._ensure((int(n), int(N)))
+        self._require_shape()
+        p = self.params
+        return KernelData(prm=pack(p.Phi, p.delta_bias, p.delta_amp, p.delta_omega, p.onset,
+                                   self._mask_f))
+
     def __repr__(self) -> str:
         return f"ActuatorFault({self.params!r}, shape={self.shape})"
 
@@ -215,3 +226,13 @@ class NoFault:
 
     def __repr__(self) -> str:
         return "NoFault()"
+
+
+
+def faults_kernel_data(faults, n: int, N: int) -> KernelData:
+    """The kernel data of a list of faults applied in turn (eq. 4 each;
+    :func:`mmctl.control.kernels.faults_calc`): ``[count]`` and the faults' segments
+    (a :class:`NoFault` is the identity and adds none)."""
+    segs = [f.kernel_data(n, N) for f in faults if not isinstance(f, NoFault)]
+    return KernelData(prm=pack(*[k.prm for k in segs]) if segs else np.zeros(0),
+                      iprm=ipack(len(segs)))

@@ -61,7 +61,7 @@ COMP_ROBUST, COMP_COMMAND, COMP_DERIVATIVES, COMP_PROJECT = 0, 1, 2, 3
 IW_COUNT, IW_HEAD, IW_READY, IW_RCOUNT, IW_RHEAD, IW_CAP, IW_L, IW_K, IW_STORE = range(9)
 IW_SIZE = 9
 FW_DT, FW_TOL, FW_W, FW_LAM, FW_Q, FW_R, FW_PERIOD, FW_RLAST = range(8)
-FW_SIZE = 8                     # then cap sample times, then cap scratch weights
+FW_SIZE = 8                     # then cap sample times, cap weights, cap weight offsets
 # columns of the window data wd[row, j, :]: ∫, Δσ, residual p, (1 + ΔφᵀΔφ)², Δφ (K)
 WD_I, WD_DSIG, WD_P, WD_NORM, WD_DPHI = range(5)
 IW = dict(count=IW_COUNT, head=IW_HEAD, ready=IW_READY, r_count=IW_RCOUNT, r_head=IW_RHEAD,
@@ -351,7 +351,7 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
     """Record (t, σ, N(σ, τ), φ) in the IRL window ring buffer (eq. 34) and, once the
     window is full, its residual data (∫, Δσ, Δφ) and the FIFO replay stack (eq. 35).
 
-    ``ring`` (cap, m, 2+K): σ, N = Qσ² + Rτ², φ per sample; ``wd`` (1+L, m, 4+K):
+    ``ring`` (2+K, cap, m): σ, N = Qσ² + Rτ², φ_k per sample (joints contiguous); ``wd`` (1+L, m, 4+K):
     row 0 the window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ), rows 1.. the replay samples
     (∫_l, Δσ_l, p_l, (1 + Δφ_lᵀΔφ_l)², Δφ_l); ``ist``/``fst`` the integer / float
     state (layouts IW_*, FW_*; fst holds the
@@ -386,10 +386,10 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
     for j in range(m):
         s = sigma[j]
         u = tau[j]
-        ring[h, j, 0] = s
-        ring[h, j, 1] = Q * s * s + R * u * u
+        ring[0, h, j] = s
+        ring[1, h, j] = Q * s * s + R * u * u
         for k in range(K):
-            ring[h, j, 2 + k] = phi[j, k]
+            ring[2 + k, h, j] = phi[j, k]
     if ist[IW_COUNT] != cap:
         return
     # ---- window data (trapezoid rule on the samples, oldest .. newest)
@@ -398,15 +398,24 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
     w = fst[FW_W]
     wts = FW_SIZE + cap
     idx = o                                          # ring indices without a modulo
+    cached = FW_SIZE + 2 * cap                       # the offsets of the cached weights
+    reuse = True
     for i in range(cap):
-        fst[wts + i] = math.exp(-w * (fst[FW_SIZE + idx] - t1))
+        off = fst[FW_SIZE + idx] - t1
+        if off != fst[cached + i]:
+            reuse = False
+            fst[cached + i] = off
         idx += 1
         if idx == cap:
             idx = 0
+    if not reuse:                                    # e^{−w (t_i − t1)}: recomputed only
+        for i in range(cap):                         # when an offset changed (bitwise)
+            fst[wts + i] = math.exp(-w * fst[cached + i])
     disc = fst[wts + cap - 1]                        # e^{−w Tw}
     lam = fst[FW_LAM]
+    acc = fst[FW_SIZE + 3 * cap:FW_SIZE + 3 * cap + m]   # the window integrals, per joint
     for j in range(m):
-        wd[0, j, 0] = 0.0
+        acc[j] = 0.0
     prev = o                                         # ∫ by the trapezoid rule, sample by
     for i in range(1, cap):                          # sample (each joint sums in order)
         idx = prev + 1
@@ -416,15 +425,16 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
         wc = fst[wts + i]
         wp = fst[wts + i - 1]
         for j in range(m):
-            wd[0, j, 0] += dtm * (0.5 * (ring[idx, j, 1] * wc + ring[prev, j, 1] * wp))
+            acc[j] += dtm * (0.5 * (ring[1, idx, j] * wc + ring[1, prev, j] * wp))
         prev = idx
     for j in range(m):
-        sh = ring[h, j, 0]
-        so = ring[o, j, 0]
+        wd[0, j, 0] = acc[j]
+        sh = ring[0, h, j]
+        so = ring[0, o, j]
         wd[0, j, WD_DSIG] = lam * (disc * (sh * sh) - so * so)
         nd = 0.0
         for k in range(K):
-            dk = disc * ring[h, j, 2 + k] - ring[o, j, 2 + k]
+            dk = disc * ring[2 + k, h, j] - ring[2 + k, o, j]
             wd[0, j, WD_DPHI + k] = dk
             nd += dk * dk
         wd[0, j, WD_NORM] = (1.0 + nd) * (1.0 + nd)
@@ -573,14 +583,178 @@ def fault_apply(t, Phi, bias, amp, omega, onset, mask, tau, out):
 def new_window_state(m: int, K: int, cap: int, L: int, store: bool, dt: float, tol: float,
                      w: float, lam: float, Q: float, R: float, period: float | None):
     """Allocate the (ring, wd, ist, fst) arrays of an IRL window (see irl_record)."""
-    ring = np.zeros((cap, m, 2 + K))
+    ring = np.zeros((2 + K, cap, m))
     wd = np.zeros((1 + max(L, 1), m, WD_DPHI + K))
     ist = np.zeros(IW_SIZE, dtype=np.int64)
     ist[IW_CAP], ist[IW_L], ist[IW_K] = cap, L, K
     ist[IW_STORE] = int(bool(store) and L > 0 and period is not None)
-    fst = np.zeros(FW_SIZE + 2 * cap)
+    fst = np.zeros(FW_SIZE + 3 * cap + m)             # + scratch: the window integrals
+    fst[FW_SIZE + 2 * cap:] = np.nan                 # no cached window weights yet
     fst[FW_DT], fst[FW_TOL], fst[FW_W], fst[FW_LAM] = dt, tol, w, lam
     fst[FW_Q], fst[FW_R] = Q, R
     fst[FW_PERIOD] = -1.0 if period is None else float(period)
     irl_reset(ist, fst, wd)
     return ring, wd, ist, fst
+
+
+# ==================================================================== kernel data
+# Every component's segment of the engine's arenas (``KernelData``, mmctl._kdata),
+# its slots named here, next to the kernels that read them. The component classes
+# build the segments (``kernel_data()``); nothing outside this module and the
+# component's class reads a slot.
+#
+# QPPC (mmctl.control.qppc.QPPC):            float [beta0, beta_inf, Ta]
+QP_BETA0, QP_BETA_INF, QP_TA = range(3)
+# surface (mmctl.control.surfaces):          float [the kind's parameters, see
+#                                            surface_eval], int [kind, uses QPPC,
+#                                            acts on QPPC's Z (A-7)]
+ISF_KIND, ISF_USES_QPPC, ISF_CASE_QPPC = range(3)
+# basis (mmctl.control.basis):               float [eps, scale, powers (K)], int [kind, K]
+BS_EPS, BS_SCALE, BS_POW = range(3)
+IBS_KIND, IBS_K = range(2)
+# learner (mmctl.control.learners):          float [lam, R, p0, pa],
+#                                            int [law, learner kind (-1: none), weight
+#                                            offset of the policy, K, n_weights]
+LR_LAM, LR_R, LR_P0, LR_PA = range(4)
+ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = range(5)
+# compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor], int [enabled]
+CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR = range(5)
+ICP_ENABLED = 0
+# controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
+ICT_EFFORT = 0
+# faults (mmctl.control.faults.ActuatorFaults): int [count]; float per fault
+#                                            [Phi, bias, amp, omega, onset, mask (m)]
+FT_PHI, FT_BIAS, FT_AMP, FT_OMEGA, FT_ONSET, FT_MASK = range(6)
+
+# The controller's workspace W (rows, m): its outputs (public, read by the engine
+# for logging and the command) and its scratch rows.
+(CW_E, CW_EDOT, CW_E_VEL, CW_Z, CW_ZDOT, CW_R, CW_RR, CW_RHO, CW_ONES, CW_SIGMA, CW_F,
+ CW_SDOT, CW_DSDQ, CW_TAUH, CW_EFFORT, CW_TAUG, CW_ALPHA, CW_G1D, CW_G2D) = range(19)
+CW_ROWS = 19
+# The controller's state rows (integrated by the engine, projected by
+# controller_project): the surface integral, γ̂1, γ̂2
+CX_SURF, CX_G1, CX_G2 = range(3)
+CX_ROWS = 3
+# The learner's memory TH (4, m, max(K, n_weights, 1)): θ̂, θ̂̇, φ, ∂φ/∂σ
+TH_THETA, TH_THETA_DOT, TH_PHI, TH_GRAD = range(4)
+
+# controller_calc return codes
+CTRL_OK, CTRL_QPPC_DOMAIN, CTRL_SURFACE_DOMAIN = 0, 1, 2
+
+
+@njit
+def surface_calc(seg, iseg, E, Edot, e, ones, Ht, Z, Zdot, r, state, env, rho, out):
+    """The sliding surface from its kernel data: fills ``rho`` (the Case-1 bound: the
+    QPPC envelope, or inf when the case acts on Z, A-7) and calls surface_eval on the
+    error pair the surface acts on (raw (E, Ė, 1) or QPPC's (Z, Ż, r))."""
+    kind = iseg[ISF_KIND]
+    on_z = iseg[ISF_CASE_QPPC] != 0
+    rv = math.inf if on_z else env
+    for j in range(rho.shape[0]):
+        rho[j] = rv
+    if kind != SURF_AGITSMC and on_z:                # A-7: act on (Z, Ż), ∂Ż/∂q̇ = r
+        return surface_eval(kind, seg, Z, Zdot, e, r, Ht, Z, Zdot, r, state, rho, out)
+    return surface_eval(kind, seg, E, Edot, e, ones, Ht, Z, Zdot, r, state, rho, out)
+
+
+@njit
+def controller_calc(t, qp, sfs, sfi, bss, bsi, lrs, lri, cps, cpi, cti, q, dq, qhat, qhat_dot,
+                    v, Ht, X, XD, W, TH, ring, wd, ist, fst):
+    """One control step of :class:`mmctl.control.controller.FormationController` on
+    flat joints: errors (eqs. 10-11), QPPC (eqs. 13-19), the sliding surface
+    (eqs. 20-21 or a comparison case), the critic basis, the learner's law (eq. 32)
+    and update (eqs. 34-35, recorded), the fault compensation (eqs. 37-42).
+
+    Segments: ``qp`` QPPC, ``sfs/sfi`` surface, ``bss/bsi`` basis, ``lrs/lri`` learner,
+    ``cps/cpi`` compensator, ``cti`` the controller's effort reading. ``X``/``XD`` the
+    controller's state rows (CX_*) and their derivatives, ``W`` its workspace (CW_*),
+    ``TH`` the learner's θ̂, θ̂̇, φ, ∇φ, ``ring, wd, ist, fst`` its IRL window.
+    Returns (code, first offending flat index, β, envelope)."""
+    m = q.shape[0]
+    E = W[CW_E]
+    Edot = W[CW_EDOT]
+    ee = W[CW_E_VEL]
+    for j in range(m):
+        E[j] = q[j] - qhat[j]                                  # eq. 10
+        Edot[j] = dq[j] - qhat_dot[j]
+        ee[j] = dq[j] - v[j]                                   # eq. 11
+    beta, bd, _, env = qppc_beta(t, qp[QP_BETA0], qp[QP_BETA_INF], qp[QP_TA])
+    if sfi[ISF_USES_QPPC] != 0:
+        bad = qppc_transform(E, Edot, beta, bd, W[CW_Z], W[CW_ZDOT], W[CW_R], W[CW_RR])
+        if bad >= 0:
+            return CTRL_QPPC_DOMAIN, bad, beta, env
+    bad = surface_calc(sfs, sfi, E, Edot, ee, W[CW_ONES], Ht, W[CW_Z], W[CW_ZDOT], W[CW_R],
+                       X[CX_SURF], env, W[CW_RHO], W[CW_SIGMA:CW_SIGMA + 4])
+    if bad >= 0:
+        return CTRL_SURFACE_DOMAIN, bad, beta, env
+    sigma = W[CW_SIGMA]
+    F = W[CW_F]
+    dsdq = W[CW_DSDQ]
+    for j in range(m):
+        XD[CX_SURF, j] = W[CW_SDOT, j]
+    theta = TH[TH_THETA]
+    phi = TH[TH_PHI]
+    grad = TH[TH_GRAD]
+    K = lri[ILR_K]
+    learn = lri[ILR_KIND]
+    if learn >= 0:
+        K_b = bsi[IBS_K]
+        basis_eval(bsi[IBS_KIND], bss[BS_EPS], bss[BS_POW:BS_POW + K_b], bss[BS_SCALE], q, dq,
+                   qhat, qhat_dot, sigma, dsdq, phi, grad, BASIS_FEATURES | BASIS_GRAD_SIGMA)
+    tau_h = W[CW_TAUH]
+    eff = W[CW_EFFORT]
+    if cti[ICT_EFFORT] == 0:                                   # N = σ² + R τ²
+        learner_law(lri[ILR_LAW], lrs[LR_LAM], lrs[LR_R], sigma, F, grad, theta, lri[ILR_OFF],
+                    K, tau_h)
+        for j in range(m):
+            eff[j] = tau_h[j]
+    else:                                                      # N = σ² + R (Ht τ)²
+        learner_law(lri[ILR_LAW], lrs[LR_LAM], lrs[LR_R], sigma, dsdq, grad, theta,
+                    lri[ILR_OFF], K, eff)
+        for j in range(m):
+            tau_h[j] = eff[j] / Ht[j]
+    tau_g = W[CW_TAUG]
+    if cpi[ICP_ENABLED] != 0:
+        bnd = comp_boundary(t, cps[CP_K22], cps[CP_FLOOR])
+        compensation_eval(COMP_COMMAND, tau_h, sigma, F, W[CW_ALPHA], X[CX_G1], X[CX_G2], bnd,
+                          cps[CP_K11], cps[CP_K12], cps[CP_K21], W[CW_TAUG:CW_TAUG + 2])
+        compensation_eval(COMP_DERIVATIVES, tau_h, sigma, F, W[CW_ALPHA], X[CX_G1], X[CX_G2],
+                          bnd, cps[CP_K11], cps[CP_K12], cps[CP_K21], XD[CX_G1:CX_G1 + 2])
+    else:
+        for j in range(m):
+            tau_g[j] = tau_h[j]
+            W[CW_ALPHA, j] = tau_h[j]
+            XD[CX_G1, j] = 0.0
+            XD[CX_G2, j] = 0.0
+    if learn >= 0:                                             # eqs. 34-35 (records)
+        learner_update(learn, t, sigma, eff, phi, theta, ring, wd, ist, fst,
+                       lrs[LR_P0], lrs[LR_PA], TH[TH_THETA_DOT])
+    return CTRL_OK, -1, beta, env
+
+
+@njit
+def controller_integrate(dt, X, XD, TH, KW, out2):
+    """Explicit Euler of the controller's states (surface integral, θ̂, γ̂1, γ̂2), then
+    γ̂ projected onto >= 0 (see FaultCompensator.project). ``out2`` (2, m) scratch."""
+    m = X.shape[1]
+    theta = TH[TH_THETA]
+    theta_dot = TH[TH_THETA_DOT]
+    for j in range(m):
+        X[CX_SURF, j] = X[CX_SURF, j] + dt * XD[CX_SURF, j]
+        for c in range(KW):
+            theta[j, c] = theta[j, c] + dt * theta_dot[j, c]
+        out2[0, j] = X[CX_G1, j] + dt * XD[CX_G1, j]
+        out2[1, j] = X[CX_G2, j] + dt * XD[CX_G2, j]
+    compensation_eval(COMP_PROJECT, out2[0], out2[0], out2[0], out2[0], out2[0], out2[1],
+                      0.0, 0.0, 0.0, 0.0, X[CX_G1:CX_G1 + 2])
+
+
+@njit
+def faults_calc(seg, iseg, t, tau):
+    """Every actuator fault of the set in turn (eq. 4), in place on ``tau`` (m,)."""
+    m = tau.shape[0]
+    stride = FT_MASK + m
+    for f in range(iseg[0]):
+        o = f * stride
+        fault_apply(t, seg[o + FT_PHI], seg[o + FT_BIAS], seg[o + FT_AMP], seg[o + FT_OMEGA],
+                    seg[o + FT_ONSET], seg[o + FT_MASK:o + stride], tau, tau)

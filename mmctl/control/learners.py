@@ -49,6 +49,7 @@ import numpy as np
 
 from .._checks import choice, nonnegative, positive, positive_int
 from .._jit import flat
+from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
 from . import kernels as _k
 from .basis import PaperBasis
@@ -112,9 +113,9 @@ class ActorCriticParams:
     """Actor-critic baseline parameters (A-9, see :class:`ActorCritic`).
 
     ``lam``, ``w``, ``Tw``, ``Q``, ``R`` as in :class:`CNNODPParams`; ``p0`` > 0 the
-    critic rate (α_c), ``pa`` > 0 the actor rate (α_a). ``L``
-    is accepted and ignored (the baseline has no replay) so that a CNNODP parameter
-    table switches to ``kind = 'actor_critic'`` unchanged.
+    critic rate (α_c), ``pa`` > 0 the actor rate (α_a). The baseline has no replay,
+    so it has no ``L``, ``replay`` or ``sample_every`` (a scenario that sets them
+    under ``kind = 'actor_critic'`` is rejected: they would be silently ignored).
     """
 
     lam: float = 10.0
@@ -124,7 +125,6 @@ class ActorCriticParams:
     Tw: float = 0.05
     Q: float = 1.0
     R: float = 1.0
-    L: int = 10
 
     def __post_init__(self) -> None:
         o = "ActorCriticParams"
@@ -135,13 +135,12 @@ class ActorCriticParams:
         positive(o, "Tw", self.Tw)
         nonnegative(o, "Q", self.Q)
         positive(o, "R", self.R)
-        positive_int(o, "L", self.L)
 
     @classmethod
     def from_cnnodp(cls, p: CNNODPParams, **kw) -> "ActorCriticParams":
         """Same λ, critic rate, w, Tw, Q, R as a CNNODP parameter set (actor rate
         ``pa`` defaults to p0)."""
-        base = dict(lam=p.lam, p0=p.p0, pa=p.p0, w=p.w, Tw=p.Tw, Q=p.Q, R=p.R, L=p.L)
+        base = dict(lam=p.lam, p0=p.p0, pa=p.p0, w=p.w, Tw=p.Tw, Q=p.Q, R=p.R)
         base.update(kw)
         return cls(**base)
 
@@ -153,7 +152,7 @@ class _IRLWindow:
 
     The state lives in four preallocated arrays that the kernels
     (:func:`mmctl.control.kernels.irl_record`, ``learner_update``) update in place
-    (joints flattened, m = n*N): ``ring`` (cap, m, 2+K) the samples' σ, N, φ; ``wd``
+    (joints flattened, m = n*N): ``ring`` (2+K, cap, m) the samples' σ, N, φ; ``wd``
     (1+L, m, 4+K) the window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ) in row 0 and the replay
     samples in rows 1..; ``ist`` / ``fst`` the counters and the sample times (layouts
     ``mmctl.control.kernels.IW`` / ``FW``). The fused simulation step updates the
@@ -323,6 +322,27 @@ class _LearnerBase:
         self._win.reset()
         self.residual = np.zeros(self.shape)
 
+    #: (law, kernel learner kind, policy weight offset as a multiple of K)
+    _kernel_codes = (_k.LAW_CRITIC, _k.LEARN_CNNODP, 0)
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: float ``[lam, R, p0, pa]``, int ``[law, kind, policy offset, K,
+        n_weights]`` (slots ``LR_*``/``ILR_*`` of :mod:`mmctl.control.kernels`);
+        ``memory`` the IRL window's arrays (ring, wd, ist, fst), updated in place by the
+        step, so the learner holds the same history after a run as after calling
+        :meth:`theta_dot` step by step (call :meth:`sync_from_kernel` after a run)."""
+        p = self.params
+        law, kind, off = self._kernel_codes
+        win = self._win
+        return KernelData(prm=pack(p.lam, p.R, p.p0, getattr(p, "pa", 0.0)),
+                          iprm=ipack(law, kind, off * self.K, self.K, self.n_weights),
+                          memory=(win.ring, win.wd, win.ist, win.fst))
+
+    def sync_from_kernel(self) -> None:
+        """Refresh the Python-side views (residuals) after the compiled step ran."""
+        self._sync_residuals()
+
 
 class CNNODP(_LearnerBase):
     """Critic-only neural-network optimal dynamic programming (paper eqs. 31-35).
@@ -447,6 +467,7 @@ class ActorCritic(_LearnerBase):
     """
 
     name = "actor_critic"
+    _kernel_codes = (_k.LAW_CRITIC, _k.LEARN_ACTOR_CRITIC, 1)
 
     def __init__(self, params: ActorCriticParams | CNNODPParams | None, shape, dt: float,
                  basis=None):
@@ -473,9 +494,6 @@ class ActorCritic(_LearnerBase):
 
     def critic_weights(self, theta) -> np.ndarray:
         return self.split(theta)[0]
-
-    def actor_weights(self, theta) -> np.ndarray:
-        return self.split(theta)[1]
 
     def control(self, sigma, F, grad_phi, theta) -> np.ndarray:
         return self._law(sigma, F, grad_phi, np.asarray(theta, dtype=float), off=self.K, K=self.K)
@@ -521,6 +539,19 @@ class NoLearner(_LearnerBase):
     n_weights = 0
     ready = False
     window_data = None
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: ``[lam, R, 0, 0]``, ``[LAW_FEEDBACK, -1, 0, 0, 0]``, an empty
+        window (the step calls no learner update)."""
+        p = self.params
+        m = self.shape[0] * self.shape[1]
+        mem = _k.new_window_state(m, 0, 1, 0, False, self.dt, 0.0, 0.0, 0.0, 1.0, 1.0, None)
+        return KernelData(prm=pack(p.lam, p.R, 0.0, 0.0),
+                          iprm=ipack(_k.LAW_FEEDBACK, -1, 0, 0, 0), memory=mem)
+
+    def sync_from_kernel(self) -> None:
+        pass
 
     def critic_weights(self, theta) -> np.ndarray:
         return np.zeros(self.shape + (self.K,))

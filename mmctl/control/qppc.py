@@ -28,6 +28,7 @@ import numpy as np
 
 from .._checks import finite, positive
 from .._jit import flat
+from .._kdata import KernelData, pack
 from ..errors import DomainError, ParameterError
 from . import kernels as _k
 
@@ -78,6 +79,13 @@ class QPPC:
         self.params = params
 
     # ----------------------------------------------------------- performance function
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: ``[beta0, beta_inf, Ta]`` (slots ``mmctl.control.kernels.QP_*``)."""
+        p = self.params
+        return KernelData(prm=pack(p.beta0, p.beta_inf, p.Ta))
+
     def beta(self, t: float) -> float:
         """β(t), eq. 14 (continuous, with continuous derivative, at t = Ta)."""
         return self._scalars(t)[0]

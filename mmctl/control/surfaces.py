@@ -37,6 +37,7 @@ import numpy as np
 
 from .._checks import choice, nonnegative, positive
 from .._jit import flat
+from .._kdata import KernelData, ipack
 from ..errors import DomainError, ParameterError
 from . import kernels as _k
 
@@ -79,11 +80,6 @@ def envelope_from_beta(beta: Any) -> np.ndarray | float:
     with np.errstate(invalid="ignore", over="ignore"):
         env = np.where(b < 1.0, np.tan(np.pi * np.minimum(b, 1.0) / 2.0), np.inf)
     return float(env) if env.ndim == 0 else env
-
-
-def _full(x: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """``x`` broadcast to ``shape`` as a fresh writable float array."""
-    return np.array(np.broadcast_to(np.asarray(x, dtype=float), shape), dtype=float)
 
 
 def _first_index(mask: np.ndarray) -> tuple[int | None, int | None]:
@@ -265,7 +261,6 @@ def _case_error(params, E, Edot, qppc_out, owner: str):
 class _Surface:
     name = ""
     uses_qppc = False
-    uses_envelope = False
     has_integral = False
     params_class: type = object
 
@@ -282,6 +277,17 @@ class _Surface:
         """The surface's state at t = 0: zeros of ``shape``."""
         return np.zeros(shape)
 
+    #: the kernel code of this surface (mmctl.control.kernels.SURF_*)
+    kernel_kind = -1
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: the parameters :func:`~mmctl.control.kernels.surface_eval` reads
+        for this kind, and ``[kind, uses QPPC, acts on Z]`` (slots ``ISF_*``)."""
+        on_z = getattr(self.params, "error", "raw") == "qppc"
+        return KernelData(prm=_kernel_params(self),
+                          iprm=ipack(self.kernel_kind, int(bool(self.uses_qppc)), int(on_z)))
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.params!r})"
 
@@ -297,6 +303,7 @@ class AGITSMC(_Surface):
     ∫(b1 Z + b2 Ż); ``state_dot = b1 Z + b2 Ż``. ``dsigma_dqdot = b2 r`` (paper F) or
     ``b2 r + (∂b2/∂e) Ż`` (``input_gain='exact'``), see :class:`AGITSMCParams`.
     """
+    kernel_kind = _k.SURF_AGITSMC
 
     name = "agitsmc"
     uses_qppc = True
@@ -337,22 +344,20 @@ class Case1Surface(_Surface):
     evaluated as ``k1 / (1 − (|E|/ρ)^k2)`` so that ρ = ∞ (QPPC's β ≥ 1) gives the gain
     k1. ρ is the prescribed-performance bound: pass ``rho`` (scalar or (n, N)); if it
     is ``None`` it is taken from ``qppc_out.beta`` as tan(πβ/2) (∞ while β ≥ 1), or ∞
-    if there is no QPPC output. Acts on the raw error E (no QPPC transform, A-7).
+    if there is no QPPC output. Acts on the raw error E (``error = 'raw'``, as printed)
+    or on QPPC's transformed pair (Z, Ż) with ∂Ż/∂q̇ = r (``error = 'qppc'``, then ρ = ∞: the
+    transform already keeps E inside the envelope), A-7.
     Raises :class:`DomainError` if some |E| ≥ ρ (the barrier is undefined there).
     No integral state.
     """
+    kernel_kind = _k.SURF_CASE1
 
     name = "case1"
 
     @property
     def uses_qppc(self) -> bool:
         return self.params.error == "qppc"
-    uses_envelope = True
     params_class = Case1Params
-
-    def barrier_gain(self, E: np.ndarray, rho) -> np.ndarray:
-        """k1 ρ^k2 / (ρ^k2 − |E|^k2) (∞-safe form; no domain check)."""
-        return self._barrier(E, rho)[0]
 
     def _barrier(self, E, rho):
         shape = np.broadcast_shapes(np.shape(E), np.shape(rho))
@@ -390,8 +395,10 @@ class Case2Surface(_Surface):
 
         ϑ = Ė + k4 ∫₀ᵗ sig^k5(E) dr,   F = Ht
 
-    State: ∫ sig^k5(E); ``state_dot = sig^k5(E)``. Acts on the raw error E (A-7).
+    State: ∫ sig^k5(E); ``state_dot = sig^k5(E)``. Acts on the raw error E (``error = 'raw'``)
+    or on QPPC's (Z, Ż) (``error = 'qppc'``), A-7.
     """
+    kernel_kind = _k.SURF_CASE2
 
     name = "case2"
 
@@ -416,9 +423,11 @@ class Case3Surface(_Surface):
         ϑ = E + k6 sig^k7(E) + k8 sig^k9(Ė),   F = k8 k9 |Ė|^(k9 − 1) Ht
 
     With k9 = 2, F → 0 at Ė = 0; :attr:`Case3Params.eps` keeps it positive
-    (``F = k8 k9 (Ė² + eps²)^((k9−1)/2) Ht``). Acts on the raw error E (A-7). No
+    (``F = k8 k9 (Ė² + eps²)^((k9−1)/2) Ht``). Acts on the raw error E (``error = 'raw'``) or on
+    QPPC's (Z, Ż) (``error = 'qppc'``), A-7. No
     integral state.
     """
+    kernel_kind = _k.SURF_CASE3
 
     name = "case3"
 

@@ -13,7 +13,15 @@ import math
 
 from .._jit import njit
 
-__all__ = ["leader_signal", "observer_derivatives"]
+__all__ = ["leader_signal", "leader_calc", "observer_calc"]
+
+# ---- the leader's kernel-data segment (SinusoidLeader.kernel_data): [A (N), w (N), c (N)]
+# ---- the observer's segments (DistributedObserver.kernel_data), the information
+#      matrix 𝓗 = L + B in CSR form (rows in order, columns increasing):
+#      float: [g1, g2, g3, g4, b (n), 𝓗 values (nnz), LU of 𝓗 (n*n, coupled form only)]
+#      int:   [n, coupled, nnz, row pointers (n+1), column indices (nnz), pivots (n)]
+OB_G1, OB_G2, OB_G3, OB_G4, OB_B = range(5)
+IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = range(4)
 
 
 @njit
@@ -31,17 +39,37 @@ def leader_signal(t, amplitude, omega, offset, out):
 
 
 @njit
-def observer_derivatives(H, b, g1, g2, g3, g4, coupled, lu, piv, qhat, v, h, leader,
-                         qhat_dot, v_dot, h_dot):
+def leader_calc(seg, t, out):
+    """The leader signal (4, N) from its kernel-data segment (see SinusoidLeader)."""
+    N = seg.shape[0] // 3
+    leader_signal(t, seg[0:N], seg[N:2 * N], seg[2 * N:3 * N], out)
+
+
+@njit
+def observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot):
     """Eqs. 6-8 for all followers, written into ``qhat_dot, v_dot, h_dot`` (n, N).
 
-    ``H`` the information matrix 𝓗 = L + B (n, n), ``b`` the pinning vector (n,),
-    ``leader`` the (4, N) rows q_L, v_0, h_0, ḣ_0. The bracket of (6)-(7) is
-    ``(𝓗 x − b x_L)_i`` (L 1 = 0). ``coupled`` = 0: ḣ_i = ḣ_0 − g4 (h_i − h_0)
-    (the resolved eq. 8); 1: solve 𝓗 ḣ = −g4 (𝓗 h − b h_0) + b ḣ_0 with the LU factors
-    ``lu, piv`` of 𝓗 (``scipy.linalg.lu_factor``; ``piv`` as float64).
+    ``seg``/``iseg`` the observer's kernel data (layout above: the gains, the pinning
+    vector b and the information matrix 𝓗 = L + B in CSR form), ``leader`` the (4, N)
+    rows q_L, v_0, h_0, ḣ_0. The bracket of (6)-(7) is ``(𝓗 x − b x_L)_i`` (L 1 = 0):
+    a sum over the row's stored entries, in column order (skipping 𝓗's zeros changes
+    no bit of the dense sum), so a step costs O(edges), not O(n²).
+    Coupled = 0: ḣ_i = ḣ_0 − g4 (h_i − h_0) (the resolved eq. 8); 1: solve
+    𝓗 ḣ = −g4 (𝓗 h − b h_0) + b ḣ_0 with the dense LU factors of 𝓗 (O(n²) a step).
     """
-    n, N = qhat.shape
+    n = iseg[IOB_N]
+    coupled = iseg[IOB_COUPLED]
+    nnz = iseg[IOB_NNZ]
+    ptr = iseg[IOB_PTR:IOB_PTR + n + 1]
+    col = iseg[IOB_PTR + n + 1:IOB_PTR + n + 1 + nnz]
+    piv = iseg[IOB_PTR + n + 1 + nnz:IOB_PTR + n + 1 + nnz + n]
+    g1 = seg[OB_G1]
+    g2 = seg[OB_G2]
+    g3 = seg[OB_G3]
+    g4 = seg[OB_G4]
+    b = seg[OB_B:OB_B + n]
+    val = seg[OB_B + n:OB_B + n + nnz]
+    N = qhat.shape[1]
     for s in range(N):
         qL = leader[0, s]
         v0 = leader[1, s]
@@ -50,9 +78,10 @@ def observer_derivatives(H, b, g1, g2, g3, g4, coupled, lu, piv, qhat, v, h, lea
         for i in range(n):
             sq = 0.0
             sv = 0.0
-            for j in range(n):
-                sq += H[i, j] * qhat[j, s]
-                sv += H[i, j] * v[j, s]
+            for p in range(ptr[i], ptr[i + 1]):
+                j = col[p]
+                sq += val[p] * qhat[j, s]
+                sv += val[p] * v[j, s]
             dq = sq - b[i] * qL
             dv = sv - b[i] * v0
             qhat_dot[i, s] = v[i, s] - g1 * dq                         # eq. 6
@@ -61,12 +90,13 @@ def observer_derivatives(H, b, g1, g2, g3, g4, coupled, lu, piv, qhat, v, h, lea
                 h_dot[i, s] = j0 - g4 * (h[i, s] - h0)                 # eq. 8, resolved
             else:
                 sh = 0.0
-                for j in range(n):
-                    sh += H[i, j] * h[j, s]
+                for p in range(ptr[i], ptr[i + 1]):
+                    sh += val[p] * h[col[p], s]
                 h_dot[i, s] = -g4 * (sh - b[i] * h0) + b[i] * j0       # right-hand side
         if coupled != 0:                                               # eq. 8 as written
+            lu = seg[OB_B + n + nnz:OB_B + n + nnz + n * n].reshape((n, n))
             for i in range(n):                                         # row interchanges
-                p = int(piv[i])
+                p = piv[i]
                 if p != i:
                     tmp = h_dot[i, s]
                     h_dot[i, s] = h_dot[p, s]

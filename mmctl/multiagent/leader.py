@@ -12,7 +12,8 @@ import numpy as np
 
 from .._checks import finite
 from ..errors import ParameterError
-from .kernels import leader_signal
+from .._kdata import KernelData, pack
+from .kernels import leader_calc
 
 __all__ = ["LeaderSignal", "SinusoidLeader"]
 
@@ -59,8 +60,13 @@ class SinusoidLeader:
         self.amplitude, self.omega, self.offset = (np.array(x) for x in (a, w, c))
         for x in (self.amplitude, self.omega, self.offset):
             x.setflags(write=False)
-        # writable float64 copies for the kernel (read-only arrays would be typed apart)
-        self._kernel_args = tuple(np.array(x, dtype=np.float64) for x in (a, w, c))
+        self._kd = self.kernel_data()
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: ``[amplitude (N), omega (N), offset (N)]``
+        (:func:`mmctl.multiagent.kernels.leader_calc`)."""
+        return KernelData(prm=pack(self.amplitude, self.omega, self.offset))
 
     @classmethod
     def table3(cls) -> "SinusoidLeader":
@@ -74,7 +80,7 @@ class SinusoidLeader:
     def __call__(self, t: float) -> LeaderSignal:
         finite("SinusoidLeader", "t", t)
         out = np.empty((4, self.offset.shape[0]))
-        leader_signal(float(t), *self._kernel_args, out)
+        leader_calc(self._kd.prm, float(t), out)
         return LeaderSignal(q=out[0], v=out[1], h=out[2], jerk=out[3])
 
     def __repr__(self) -> str:

@@ -43,7 +43,8 @@ from scipy.linalg import lu_factor
 from .._checks import choice, positive
 from ..errors import ParameterError
 from .graph import CommGraph
-from .kernels import observer_derivatives
+from .._kdata import KernelData, ipack, pack
+from .kernels import observer_calc
 from .leader import LeaderSignal
 
 __all__ = ["ObserverParams", "DistributedObserver"]
@@ -88,15 +89,28 @@ class DistributedObserver:
         self._H = np.asarray(graph.info_matrix, dtype=float)
         self._b = np.asarray(graph.pinned, dtype=float)[:, None]  # (n, 1)
         self._lu = lu_factor(self._H) if params.h_law == "coupled" else None
-        # packed arguments of the kernel (mmctl.multiagent.kernels.observer_derivatives)
-        n = self._H.shape[0]
-        lu, piv = self._lu if self._lu is not None else (np.zeros((n, n)), np.arange(n))
-        # (writable C copies: numba types read-only arrays apart, one more compile)
-        self._kernel_graph = (np.array(self._H, order="C"), np.array(self._b[:, 0], order="C"),
-                              float(params.g1), float(params.g2), float(params.g3),
-                              float(params.g4), int(self._lu is not None),
-                              np.ascontiguousarray(lu, dtype=np.float64),
-                              np.asarray(piv, dtype=np.float64))
+        self._kd = self.kernel_data()
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """The observer's kernel data (layout: ``mmctl.multiagent.kernels`` OB_*/IOB_*):
+        gains, pinning vector and the information matrix in CSR form (O(edges)), plus
+        the dense LU factors of 𝓗 for the coupled ḣ form only."""
+        H = self._H
+        n = H.shape[0]
+        rows, cols = np.nonzero(H)                  # row-major: columns increasing
+        ptr = np.zeros(n + 1, dtype=np.int64)
+        np.add.at(ptr, rows + 1, 1)
+        ptr = np.cumsum(ptr)
+        p = self.params
+        if self._lu is not None:
+            lu, piv = self._lu
+            lu_flat, piv = np.ascontiguousarray(lu).ravel(), np.asarray(piv, dtype=np.int64)
+        else:
+            lu_flat, piv = np.zeros(0), np.arange(n, dtype=np.int64)
+        prm = pack(p.g1, p.g2, p.g3, p.g4, self._b[:, 0], H[rows, cols], lu_flat)
+        iprm = ipack(n, int(self._lu is not None), rows.size, ptr, cols, piv)
+        return KernelData(prm=prm, iprm=iprm)
 
     @property
     def n(self) -> int:
@@ -129,7 +143,7 @@ class DistributedObserver:
         # Σ_j a_ij (x_i − x_j) + b_i (x_i − x_L)  ==  (𝓗 x − b x_Lᵀ)_i   (L 1 = 0);
         # eq. 8 resolved (h_law 'closed') or solved with the LU of 𝓗 ('coupled')
         qhat_dot, v_dot, h_dot = (np.empty((self.n, N)) for _ in range(3))
-        observer_derivatives(*self._kernel_graph, qhat, v, h, lead, qhat_dot, v_dot, h_dot)
+        observer_calc(self._kd.prm, self._kd.iprm, qhat, v, h, lead, qhat_dot, v_dot, h_dot)
         return qhat_dot, v_dot, h_dot
 
     def errors(self, qhat: np.ndarray, v: np.ndarray, h: np.ndarray,
@@ -147,7 +161,3 @@ class DistributedObserver:
         return np.block([[-g.g1 * H, I, Z],
                          [-g.g2 * H, -g.g3 * H, I],
                          [Z, Z, -g.g4 * I]])
-
-    def decay_rate(self) -> float:
-        """Spectral abscissa max Re λ(M) (< 0): the asymptotic exponential rate."""
-        return float(np.max(np.linalg.eigvals(self.error_system_matrix()).real))

@@ -1,87 +1,110 @@
 """Benchmark: the engine against a floor of its unavoidable Pinocchio calls.
 
-A floor loop makes exactly the model-layer calls an engine path makes per step, for
-the same number of steps, with no controller:
+The floor loop makes exactly the dynamics calls the engine makes per step (one
+``aba_minv`` of the dynamics model: ABA in the world convention, then the inverse mass
+matrix; plus the feed-forward's model call where it is state dependent), for the same
+number of steps, with no controller. ``ratio = engine / floor`` is the engine's own
+overhead: everything the fused step computes plus the loop.
 
-* ``"fast"`` (the fast path, :mod:`mmctl.sim.fast`): one
-  :meth:`~mmctl.models.Formation.aba_minv` per step (ABA in the world convention,
-  then ``computeMinverse(model, data)`` reusing its factorisation), nothing else;
-* ``"generic"`` (the generic path, and the floor of issue 4): ``inverse_mass`` +
-  ``forward_dynamics`` through the Formation's checked API, and a numpy Euler update.
-
-``ratio = engine / floor`` (the floor of the path the engine ran) is the engine's
-overhead; ``ratio_generic_floor`` is the engine against the generic floor.
+:func:`tiled_scenario` builds the large formations of ``mmctl bench --arms N``: the
+Table-2 arms R-1..R-7 tiled over N arms, a chain, tree or ring graph, the rest as in
+the base scenario.
 """
 from __future__ import annotations
 
+import resource
 import time
 
 import numpy as np
 
-from .engine import System, engine_path, simulate
+from ..errors import ParameterError
+from .engine import System, simulate
 from .scenario import Scenario
 
-FLOOR_KINDS = ("fast", "generic")
+GRAPHS = ("chain", "tree", "ring")
 
 
-def floor_loop(system: System, steps: int, calls: str = "generic") -> float:
-    """Wall time of ``steps`` iterations of the Pinocchio calls of one engine path
-    (``calls`` in :data:`FLOOR_KINDS`)."""
-    form = system.formation
-    st = system.initial_state()
-    q, dq = st["q"].copy(), st["dq"].copy()
-    # hold the arms with their gravity torque: with tau = 0 the constant paper gravity
-    # spins them up until the state overflows within a 350 s horizon (the cost of the
-    # calls does not depend on the state)
-    tau = np.array(form.gravity(q), dtype=float)
-    if calls == "fast" and form.gravity_mode == "paper":
-        tau = tau - form.paper_gravity            # aba_minv takes the net joint torque
-    dt = system.scenario.simulation.dt
-    if calls == "fast":
-        qf, dqf, tf = q.reshape(-1).copy(), dq.reshape(-1).copy(), tau.reshape(-1).copy()
-        step = form.aba_minv
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            ddq, Minv = step(qf, dqf, tf)
-        wall = time.perf_counter() - t0
-    elif calls == "generic":
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            Minv = form.inverse_mass(q)
-            ddq = form.forward_dynamics(q, dq, tau)
-            dq = dq + dt * ddq
-            q = q + dt * dq
-        wall = time.perf_counter() - t0
+def graph_edges(n: int, kind: str) -> tuple[list[list[int]], list[int]]:
+    """1-based ``(edges [from, to], pinned)`` of a chain (1 → 2 → … → n), a binary tree
+    (k → 2k, 2k+1) or a ring (the chain closed n → 1), the leader pinned to arm 1."""
+    if kind not in GRAPHS:
+        raise ParameterError(f"--graph must be one of {', '.join(GRAPHS)}, got {kind!r}")
+    if kind == "chain":
+        edges = [[i, i + 1] for i in range(1, n)]
+    elif kind == "tree":
+        edges = [[(i // 2), i] for i in range(2, n + 1)]
     else:
-        raise ValueError(f"floor_loop calls must be one of {FLOOR_KINDS}, got {calls!r}")
-    if steps and not np.isfinite(Minv).all():  # keep the result alive, and sane
+        edges = [[i, i + 1] for i in range(1, n)] + ([[n, 1]] if n > 2 else [])
+    return edges, [1]
+
+
+def tiled_scenario(base: Scenario, arms: int, graph: str = "chain") -> Scenario:
+    """``base`` with ``arms`` Table-2 arms (R-1..R-7 repeated) on a ``graph`` graph."""
+    if isinstance(arms, bool) or not isinstance(arms, (int, np.integer)) or arms < 1:
+        raise ParameterError(f"--arms must be a whole number >= 1, got {arms!r}")
+    specs = [f"R-{1 + (i % 7)}" for i in range(int(arms))]
+    edges, pinned = graph_edges(int(arms), graph)
+    over = {"name": f"{base.name}-x{arms}-{graph}",
+            "formation": {"arms": specs, "base_poses": None},
+            "graph": {"edges": edges, "pinned": pinned}}
+    raw = dict(base.raw)
+    raw.get("formation", {}).pop("base_poses", None)
+    over["formation"].pop("base_poses")
+    return base.with_overrides(over)
+
+
+def floor_loop(system: System, steps: int) -> tuple[float, float]:
+    """(wall, CPU) seconds of ``steps`` iterations of the engine's Pinocchio calls per
+    step (CPU: this thread's time, less sensitive to a loaded machine)."""
+    dyn = system.dynamics
+    st = system.initial_state()
+    q, dq = st["q"].reshape(-1).copy(), st["dq"].reshape(-1).copy()
+    tau = np.zeros_like(q)
+    ff = system.feedforward
+    dynamic_ff = ff.active and not ff.is_constant(dyn)
+    n, N = system.n, system.N
+    step = dyn.aba_minv
+    t0, c0 = time.perf_counter(), time.thread_time()
+    for _ in range(steps):
+        ddq, Minv = step(q, dq, tau)
+        if dynamic_ff:
+            ff.torque(dyn, q.reshape(n, N), dq.reshape(n, N))
+    wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+    if steps and not np.isfinite(Minv).all():   # keep the result alive, and sane
         raise RuntimeError("floor loop went non-finite")
-    return wall
+    return wall, cpu
 
 
-def bench(scenario: Scenario, duration: float | None = None, fast: bool | None = None) -> dict:
-    """Run the scenario (``fast``: as :func:`~mmctl.sim.engine.simulate`) and the floor
-    loops; wall times, per-step costs, ratios."""
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process (MB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def bench(scenario: Scenario, duration: float | None = None) -> dict:
+    """Build and run the scenario, then the floor loop; wall times, per-step costs,
+    the ratio, the peak RSS."""
+    t0 = time.perf_counter()
     system = System(scenario)
+    build = time.perf_counter() - t0
     T = scenario.simulation.duration if duration is None else float(duration)
     steps = int(round(T / scenario.simulation.dt))
     t0 = time.perf_counter()
-    res = simulate(scenario, duration=T, progress=False, system=system, fast=fast)
+    res = simulate(scenario, duration=T, progress=False, system=system)
     total = time.perf_counter() - t0
-    path = res.meta.get("engine", "generic")
-    floors = {kind: floor_loop(System(scenario), steps, kind) for kind in FLOOR_KINDS}
-    floor = floors[path if path in floors else "generic"]
-    eng = res.wall_time_s
-    return {"scenario": scenario.name, "steps": steps, "simulated_s": T, "engine": path,
-            "engine_wall_s": eng, "floor_wall_s": floor,
+    floor, floor_cpu = floor_loop(system, steps)
+    eng, eng_cpu = res.wall_time_s, res.meta.get("cpu_time_s", float("nan"))
+    n = system.n
+    return {"scenario": scenario.name, "arms": n, "steps": steps, "simulated_s": T,
+            "build_s": build, "engine_wall_s": eng, "floor_wall_s": floor,
             "ratio": eng / floor if floor > 0 else float("inf"),
+            "engine_cpu_s": eng_cpu, "floor_cpu_s": floor_cpu,
+            "ratio_cpu": eng_cpu / floor_cpu if floor_cpu > 0 else float("inf"),
+            "threads": int(getattr(system.dynamics, "threads", 1)),
             "realtime_factor": T / eng if eng > 0 else float("inf"),
             "us_per_step_engine": 1e6 * eng / steps, "us_per_step_floor": 1e6 * floor / steps,
-            "floor_generic_wall_s": floors["generic"], "floor_fast_wall_s": floors["fast"],
-            "ratio_generic_floor": eng / floors["generic"] if floors["generic"] > 0
-            else float("inf"),
+            "us_per_arm_step": 1e6 * eng / steps / n,
             "simulate_call_s": total, "jit_load_s": res.meta.get("jit_load_s", 0.0),
-            "status": res.status}
+            "peak_rss_mb": peak_rss_mb(), "status": res.status}
 
 
-__all__ = ["bench", "floor_loop", "FLOOR_KINDS", "engine_path"]
+__all__ = ["bench", "floor_loop", "tiled_scenario", "graph_edges", "GRAPHS", "peak_rss_mb"]

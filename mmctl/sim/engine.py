@@ -1,51 +1,46 @@
-"""Fixed-step closed-loop simulation of a leader-follower formation.
+"""Fixed-step closed-loop simulation of a leader-follower formation: one loop.
 
 The engine owns time. Per step ``k`` (t = k dt) it
 
-1. evaluates the leader (q_L, v_0, h_0, jerk) and the distributed observer
-   derivatives (eqs. 6-8) from the observer states;
-2. asks the formation model (Pinocchio) for M⁻¹(q) and splits its diagonal Ht (eq. 3);
-3. runs the controller (QPPC, sliding surface, learner, fault compensation) and adds
-   the optional model feed-forward;
-4. passes the command through the actuator fault model (eq. 4), adds the external
-   disturbance Γ (eq. 1) and computes q̈ with Pinocchio's ABA;
-5. integrates all states with the chosen scheme (semi-implicit Euler by default: the
-   controller is sampled and held over the step, as a digital controller would be;
-   ``rk4`` integrates the plant with four ABA calls under the held torque), and
-   accumulates IAE / ITAE / ISV at the full rate.
+1. asks the dynamics model (Pinocchio) for q̈_free = ABA(q, q̇, Γ(t) − G) and M⁻¹(q)
+   (one call pair on the combined :class:`~mmctl.models.Formation`);
+2. (feed-forward of the physical-gravity / nonlinear kinds only) asks Pinocchio for
+   G(q) or C(q, q̇) q̇ + G(q);
+3. makes one call of the fused numba step :func:`mmctl.sim.kernels.formation_step`:
+   leader, distributed observer (eqs. 6-8), the diagonal Ht of M⁻¹ (eq. 3), the
+   controller (QPPC, sliding surface, critic basis, learner, fault compensation:
+   :func:`mmctl.control.kernels.controller_calc`), feed-forward, actuator faults
+   (eq. 4), logging, the full-rate IAE / ITAE / ISV, and the integration of every
+   state: semi-implicit Euler (the controller is sampled and held over the step, as a
+   digital controller would be; q̈ = q̈_free + M⁻¹ τ_applied since ABA is affine in τ);
+4. with ``integrator = "rk4"``, integrates the plant itself with four ABA calls under
+   the held torque (the controller's states stay explicit Euler).
+
+Every component hands the step its parameters and state as kernel data
+(:mod:`mmctl._kdata`, :mod:`mmctl.sim.plan`); the component classes' ``compute`` /
+``derivatives`` / ``apply`` methods call the same numba kernels, and the tests use them
+as the oracle of this loop (``tests/reference_loop.py``).
 
 A state that goes non-finite, or an error that leaves the QPPC domain, stops the run
 with a :class:`~mmctl.errors.SimulationError` naming the time, arm, joint and
 quantity; :func:`simulate` then returns what it had as a partial result.
-
-Two implementations of this loop give the same trajectories (to rounding):
-
-* the **generic path** below, which calls the component objects (observer, controller,
-  faults) and Pinocchio through :class:`~mmctl.models.Formation` every step: any
-  component (a subclass, a wrapper, a new surface) runs here;
-* the **fast path** (:mod:`mmctl.sim.fast`), one Pinocchio call pair (ABA + M⁻¹) and
-  one fused numba call per step, used automatically when every component of the
-  scenario is one the fused step implements and the integrator is semi-implicit Euler
-  (``simulate(..., fast=None)``; ``fast=True`` demands it, ``fast=False`` refuses it;
-  the environment variable ``MMCTL_ENGINE=generic|fast|auto`` sets the default).
-
-Both call the same numba kernels for every law (``mmctl.*.kernels``).
 """
 from __future__ import annotations
 
 import math
-import os
 import sys
-import time as _time
 from dataclasses import dataclass, field
+import time as _time
 
 import numpy as np
 import pinocchio as pin
+from numba import typeof
 
 from ..control.basis import make_basis
 from ..control.compensation import FaultCompensator
 from ..control.controller import FormationController
 from ..control.faults import ActuatorFault
+from ..control.feedforward import FeedForward
 from ..control.learners import make_learner
 from ..control.qppc import QPPC
 from ..control.surfaces import make_surface
@@ -53,19 +48,28 @@ from ..errors import DomainError, MmctlError, ParameterError, SimulationError
 from ..models import Formation, load_arm
 from ..multiagent.leader import SinusoidLeader
 from ..multiagent.observer import DistributedObserver
-from .kernels import disturbance as _disturbance_kernel
+from . import kernels as sk
+from .disturbance import Disturbance
+from .plan import LOG_KEYS_NN, Plan
 from .progress import Progress
 from .scenario import Scenario, as_array
 
-LOG_KEYS_NN = ("q", "dq", "qhat", "v", "h", "E", "e", "sigma", "tau_h", "tau_cmd",
-               "tau_applied", "gamma1", "gamma2")
+__all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", "run_meta",
+           "default_base_poses", "default_log_arms", "LOG_ALL_ARMS_UP_TO"]
+
+#: formations up to this many arms log every arm by default; larger ones log
+#: :func:`default_log_arms` (every arm's metrics are accumulated at the full rate)
+LOG_ALL_ARMS_UP_TO = 64
+#: the number of arms logged by default beyond LOG_ALL_ARMS_UP_TO
+LOG_SUBSET_SIZE = 16
 
 
 @dataclass
 class SimulationResult:
     """What a run produced. ``traj`` holds the logged arrays (see docs/architecture.md),
-    ``integrals`` the full-rate IAE/ITAE/ISV accumulators (n, N), ``status`` is "ok"
-    or the reason the run stopped early."""
+    ``integrals`` the full-rate accumulators (n, N): IAE/ITAE/ISV, ISV_feedback,
+    tau_reversals_per_s and the full-rate extremes; ``status`` is "ok" or the reason
+    the run stopped early."""
     scenario: Scenario
     traj: dict
     integrals: dict
@@ -80,15 +84,15 @@ class SimulationResult:
 
 
 class System:
-    """Everything a scenario builds: the formation model, graph, observer, leader,
-    controller and fault model. Exposed so notebooks can poke at the pieces."""
+    """Everything a scenario builds: the dynamics model, graph, observer, leader,
+    controller, faults, disturbance and feed-forward. Exposed so notebooks can poke at
+    the pieces; every piece is a component with ``kernel_data``."""
 
     def __init__(self, scenario: Scenario):
         s = scenario
         self.scenario = s
         arms = [load_arm(spec, locked_joints=s.formation.locked_joints) if s.formation.locked_joints
                 else load_arm(spec) for spec in s.formation.arms]
-        poses = None
         if s.formation.base_poses is not None:
             poses = [_se3(p) for p in s.formation.base_poses]
         else:
@@ -97,6 +101,7 @@ class System:
         if s.formation.paper_gravity is not None:
             kw["paper_gravity"] = s.formation.paper_gravity
         self.formation = Formation(arms, poses, gravity=s.formation.gravity, **kw)
+        self.dynamics = self.formation
         self.n, self.N = self.formation.n, self.formation.dof
         n, N = self.n, self.N
         self.graph = s.comm_graph()
@@ -112,31 +117,20 @@ class System:
         self.controller = FormationController(self.qppc, surface, basis, learner, compensator,
                                               effort=s.learner.options.get("effort", "torque"))
         self.faults = [ActuatorFault(f, (n, N)) for f in s.faults]
-        d = s.disturbance
-        arm_mask = np.ones((n, 1))
-        if d.arms != "all":
-            arm_mask[:] = 0.0
-            arm_mask[[a - 1 for a in d.arms]] = 1.0
-        self.dist_amp = arm_mask * as_array(d.amplitude, N, "[disturbance] amplitude")
-        self.dist_bias = arm_mask * as_array(d.bias, N, "[disturbance] bias")
-        self.dist_omega = float(d.omega)
-        self.dist_onset = float(d.onset)
-
-    def disturbance(self, t: float) -> np.ndarray:
-        """Γ(t) per arm and joint (n, N): amplitude sin(omega t) + bias on the selected
-        arms from the onset on, zero elsewhere (eq. 1, Table 3)."""
-        out = np.empty(self.n * self.N)
-        _disturbance_kernel(float(t), self.dist_amp.reshape(-1), self.dist_omega,
-                            self.dist_bias.reshape(-1), self.dist_onset, out)
-        return out.reshape(self.n, self.N)
+        self.disturbance = Disturbance.from_config(
+            s.disturbance, n, N, lambda v, what: as_array(v, N, what))
+        self.feedforward = FeedForward(s.feedforward.kind, s.feedforward.scale)
 
     def apply_faults(self, tau_cmd: np.ndarray, t: float) -> np.ndarray:
+        """The torque reaching the joints (eq. 4, every fault in turn)."""
         tau = tau_cmd
         for f in self.faults:
             tau = f.apply(tau, t)
         return tau
 
     def initial_state(self) -> dict:
+        """The states at t = 0 (the scenario's [initial] per joint; controller states
+        from its components), each (n, N) (theta (n, N, n_weights))."""
         s, n, N = self.scenario, self.n, self.N
         ones = np.ones((n, 1))
         st = {k: ones * as_array(getattr(s.initial, k), N, f"[initial] {k}")
@@ -144,8 +138,7 @@ class System:
         ctrl = self.controller
         st["surface"] = np.zeros((n, N))
         st["theta"] = ctrl.learner.initial_theta()
-        st["gamma1"] = np.full((n, N), float(s.compensation.gamma1_0))
-        st["gamma2"] = np.full((n, N), float(s.compensation.gamma2_0))
+        st["gamma1"], st["gamma2"] = ctrl.compensator.initial_state((n, N))
         return st
 
 
@@ -173,23 +166,21 @@ def _pose_list(se3) -> list[float]:
     return [float(v) for v in se3.translation] + [float(v) for v in rpy]
 
 
-ENGINE_PATHS = ("auto", "fast", "generic")
+def default_log_arms(n: int) -> np.ndarray:
+    """0-based arms logged by default: all up to :data:`LOG_ALL_ARMS_UP_TO` arms, else
+    :data:`LOG_SUBSET_SIZE` arms evenly spread from the first to the last."""
+    if n <= LOG_ALL_ARMS_UP_TO:
+        return np.arange(n)
+    return np.unique(np.round(np.linspace(0, n - 1, LOG_SUBSET_SIZE)).astype(np.int64))
 
 
-def engine_path(sysm: System, fast: bool | None = None) -> tuple[bool, str | None]:
-    """(use the fast path?, why not) for ``simulate(..., fast=fast)`` on ``sysm``."""
-    from . import fast as _fast
-    why = _fast.unsupported(sysm)
-    if fast is None:
-        env = os.environ.get("MMCTL_ENGINE", "auto").strip().lower() or "auto"
-        if env not in ENGINE_PATHS:
-            raise ParameterError(f"MMCTL_ENGINE must be one of {ENGINE_PATHS}, got {env!r}")
-        fast = None if env == "auto" else env == "fast"
-    if fast is None:
-        return why is None, why
-    if fast and why is not None:
-        raise ParameterError(f"simulate(fast=True): the fast path cannot run this system: {why}")
-    return bool(fast), why
+def _log_arms(s: Scenario, n: int) -> np.ndarray:
+    sel = getattr(s.simulation, "log_arms", None)
+    if sel is None or sel == "default":
+        return default_log_arms(n)
+    if sel == "all":
+        return np.arange(n)
+    return np.asarray(sorted({int(a) - 1 for a in sel}), dtype=np.int64)
 
 
 def domain_to_simulation_error(exc: DomainError, t: float) -> SimulationError:
@@ -201,116 +192,136 @@ def domain_to_simulation_error(exc: DomainError, t: float) -> SimulationError:
                            value=exc.value)
 
 
+def _compiled(plan: Plan):
+    """The fused step compiled (first run) or loaded from numba's cache for this plan's
+    argument types, and the seconds that took. Returns the overload's entry point (it
+    skips the dispatcher's per-call type resolution)."""
+    t0 = _time.perf_counter()
+    nv = plan.m
+    Minv0 = np.zeros((nv, plan.N if plan.sysm.dynamics is not plan.sysm.formation else nv))
+    args = plan.args(0, np.zeros(nv), Minv0)
+    sig = tuple(typeof(a) for a in args)
+    sk.formation_step.compile(sig)
+    entry = sk.formation_step.overloads[sk.formation_step.signatures[
+        sk.formation_step.signatures.index(sig)]].entry_point
+    return entry, _time.perf_counter() - t0
+
+
+class StepView:
+    """Read-only access to the signals of the step just taken, for a ``monitor``
+    (:func:`simulate`): named by the paper's symbols, each an (n, N) copy."""
+
+    def __init__(self, plan: Plan):
+        self._plan = plan
+
+    def _row(self, block, row) -> np.ndarray:
+        return self._plan.nn(block[row]).copy()
+
+    @property
+    def sigma(self) -> np.ndarray:
+        from ..control import kernels as ck
+        return self._row(self._plan.W, ck.CW_SIGMA)
+
+    @property
+    def F(self) -> np.ndarray:
+        """Input gain of σ̇ = F τ + f (eq. 21)."""
+        from ..control import kernels as ck
+        return self._row(self._plan.W, ck.CW_F)
+
+    @property
+    def dsigma_dqdot(self) -> np.ndarray:
+        from ..control import kernels as ck
+        return self._row(self._plan.W, ck.CW_DSDQ)
+
+    @property
+    def tau_h(self) -> np.ndarray:
+        from ..control import kernels as ck
+        return self._row(self._plan.W, ck.CW_TAUH)
+
+    @property
+    def E(self) -> np.ndarray:
+        from ..control import kernels as ck
+        return self._row(self._plan.W, ck.CW_E)
+
+    def _th(self, which) -> np.ndarray:
+        p = self._plan
+        K = int(p.sysm.controller.basis.K)
+        return p.TH[which, :, :K].reshape(p.n, p.N, K).copy()
+
+    @property
+    def phi(self) -> np.ndarray:
+        """The critic basis φ (n, N, K) the learner saw this step (zeros without one)."""
+        from ..control import kernels as ck
+        return self._th(ck.TH_PHI)
+
+    @property
+    def grad_phi(self) -> np.ndarray:
+        from ..control import kernels as ck
+        return self._th(ck.TH_GRAD)
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self._plan.theta().copy()
+
+    def learner_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(σ, the learner's input gain, ∇φ, φ) as the controller hands them to the
+        learner: the gain is F (torque effort) or ∂σ/∂q̇ (acceleration effort)."""
+        gain = self.F if self._plan.sysm.controller.effort == "torque" else self.dsigma_dqdot
+        return self.sigma, gain, self.grad_phi, self.phi
+
+
 def simulate(scenario: Scenario, *, duration: float | None = None, progress: bool | None = None,
-             system: System | None = None, fast: bool | None = None) -> SimulationResult:
+             system: System | None = None, monitor=None) -> SimulationResult:
     """Run a scenario; never raises on a blow-up (the result says ``status``).
 
-    ``fast``: None (default) uses the fused fast path when the system allows it (see
-    the module docstring), True requires it (ParameterError if impossible), False
-    runs the generic component-by-component loop. ``result.meta["engine"]`` says which.
-    """
+    ``duration`` overrides the scenario's horizon (s); ``progress`` shows a progress
+    bar (None: on a terminal only); ``system`` reuses a built :class:`System`;
+    ``monitor(k, t, view)``, if given, is called after every step with a
+    :class:`StepView` of that step's signals (it slows the loop down: for studies and
+    notebooks, not for long runs)."""
     sysm = system or System(scenario)
     s = scenario
     dt = s.simulation.dt
-    T = s.simulation.duration if duration is None else float(duration)
-    if not (T > 0 and math.isfinite(T)):
-        raise SimulationError(f"duration must be > 0, got {duration!r}")
+    T = s.simulation.duration if duration is None else duration
+    if isinstance(T, bool) or not isinstance(T, (int, float)) or not math.isfinite(T) or T < dt:
+        raise ParameterError(f"duration must be a finite number of seconds >= the step dt = "
+                             f"{dt:g} s, got {duration!r}")
+    T = float(T)
     steps = int(round(T / dt))
-    use_fast, _ = engine_path(sysm, fast)
-    if use_fast:
-        return _simulate_fast(sysm, s, T, steps, progress)
-    log_every = s.simulation.log_every
-    n, N = sysm.n, sysm.N
-    form, obs, leader, ctrl = sysm.formation, sysm.observer, sysm.leader, sysm.controller
-    ff_kind, ff_scale = s.feedforward.kind, s.feedforward.scale
+    plan = Plan(sysm, steps, _log_arms(s, sysm.n))
+    step, jit_s = _compiled(plan)
+    dyn = sysm.dynamics
+    n, N = plan.n, plan.N
     rk4 = s.simulation.integrator == "rk4"
-
-    st = sysm.initial_state()
-    q, dq, qhat, v, h = st["q"], st["dq"], st["qhat"], st["v"], st["h"]
-    surf, theta, g1, g2 = st["surface"], st["theta"], st["gamma1"], st["gamma2"]
-
-    n_log = steps // log_every + 1
-    log = {k: np.full((n_log, n, N), np.nan) for k in LOG_KEYS_NN}
-    log["theta"] = np.full((n_log,) + theta.shape, np.nan)
-    for k in ("q_L", "v_0", "h_0"):
-        log[k] = np.full((n_log, N), np.nan)
-    log["t"] = np.full(n_log, np.nan)
-    log["beta"] = np.full(n_log, np.nan)
-    log["envelope"] = np.full(n_log, np.nan)
-    iae = np.zeros((n, N)); itae = np.zeros((n, N)); isv = np.zeros((n, N))
-    isv_fb = np.zeros((n, N))            # ∫ (τ_cmd − feed-forward)² dt: the feedback part
-    reversals = np.zeros((n, N))         # direction reversals of τ_cmd after Ta, full rate
-    prev_tau = None
-    prev_dtau = np.zeros((n, N))
-    Ta = s.qppc.Ta
-
+    X, S = plan.X, plan.S
+    qf, dqf, tauf = X[sk.X_Q], X[sk.X_DQ], S[sk.S_TAUF]
+    ffrow = S[sk.S_FF]
+    ff, ff_dyn = sysm.feedforward, plan.ff_dynamic
+    aba_minv = dyn.aba_minv
+    P, IP, XD, W, TH = plan.P, plan.IP, plan.XD, plan.W, plan.TH
+    ring, wd, ist, fst, LOG = plan.ring, plan.wd, plan.ist, plan.fst, plan.LOG
+    log_every = plan.log_every
+    view = StepView(plan) if monitor is not None else None
+    bar = Progress(steps, enabled=progress, label=s.name)       # the clock starts after the JIT
+    upd = bar.update if getattr(bar, "enabled", True) else None
     status, err = "ok", None
-    bar = Progress(steps, enabled=progress, label=s.name)
-    t0 = _time.perf_counter()
-    li = 0
     k = 0
+    t0 = _time.perf_counter()
+    c0 = _time.thread_time()
     try:
         for k in range(steps + 1):
-            t = k * dt
-            lead = leader(t)
-            qhat_dot, v_dot, h_dot = obs.derivatives(qhat, v, h, lead)
-            Minv = form.inverse_mass(q)
-            Ht = np.diagonal(Minv, axis1=1, axis2=2)
-            try:
-                out = ctrl.compute(t, q, dq, qhat, qhat_dot, v, Ht, surf, theta, g1, g2)
-            except DomainError as exc:
-                raise domain_to_simulation_error(exc, t) from None
-            tau_cmd = out.tau_gamma
-            if ff_kind == "gravity":
-                tau_cmd = tau_cmd + ff_scale * form.gravity(q)
-            elif ff_kind == "nonlinear":
-                tau_cmd = tau_cmd + ff_scale * form.nonlinear_effects(q, dq)
-            tau_app = sysm.apply_faults(tau_cmd, t)
-            tau_tot = tau_app + sysm.disturbance(t)
-
-            if k % log_every == 0:
-                log["t"][li] = t
-                for key, val in (("q", q), ("dq", dq), ("qhat", qhat), ("v", v), ("h", h),
-                                 ("E", out.E), ("e", out.e), ("sigma", out.sigma),
-                                 ("tau_h", out.tau_h), ("tau_cmd", tau_cmd),
-                                 ("tau_applied", tau_app), ("gamma1", g1), ("gamma2", g2)):
-                    log[key][li] = val
-                log["theta"][li] = theta
-                log["q_L"][li], log["v_0"][li], log["h_0"][li] = lead.q, lead.v, lead.h
-                log["beta"][li] = sysm.qppc.beta(t)
-                log["envelope"][li] = sysm.qppc.envelope(t)
-                li += 1
-                bar.update(k)
-            if k == steps:
-                break
-            # full-rate metrics (rectangle rule on the held step, eq. Table 5)
-            aE = np.abs(out.E)
-            iae += aE * dt
-            itae += t * aE * dt
-            isv += tau_cmd * tau_cmd * dt
-            isv_fb += out.tau_gamma * out.tau_gamma * dt
-            if prev_tau is not None:
-                dtau = tau_cmd - prev_tau
-                if t >= Ta:
-                    reversals += (dtau * prev_dtau) < 0.0
-                prev_dtau = dtau
-            prev_tau = tau_cmd
-
-            # ---- integrate
-            if rk4:
-                q, dq = _rk4_plant(form, q, dq, tau_app, sysm, t, dt)
-            else:
-                ddq = form.forward_dynamics(q, dq, tau_tot)
-                dq = dq + dt * ddq
-                q = q + dt * dq
-            qhat = qhat + dt * qhat_dot
-            v = v + dt * v_dot
-            h = h + dt * h_dot
-            surf = surf + dt * out.surface_dot
-            theta = theta + dt * out.theta_dot
-            g1, g2 = ctrl.compensator.project(g1 + dt * out.gamma1_dot, g2 + dt * out.gamma2_dot)
-            _check_finite(t + dt, q=q, dq=dq, theta=theta, gamma1=g1, gamma2=g2, sigma=out.sigma,
-                          context=(out.E, tau_cmd))
+            ddq0, Minv = aba_minv(qf, dqf, tauf)
+            if ff_dyn:
+                ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
+            code = step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LOG)
+            if code:
+                _raise(plan, code, k)
+            if monitor is not None:
+                monitor(k, k * dt, view)
+            if rk4 and k < steps:
+                _rk4_plant(plan, k * dt, dt)
+            if upd is not None and k % log_every == 0:
+                upd(k)
     except SimulationError as exc:
         status, err = str(exc), exc
     except MmctlError as exc:
@@ -319,45 +330,47 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     finally:
         bar.close()
     wall = _time.perf_counter() - t0
-    traj = {key: val[:li] for key, val in log.items()}
+    cpu = _time.thread_time() - c0
+    sysm.controller.learner.sync_from_kernel()
+    li = int(IP[sk.H_LI])
     t_end = (k * dt) if status != "ok" else steps * dt
-    meta = run_meta(sysm, duration=T, status=status, t_end=t_end, wall=wall, engine="generic")
-    return SimulationResult(scenario=s, traj=traj,
-                            integrals={"IAE": iae, "ITAE": itae, "ISV": isv,
-                                       "ISV_feedback": isv_fb,
-                                       "tau_reversals_per_s":
-                                           reversals / max(t_end - Ta, dt)},
-                            meta=meta, status=status, wall_time_s=wall, error=err)
+    meta = run_meta(sysm, duration=T, status=status, t_end=t_end, wall=wall)
+    meta["jit_load_s"] = jit_s
+    meta["cpu_time_s"] = cpu
+    if plan.log_arms.size != n:
+        meta["log_arms"] = [int(a) + 1 for a in plan.log_arms]
+    v = plan.nn
+    integrals = {"IAE": v(S[sk.S_IAE]).copy(), "ITAE": v(S[sk.S_ITAE]).copy(),
+                 "ISV": v(S[sk.S_ISV]).copy(), "ISV_feedback": v(S[sk.S_ISVFB]).copy(),
+                 "tau_reversals_per_s": v(S[sk.S_REV]) / max(t_end - s.qppc.Ta, dt),
+                 "max_abs_E_after_Ta": v(S[sk.S_MAXE]).copy(),
+                 "max_abs_tracking_error_after_Ta": v(S[sk.S_MAXTRK]).copy(),
+                 "peak_abs_tau": v(S[sk.S_PEAK]).copy(),
+                 "peak_abs_tau_after_Ta": v(S[sk.S_PEAKTA]).copy()}
+    return SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
+                            status=status, wall_time_s=wall, error=err)
 
 
-def _simulate_fast(sysm: System, s: Scenario, T: float, steps: int, progress) -> SimulationResult:
-    from . import fast as _fast
-    dt = s.simulation.dt
-    bar = Progress(steps, enabled=progress, label=s.name)
-    try:
-        r = _fast.run(sysm, steps, bar)
-    finally:
-        bar.close()
-    status, k = r["status"], r["k"]
-    t_end = (k * dt) if status != "ok" else steps * dt
-    meta = run_meta(sysm, duration=T, status=status, t_end=t_end, wall=r["wall"], engine="fast")
-    meta["jit_load_s"] = r["jit_s"]
-    ig = r["integrals"]
-    rev = ig.pop("reversals")
-    ig["tau_reversals_per_s"] = rev / max(t_end - s.qppc.Ta, dt)
-    return SimulationResult(scenario=s, traj=r["traj"], integrals=ig, meta=meta,
-                            status=status, wall_time_s=r["wall"], error=r["error"])
+def _rk4_plant(plan: Plan, t: float, dt: float) -> None:
+    """RK4 of the plant over [t, t + dt] under the held τ_applied (four ABA calls), in
+    place on the plan's q, q̇; raises SimulationError if they go non-finite."""
+    sysm, n, N = plan.sysm, plan.n, plan.N
+    dyn = sysm.dynamics
+    tau_app = plan.nn(plan.S[sk.S_TAUA]).copy()
+    q = plan.nn(plan.X[sk.X_Q]).copy()
+    dq = plan.nn(plan.X[sk.X_DQ]).copy()
 
-
-def _rk4_plant(form, q, dq, tau_app, sysm, t, dt):
     def f(tt, qq, vv):
-        return vv, form.forward_dynamics(qq, vv, tau_app + sysm.disturbance(tt))
+        return vv, dyn.forward_dynamics(qq, vv, tau_app + sysm.disturbance(tt))
     k1q, k1v = f(t, q, dq)
     k2q, k2v = f(t + dt / 2, q + dt / 2 * k1q, dq + dt / 2 * k1v)
     k3q, k3v = f(t + dt / 2, q + dt / 2 * k2q, dq + dt / 2 * k2v)
     k4q, k4v = f(t + dt, q + dt * k3q, dq + dt * k3v)
-    return (q + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
-            dq + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+    qn = q + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+    dqn = dq + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    _check_finite(t + dt, q=qn, dq=dqn)
+    plan.X[sk.X_Q] = qn.reshape(-1)
+    plan.X[sk.X_DQ] = dqn.reshape(-1)
 
 
 def _check_finite(t: float, context=None, **arrays) -> None:
@@ -378,8 +391,36 @@ def _check_finite(t: float, context=None, **arrays) -> None:
                                   joint=jnt, quantity=name, value=float(a[tuple(bad)]))
 
 
-def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: float,
-             engine: str = "generic") -> dict:
+def _raise(plan: Plan, code: int, k: int) -> None:
+    """Turn a fused-step error code into the SimulationError that names the time, arm,
+    joint and quantity."""
+    from ..control import kernels as ck
+    sysm = plan.sysm
+    t = k * plan.dt
+    v = plan.nn
+    X, XD, S, W = plan.X, plan.XD, plan.S, plan.W
+    if code == sk.NON_FINITE:
+        _check_finite(t + plan.dt, q=v(X[sk.X_Q]), dq=v(X[sk.X_DQ]), theta=plan.theta(),
+                      gamma1=v(X[sk.X_CTRL + ck.CX_G1]), gamma2=v(X[sk.X_CTRL + ck.CX_G2]),
+                      sigma=v(W[ck.CW_SIGMA]), context=(v(W[ck.CW_E]), v(S[sk.S_TAUC])))
+        raise SimulationError(f"t = {t + plan.dt:.4f} s: a state went non-finite", time=t)
+    # a domain error: the controller class on the same state raises the same error
+    bad = int(plan.IP[sk.H_BAD])
+    arm, jnt = divmod(bad, plan.N)
+    try:
+        sysm.controller.compute(t, v(X[sk.X_Q]), v(X[sk.X_DQ]), v(X[sk.X_OBS]), v(XD[sk.X_OBS]),
+                                v(X[sk.X_OBS + 1]), v(S[sk.S_HT]),
+                                v(X[sk.X_CTRL + ck.CX_SURF]), plan.theta(),
+                                v(X[sk.X_CTRL + ck.CX_G1]), v(X[sk.X_CTRL + ck.CX_G2]))
+    except DomainError as exc:
+        raise domain_to_simulation_error(exc, t) from None
+    what = "QPPC transform" if code == sk.QPPC_DOMAIN else "sliding surface"
+    raise SimulationError(f"t = {t:.4f} s: arm {arm + 1}, joint {jnt + 1}: the {what} left "
+                          f"its domain", time=t, arm=arm, joint=jnt, quantity="E",
+                          value=float(v(W[ck.CW_E])[arm, jnt]))
+
+
+def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: float) -> dict:
     s = sysm.scenario
     g = sysm.graph
     return {
@@ -399,7 +440,7 @@ def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: 
         "compensation": bool(s.compensation.enabled),
         "faults": [dataclass_dict(f) for f in s.faults],
         "disturbance": dataclass_dict(s.disturbance),
-        "wall_time_s": wall, "engine": engine, "python": sys.version.split()[0],
+        "wall_time_s": wall, "engine": "fused", "python": sys.version.split()[0],
     }
 
 

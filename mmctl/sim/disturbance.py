@@ -1,0 +1,47 @@
+"""The external disturbance Γ(t) of eq. 1 as a component (Table 3: 0.25 sin 3t)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .._kdata import KernelData, pack
+from . import kernels as _k
+
+__all__ = ["Disturbance"]
+
+
+class Disturbance:
+    """Γ_i(t) = amplitude sin(omega t) + bias per arm and joint, from ``onset`` on, on the
+    selected arms (zero on the others and before the onset).
+
+    ``amplitude``, ``bias``: (n, N) arrays (zeros on unselected arms); ``omega``,
+    ``onset``: scalars."""
+
+    def __init__(self, amplitude, omega: float, bias, onset: float):
+        self.amplitude = np.array(amplitude, dtype=float)
+        self.bias = np.array(bias, dtype=float)
+        self.omega = float(omega)
+        self.onset = float(onset)
+        self.shape = self.amplitude.shape
+        self._kd = self.kernel_data()
+
+    @classmethod
+    def from_config(cls, d, n: int, N: int, per_joint) -> "Disturbance":
+        """From a scenario's ``[disturbance]`` section; ``per_joint(values, what)``
+        turns a TOML vector into an (N,) array."""
+        arm_mask = np.ones((n, 1))
+        if d.arms != "all":
+            arm_mask[:] = 0.0
+            arm_mask[[a - 1 for a in d.arms]] = 1.0
+        return cls(arm_mask * per_joint(d.amplitude, "[disturbance] amplitude"), d.omega,
+                   arm_mask * per_joint(d.bias, "[disturbance] bias"), d.onset)
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None) -> KernelData:
+        """Kernel data: ``[omega, onset, amplitude (m), bias (m)]`` (``DS_*``)."""
+        return KernelData(prm=pack(self.omega, self.onset, self.amplitude, self.bias))
+
+    def __call__(self, t: float) -> np.ndarray:
+        """Γ(t), (n, N)."""
+        out = np.empty(self.amplitude.size)
+        _k.disturbance_calc(self._kd.prm, float(t), out)
+        return out.reshape(self.shape)

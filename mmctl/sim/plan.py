@@ -1,0 +1,130 @@
+"""The arrays of one run: the components' kernel data placed in the engine's arenas.
+
+:class:`Plan` asks every component of a :class:`~mmctl.sim.engine.System` for its
+:class:`~mmctl.control.kernels`-facing :class:`~mmctl._kdata.KernelData`
+(``kernel_data(n, N, dt)``), concatenates the segments into the float arena ``P`` and
+the int arena ``IP`` and records, per component, where its segment starts (the table
+of :mod:`mmctl.sim.kernels`, components ``C_*``). It allocates the engine's own blocks
+(states ``X``/``XD``, signals ``S``, the log) and reads nothing inside a component's
+segment: a new component (a surface, a learner) brings its own kernel data.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .._kdata import Arena
+from ..control import kernels as ck
+from ..control.faults import faults_kernel_data
+from . import kernels as sk
+
+__all__ = ["Plan", "LOG_KEYS_NN"]
+
+#: the logged per-joint fields (n, N) in the results format (docs/architecture.md)
+LOG_KEYS_NN = ("q", "dq", "qhat", "v", "h", "E", "e", "sigma", "tau_h", "tau_cmd",
+               "tau_applied", "gamma1", "gamma2")
+assert len(LOG_KEYS_NN) == sk.N_LOGGED
+
+
+class Plan:
+    """All arrays of one run of ``steps`` steps, built from a System.
+
+    ``log_arms``: 0-based indices of the arms whose trajectories are logged (every
+    arm's metrics are accumulated at the full rate regardless)."""
+
+    def __init__(self, sysm, steps: int, log_arms=None):
+        s = sysm.scenario
+        n, N = sysm.n, sysm.N
+        m = n * N
+        dt = float(s.simulation.dt)
+        self.sysm, self.n, self.N, self.m, self.steps, self.dt = sysm, n, N, m, steps, dt
+        self.log_every = s.simulation.log_every
+        self.log_arms = np.arange(n) if log_arms is None else np.asarray(log_arms, dtype=np.int64)
+        la = self.log_arms
+        self.log_idx = (la[:, None] * N + np.arange(N)[None, :]).reshape(-1).astype(np.int64)
+        ml = self.log_idx.size
+
+        ctrl_kd = sysm.controller.kernel_data(n, N, dt)
+        parts = ctrl_kd.parts
+        kds = {sk.C_LEADER: sysm.leader.kernel_data(n, N, dt),
+               sk.C_OBSERVER: sysm.observer.kernel_data(n, N, dt),
+               sk.C_QPPC: parts["qppc"], sk.C_SURFACE: parts["surface"],
+               sk.C_BASIS: parts["basis"], sk.C_LEARNER: parts["learner"],
+               sk.C_COMP: parts["compensator"], sk.C_CTRL: ctrl_kd,
+               sk.C_FAULTS: faults_kernel_data(sysm.faults, n, N),
+               sk.C_DIST: sysm.disturbance.kernel_data(n, N, dt),
+               sk.C_FF: sysm.feedforward.kernel_data(n, N, dt)}
+        # float arena: [dt | segments]; int arena: [header | logged joints | segments]
+        P = Arena(np.float64)
+        P.add("header", np.array([dt]))
+        IP = np.zeros(sk.H_SIZE, dtype=np.int64)
+        ints = Arena(np.int64)
+        ints.add("header", IP)
+        ints.add("log", self.log_idx)
+        for c in range(sk.N_COMPONENTS):
+            kd = kds[c]
+            IP[sk.H_TABLE + 4 * c] = P.add(str(c), kd.prm)
+            IP[sk.H_TABLE + 4 * c + 1] = kd.prm.size
+            IP[sk.H_TABLE + 4 * c + 2] = ints.add(str(c), kd.iprm)
+            IP[sk.H_TABLE + 4 * c + 3] = kd.iprm.size
+        IP[sk.H_N], IP[sk.H_NJ], IP[sk.H_STEPS] = n, N, steps
+        IP[sk.H_LOG_EVERY] = self.log_every
+        IP[sk.H_PLANT_EULER] = int(s.simulation.integrator == "semi-implicit-euler")
+        IP[sk.H_ML] = ml
+        self.KW = int(ctrl_kd.n_weights)
+        IP[sk.H_KW] = self.KW
+        IP[sk.H_LOGIDX] = sk.H_SIZE
+        self.IP = ints.array()          # the header part is IP, filled above
+        self.P = P.array()
+
+        # states
+        X = np.zeros((sk.X_ROWS, m))
+        st = sysm.initial_state()
+        for row, key in ((sk.X_Q, "q"), (sk.X_DQ, "dq"), (sk.X_OBS, "qhat"),
+                         (sk.X_OBS + 1, "v"), (sk.X_OBS + 2, "h")):
+            X[row] = np.asarray(st[key], dtype=float).reshape(-1)
+        X[sk.X_CTRL:sk.X_CTRL + ck.CX_ROWS] = ctrl_kd.state0
+        self.X, self.XD = X, np.zeros_like(X)
+        # signals
+        S = np.zeros((sk.S_ROWS, m))
+        dyn = sysm.dynamics
+        G = dyn.paper_gravity if dyn.gravity_mode == "paper" else np.zeros((n, N))
+        S[sk.S_G] = np.asarray(G, dtype=float).reshape(-1)
+        S[sk.S_TAUF] = (sysm.disturbance(0.0) - np.asarray(G).reshape(n, N)).reshape(-1)
+        ff = sysm.feedforward
+        self.ff_dynamic = ff.active and not ff.is_constant(dyn)
+        if ff.active and not self.ff_dynamic:
+            S[sk.S_FF] = ff.torque(dyn, X[sk.X_Q].reshape(n, N), X[sk.X_DQ].reshape(n, N)
+                                   ).reshape(-1)
+        self.S = S
+        self.W = np.zeros((ck.CW_ROWS, m))
+        self.W[ck.CW_ONES] = 1.0
+        self.TH, self.ring, self.wd, self.ist, self.fst = ctrl_kd.memory
+        self.LW = 3 + 3 * N + sk.N_LOGGED * ml + ml * self.KW
+        self.LOG = np.empty((steps // self.log_every + 1, self.LW))
+
+    def args(self, k: int, ddq0, Minv) -> tuple:
+        return (k, self.P, self.IP, ddq0, Minv, self.X, self.XD, self.S, self.W, self.TH,
+                self.ring, self.wd, self.ist, self.fst, self.LOG)
+
+    def nn(self, a: np.ndarray) -> np.ndarray:
+        return a.reshape(self.n, self.N)
+
+    def theta(self) -> np.ndarray:
+        return self.TH[ck.TH_THETA, :, :self.KW].reshape(self.n, self.N, self.KW)
+
+    def traj(self, li: int) -> dict:
+        """The logged arrays in the results layout (docs/architecture.md); the arm axis
+        holds the logged arms."""
+        N, KW = self.N, self.KW
+        na = self.log_arms.size
+        ml = na * N
+        L = self.LOG[:li]
+        out = {"t": L[:, 0].copy(), "beta": L[:, 1].copy(), "envelope": L[:, 2].copy()}
+        for c, key in enumerate(("q_L", "v_0", "h_0")):
+            out[key] = L[:, 3 + c * N:3 + (c + 1) * N].copy()
+        base = 3 + 3 * N
+        for c, key in enumerate(LOG_KEYS_NN):
+            out[key] = L[:, base + c * ml:base + (c + 1) * ml].reshape(li, na, N).copy()
+        base += len(LOG_KEYS_NN) * ml
+        out["theta"] = L[:, base:base + ml * KW].reshape(li, na, N, KW).copy()
+        return out

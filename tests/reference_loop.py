@@ -1,0 +1,154 @@
+"""The oracle of the engine's fused loop: the closed loop written component by
+component, in numpy, calling the component classes' own methods (observer
+``derivatives``, controller ``compute``, faults ``apply``, the Formation's checked
+dynamics API with ABA at the full torque). This was the engine's generic path before
+issue 9; the tests keep it as an independent computation of the same laws."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mmctl.errors import DomainError, MmctlError, SimulationError
+from mmctl.sim.engine import LOG_KEYS_NN, System, _check_finite, domain_to_simulation_error
+
+
+def reference_simulate(scenario, duration):
+    """(traj, integrals, status) of ``scenario`` over ``duration`` s, component by component."""
+    sysm = System(scenario)
+    s = scenario
+    dt = s.simulation.dt
+    T = float(duration)
+    steps = int(round(T / dt))
+    log_every = s.simulation.log_every
+    n, N = sysm.n, sysm.N
+    form, obs, leader, ctrl = sysm.formation, sysm.observer, sysm.leader, sysm.controller
+    ff_kind, ff_scale = s.feedforward.kind, s.feedforward.scale
+    rk4 = s.simulation.integrator == "rk4"
+
+    st = sysm.initial_state()
+    q, dq, qhat, v, h = st["q"], st["dq"], st["qhat"], st["v"], st["h"]
+    surf, theta, g1, g2 = st["surface"], st["theta"], st["gamma1"], st["gamma2"]
+
+    n_log = steps // log_every + 1
+    log = {k: np.full((n_log, n, N), np.nan) for k in LOG_KEYS_NN}
+    log["theta"] = np.full((n_log,) + theta.shape, np.nan)
+    for k in ("q_L", "v_0", "h_0"):
+        log[k] = np.full((n_log, N), np.nan)
+    log["t"] = np.full(n_log, np.nan)
+    log["beta"] = np.full(n_log, np.nan)
+    log["envelope"] = np.full(n_log, np.nan)
+    iae = np.zeros((n, N)); itae = np.zeros((n, N)); isv = np.zeros((n, N))
+    isv_fb = np.zeros((n, N))            # ∫ (τ_cmd − feed-forward)² dt: the feedback part
+    reversals = np.zeros((n, N))         # direction reversals of τ_cmd after Ta, full rate
+    prev_tau = None
+    prev_dtau = np.zeros((n, N))
+    Ta = s.qppc.Ta
+
+    status, err = "ok", None
+    li = 0
+    k = 0
+    try:
+        for k in range(steps + 1):
+            t = k * dt
+            lead = leader(t)
+            qhat_dot, v_dot, h_dot = obs.derivatives(qhat, v, h, lead)
+            Minv = form.inverse_mass(q)
+            Ht = np.diagonal(Minv, axis1=1, axis2=2)
+            try:
+                out = ctrl.compute(t, q, dq, qhat, qhat_dot, v, Ht, surf, theta, g1, g2)
+            except DomainError as exc:
+                raise domain_to_simulation_error(exc, t) from None
+            tau_cmd = out.tau_gamma
+            if ff_kind == "gravity":
+                tau_cmd = tau_cmd + ff_scale * form.gravity(q)
+            elif ff_kind == "nonlinear":
+                tau_cmd = tau_cmd + ff_scale * form.nonlinear_effects(q, dq)
+            tau_app = sysm.apply_faults(tau_cmd, t)
+            tau_tot = tau_app + sysm.disturbance(t)
+
+            if k % log_every == 0:
+                log["t"][li] = t
+                for key, val in (("q", q), ("dq", dq), ("qhat", qhat), ("v", v), ("h", h),
+                                 ("E", out.E), ("e", out.e), ("sigma", out.sigma),
+                                 ("tau_h", out.tau_h), ("tau_cmd", tau_cmd),
+                                 ("tau_applied", tau_app), ("gamma1", g1), ("gamma2", g2)):
+                    log[key][li] = val
+                log["theta"][li] = theta
+                log["q_L"][li], log["v_0"][li], log["h_0"][li] = lead.q, lead.v, lead.h
+                log["beta"][li] = sysm.qppc.beta(t)
+                log["envelope"][li] = sysm.qppc.envelope(t)
+                li += 1
+            if k == steps:
+                break
+            # full-rate metrics (rectangle rule on the held step, eq. Table 5)
+            aE = np.abs(out.E)
+            iae += aE * dt
+            itae += t * aE * dt
+            isv += tau_cmd * tau_cmd * dt
+            isv_fb += out.tau_gamma * out.tau_gamma * dt
+            if prev_tau is not None:
+                dtau = tau_cmd - prev_tau
+                if t >= Ta:
+                    reversals += (dtau * prev_dtau) < 0.0
+                prev_dtau = dtau
+            prev_tau = tau_cmd
+
+            # ---- integrate
+            if rk4:
+                q, dq = _rk4_plant(form, q, dq, tau_app, sysm, t, dt)
+            else:
+                ddq = form.forward_dynamics(q, dq, tau_tot)
+                dq = dq + dt * ddq
+                q = q + dt * dq
+            qhat = qhat + dt * qhat_dot
+            v = v + dt * v_dot
+            h = h + dt * h_dot
+            surf = surf + dt * out.surface_dot
+            theta = theta + dt * out.theta_dot
+            g1, g2 = ctrl.compensator.project(g1 + dt * out.gamma1_dot, g2 + dt * out.gamma2_dot)
+            _check_finite(t + dt, q=q, dq=dq, theta=theta, gamma1=g1, gamma2=g2, sigma=out.sigma,
+                          context=(out.E, tau_cmd))
+    except SimulationError as exc:
+        status, err = str(exc), exc
+    except MmctlError as exc:
+        status = f"t = {k * dt:.4f} s: {exc}"
+        err = SimulationError(status, time=k * dt)
+    traj = {key: val[:li] for key, val in log.items()}
+    t_end = (k * dt) if status != "ok" else steps * dt
+    integrals = {"IAE": iae, "ITAE": itae, "ISV": isv, "ISV_feedback": isv_fb,
+                 "tau_reversals_per_s": reversals / max(t_end - Ta, dt)}
+    return traj, integrals, status, sysm
+
+
+
+
+def _rk4_plant(form, q, dq, tau_app, sysm, t, dt):
+    def f(tt, qq, vv):
+        return vv, form.forward_dynamics(qq, vv, tau_app + sysm.disturbance(tt))
+    k1q, k1v = f(t, q, dq)
+    k2q, k2v = f(t + dt / 2, q + dt / 2 * k1q, dq + dt / 2 * k1v)
+    k3q, k3v = f(t + dt / 2, q + dt / 2 * k2q, dq + dt / 2 * k2v)
+    k4q, k4v = f(t + dt, q + dt * k3q, dq + dt * k3v)
+    return (q + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
+            dq + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+
+
+def _check_finite(t: float, context=None, **arrays) -> None:
+    for name, a in arrays.items():
+        if not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a))[0]
+            arm = int(bad[0]) if a.ndim >= 1 else None
+            jnt = int(bad[1]) if a.ndim >= 2 else None
+            where = f"arm {arm + 1}" + (f", joint {jnt + 1}" if jnt is not None else "")
+            hint = ""
+            if context is not None:
+                E, tau = context
+                with np.errstate(invalid="ignore"):
+                    hint = (f"; the step before: max |E| = {np.nanmax(np.abs(E)):.4g} rad, "
+                            f"max |tau_cmd| = {np.nanmax(np.abs(tau)):.4g} N*m")
+            raise SimulationError(f"t = {t:.4f} s: {name} went non-finite at {where} "
+                                  f"(value {float(a[tuple(bad)])!r}){hint}", time=t, arm=arm,
+                                  joint=jnt, quantity=name, value=float(a[tuple(bad)]))
+
+
