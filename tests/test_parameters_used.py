@@ -1,0 +1,214 @@
+"""No parameter silently dropped (issue 9): every field of every parameter dataclass a
+scenario can set, for the active components, changes the engine's trajectory when it
+is perturbed. A field that the engine packed for no kernel (or a kernel that ignores
+its slot) leaves the trajectory bit-identical and fails here.
+
+The base is ``paper.toml`` over 0.6 s with the fault moved to 0.3 s (so that the
+fault's parameters act within the run). Fields that cannot act on the dynamics are
+listed in EXEMPT with the reason, and checked for the effect they do have."""
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from mmctl.control.learners import LEARNER_PARAMS
+from mmctl.control.surfaces import SURFACE_PARAMS
+from mmctl.sim.engine import simulate
+from mmctl.sim.scenario import load_scenario
+
+DURATION = 0.6
+BASE_OVER = {"faults": [{"Phi": 0.9, "delta_bias": 0.05, "delta_amp": 0.05,
+                         "delta_omega": 0.8, "onset": 0.3, "arms": "all", "joints": "all"}]}
+
+#: fields with no effect on the trajectory by design, and why
+EXEMPT = {
+    ("formation", "spacing"): "base translation: fixed-base dynamics do not depend on it "
+                              "(placement for the 3-D view; checked on meta.base_poses)",
+    ("formation", "locked_joints"): "the Table-2 arms have no joint to lock (ArmModel tests)",
+    ("formation", "base_poses"): "checked under physical gravity below (paper gravity is a "
+                                 "constant torque)",
+    ("observer", "h_law"): "two forms of the same law (eq. 8 resolved or solved); "
+                           "test_multiagent checks they agree",
+}
+
+#: fields that act only under another setting of the same component: the setting
+#: under which both the reference and the perturbed run are made
+CONTEXT = {
+    # the barrier exponent acts only on the raw error with a finite envelope ρ (with
+    # error = "qppc" or while β >= 1, ρ = ∞ and the gain is k1, A-7/A-8)
+    ("surface", "case1", "k2"): {"surface": {"case1": {"error": "raw"}},
+                                 "initial": {"q": [0.2, 0.2], "qhat": [0.2, 0.2]},
+                                 "qppc": {"beta0": 0.9, "beta_inf": 0.5, "Ta": 0.5}},
+}
+
+
+def _merge(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _base():
+    return load_scenario("paper").with_overrides(BASE_OVER)
+
+
+@functools.lru_cache(maxsize=None)
+def _run_key(over_key: str):
+    import json
+    over = json.loads(over_key)
+    scen = _base().with_overrides(over) if over else _base()
+    with np.errstate(all="ignore"):
+        res = simulate(scen, duration=over.get("_duration", DURATION) if False else DURATION,
+                       progress=False)
+    return res
+
+
+def _run(over: dict):
+    import json
+    return _run_key(json.dumps(over, sort_keys=True))
+
+
+def _perturb(value, field_name: str, choices=None):
+    """A different, valid value of the same kind."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, str):
+        others = [c for c in (choices or ()) if c != value]
+        return others[0] if others else None
+    if isinstance(value, (int, float)):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value + 1 if field_name != "L" else max(1, value // 2)
+        return value * 1.1 if value != 0 else 0.1
+    if isinstance(value, tuple):
+        if not value:
+            return None
+        v = list(value)
+        v[0] = _perturb(v[0], field_name)
+        return v
+    return None
+
+
+CHOICES = {"h_law": ("closed", "coupled"), "gain_exponent": ("2c", "c"),
+           "input_gain": ("paper", "exact"), "error": ("raw", "qppc"),
+           "integrator": ("semi-implicit-euler", "rk4"), "gravity": ("paper", "physical"),
+           "kind": ("none", "gravity", "nonlinear")}
+
+
+def _cases():
+    scen = load_scenario("paper").with_overrides(BASE_OVER)
+    cases = []
+    plain = {"simulation": scen.simulation, "formation": scen.formation, "graph": scen.graph,
+             "leader": scen.leader, "initial": scen.initial, "disturbance": scen.disturbance,
+             "feedforward": scen.feedforward, "observer": scen.observer, "qppc": scen.qppc,
+             "compensation": scen.compensation}
+    for sec, obj in plain.items():
+        for f in dataclasses.fields(obj):
+            if (sec, f.name) in EXEMPT:
+                continue
+            cases.append((sec, None, f.name, getattr(obj, f.name)))
+    for kind, cls in SURFACE_PARAMS.items():
+        alt = scen.surface.options["alternatives"].get(kind, {})
+        params = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in alt.items()})
+        for f in dataclasses.fields(cls):
+            cases.append(("surface", kind, f.name, getattr(params, f.name)))
+    for kind in ("cnnodp", "actor_critic"):
+        cls = LEARNER_PARAMS[kind]
+        lp = load_scenario("paper").with_overrides({"learner": {"kind": kind}}).learner.params
+        for f in dataclasses.fields(cls):
+            cases.append(("learner", kind, f.name, getattr(lp, f.name)))
+    for f in dataclasses.fields(type(scen.faults[0])):
+        cases.append(("faults", None, f.name, getattr(scen.faults[0], f.name)))
+    return cases
+
+
+def _override(sec, kind, name, value):
+    if sec == "surface":
+        return _merge(CONTEXT.get((sec, kind, name), {}),
+                      {"surface": {"kind": kind, kind: {name: value}}})
+    if sec == "learner":
+        sub = {"kind": kind, name: value}
+        if kind == "cnnodp" and name == "L":
+            sub = {"kind": kind, "cnnodp": {"L": value}}
+        return {"learner": sub}
+    if sec == "faults":
+        f = dict(BASE_OVER["faults"][0])
+        f[name] = value
+        return {"faults": [f]}
+    return {sec: {name: value}}
+
+
+def _reference(sec, kind, name=None):
+    """The unperturbed run with the same component kind active."""
+    if sec == "surface":
+        return _run(_merge(CONTEXT.get((sec, kind, name), {}), {"surface": {"kind": kind}}))
+    if sec == "learner":
+        return _run({"learner": {"kind": kind}})
+    return _run({})
+
+
+def _value_for(sec, kind, name, value):
+    if sec == "faults" and name in ("arms", "joints"):
+        return [1] if value is None else "all"
+    if sec == "disturbance" and name == "arms":
+        return [1, 2] if value == "all" else "all"
+    if sec == "graph" and name == "edges":
+        return [list(e) for e in value] + [[1, 7]]
+    if sec == "graph" and name == "pinned":
+        return list(value) + [2]
+    if sec == "formation" and name == "arms":
+        return ["R-2"] + list(value[1:])
+    if sec == "formation" and name == "paper_gravity":
+        return [9.8, 9.0]
+    if sec == "learner" and name == "sample_every":
+        return 0.02 if value is None else None
+    if name == "kind" and sec == "feedforward":
+        return "nonlinear" if value != "nonlinear" else "gravity"
+    if sec == "simulation" and name == "duration":
+        return None                                  # the run's horizon: see below
+    if sec == "simulation" and name == "log_dt":
+        return 0.02
+    return _perturb(value, name, CHOICES.get(name))
+
+
+CASES = _cases()
+
+
+@pytest.mark.parametrize("sec, kind, name, value", CASES,
+                         ids=[f"{c[0]}.{c[1] + '.' if c[1] else ''}{c[2]}" for c in CASES])
+def test_perturbing_a_parameter_changes_the_trajectory(sec, kind, name, value):
+    new = _value_for(sec, kind, name, value)
+    if sec == "simulation" and name == "duration":
+        # the horizon: the scenario's own duration is what `mmctl run` uses
+        scen = _base().with_overrides({"simulation": {"duration": 0.5}})
+        res = simulate(scen, progress=False)
+        assert res.traj["t"][-1] == pytest.approx(0.5)
+        return
+    assert new is not None, f"no perturbation for {sec}.{name} = {value!r}"
+    ref = _reference(sec, kind, name)
+    pert = _run(_override(sec, kind, name, new))
+    assert ref.ok or (sec, kind, name) in CONTEXT, ref.status
+    a, b = ref.traj, pert.traj
+    same = (a["t"].shape == b["t"].shape
+            and all(np.array_equal(a[k], b[k], equal_nan=True)
+                    for k in ("q", "dq", "qhat", "tau_cmd", "tau_applied", "theta")))
+    assert not same, f"{sec}.{kind or ''}.{name}: {value!r} -> {new!r} left the trajectory unchanged"
+
+
+def test_exempt_fields_have_their_documented_effect():
+    # spacing moves the bases (meta) but not the dynamics
+    a = _run({})
+    b = _run({"formation": {"spacing": 7.5}})
+    assert a.meta["base_poses"] != b.meta["base_poses"]
+    np.testing.assert_array_equal(a.traj["q"], b.traj["q"])
+    # base rotations act through physical gravity
+    phys = {"formation": {"gravity": "physical"}, "feedforward": {"kind": "gravity"}}
+    tilted = [[0.0, 0.0, 0.0, 0.3, 0.0, 0.0]] + [[3.0 * k, 0.0, 0.0, 0.0, 0.0, 0.0]
+                                                 for k in range(1, 7)]
+    c = _run(phys)
+    d = _run({**phys, "formation": {"gravity": "physical", "base_poses": tilted}})
+    assert c.ok and not np.array_equal(c.traj["q"], d.traj["q"])
