@@ -11,11 +11,12 @@ import math
 
 import pytest
 
-from mmctl.analysis import compare as K
+from mmctl import study as K
 from mmctl.analysis.paper_tables import TABLE5
 from mmctl.cli import main
 from mmctl.errors import ParameterError
 from mmctl.sim.scenario import load_scenario
+from mmctl.study.table5 import table5_rows
 
 REQUIRED_CLAIMS = {
     "max_position_error_reduction", "peak_torque_reduction", "lowest_IAE", "lowest_ITAE",
@@ -143,7 +144,7 @@ def test_row_builder_on_a_constructed_failed_run():
             "case3": {"ok": False, "status": "gamma1 went non-finite at arm 2, joint 1",
                       "stop": {"time": 0.005},
                       "metrics": _metrics([1.0, 1.0], status="gamma1 went non-finite")}}
-    rows = K._rows_for(runs)
+    rows = table5_rows(runs)
     assert [r["strategy"] for r in rows] == ["Case 3", "AGITSMC"]
     bad = rows[0]
     assert bad["ours"] is None and bad["rank_ours"]["IAE"] == [None, None]

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from mmctl.analysis import compare as K
+from mmctl import study as K
 from mmctl.analysis.paper_tables import TABLE5
 
 

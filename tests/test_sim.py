@@ -138,8 +138,8 @@ def test_results_written_complete(tmp_path):
     assert rio.is_complete(out)
     m = json.loads((out / "metrics.json").read_text())
     assert m["status"] == "ok" and len(m["per_joint"]["IAE"]) == 2
-    traj, meta, _ = rio.load_result(out)
-    assert traj["q"].shape[1:] == (7, 2) and meta["n"] == 7
+    loaded = rio.load_result(out)
+    assert loaded.traj["q"].shape[1:] == (7, 2) and loaded.meta["n"] == 7
 
 
 def test_interrupted_write_leaves_no_half_file(tmp_path):

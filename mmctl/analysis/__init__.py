@@ -1,23 +1,20 @@
-"""Analysis layer: run metrics (metrics.json), the paper's figures, Table 5 and the
-paper's claims checked against our runs.
+"""Analysis layer: per-run measures (metrics.json), the paper's tables and figures.
 
-* :mod:`mmctl.analysis.metrics` — :func:`compute_metrics` and JSON / atomic-write helpers;
+* :mod:`mmctl.analysis.metrics` — :func:`compute_metrics` and the per-run measures;
 * :mod:`mmctl.analysis.paper_tables` — the paper's Table 5 and headline figures;
-* :mod:`mmctl.analysis.claims` — claims.json objects, Table 5 beside the paper's, report;
 * :mod:`mmctl.analysis.figures` — Figures 3, 5-19 (matplotlib, Agg canvas; imported
-  lazily, so ``import mmctl.analysis`` does not load matplotlib).
+  lazily, so ``import mmctl.analysis`` does not load matplotlib);
+* :mod:`mmctl.analysis.pipeline` — run a scenario and write its result folder.
 
+Studies of many runs (the comparative study, its claims, Table 5 beside the paper's,
+the report) are one layer up, in :mod:`mmctl.study`. A result folder is read with
+:func:`mmctl.sim.results.load_result`; JSON goes through :func:`mmctl._io.to_jsonable`.
 Definitions are in ``docs/notes/analysis.md``.
 """
 from __future__ import annotations
 
-from .claims import (build_table5, claim_cnnodp_faster, claim_cnnodp_smaller_error,
-                     claim_critic_cost_ratio, claim_max_position_error_reduction,
-                     claim_peak_torque_reduction, claims_lowest_indices, make_claim,
-                     measure_step_cost, rankings, table5_markdown, write_claims_json,
-                     write_report_md, write_table5_csv, write_table5_md)
 from .metrics import (atomic_write_bytes, atomic_write_text, compute_metrics,
-                      convergence_measures, load_run, to_jsonable, write_metrics_json)
+                      convergence_measures, write_metrics_json)
 from .paper_tables import HEADLINE, STRATEGIES, TABLE5, canonical_strategy
 
 _FIGURE_NAMES = ("save_run_figures", "save_comparison_figures", "fig03_graph",
@@ -26,14 +23,9 @@ _FIGURE_NAMES = ("save_run_figures", "save_comparison_figures", "fig03_graph",
                  "fig_error_domain", "fig_control_inputs")
 
 __all__ = [
-    "compute_metrics", "convergence_measures", "to_jsonable", "write_metrics_json",
-    "load_run", "atomic_write_text", "atomic_write_bytes",
-    "TABLE5", "STRATEGIES", "HEADLINE", "canonical_strategy",
-    "make_claim", "claim_max_position_error_reduction", "claim_peak_torque_reduction",
-    "claims_lowest_indices", "claim_cnnodp_faster", "claim_cnnodp_smaller_error",
-    "claim_critic_cost_ratio", "measure_step_cost", "build_table5", "rankings",
-    "table5_markdown", "write_table5_csv", "write_table5_md", "write_claims_json",
-    "write_report_md", *_FIGURE_NAMES,
+    "compute_metrics", "convergence_measures", "write_metrics_json",
+    "atomic_write_text", "atomic_write_bytes",
+    "TABLE5", "STRATEGIES", "HEADLINE", "canonical_strategy", *_FIGURE_NAMES,
 ]
 
 

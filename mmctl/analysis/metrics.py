@@ -32,29 +32,38 @@ A partial run (a state went non-finite) is measured on its finite prefix: the
 trajectory is cut at the first sample where ``t``, ``q``, ``E`` or ``tau_cmd`` is not
 finite (``samples_used`` / ``nonfinite_from_t`` say where).
 
+A run that stopped before Ta (or a run too short to reach it) has no "after Ta"
+window: every measure defined on it (``max_abs_E_after_Ta``, the chatter rates
+``tau_sign_changes_per_s`` / ``tau_reversals_per_s``) is ``null`` ("n/a"), not 0, and
+so is ``envelope_violations`` when no sample had β < 1 (nothing was checked).
+
+β(t) and the envelope tan(π β / 2) of a trajectory that did not log them come from
+the QPPC component itself (:class:`mmctl.control.qppc.QPPC` built from
+``meta["qppc"]``; docs/equations.md section 4, eqs. 14 and 17-18), never from a second
+copy of the formula.
+
 JSON: every number is a Python float or int; NaN becomes ``null`` and ±inf the
-strings ``"inf"`` / ``"-inf"`` (:func:`to_jsonable`); a quantity that cannot be
-measured (no sample after Ta, a zero-length run) is ``null``.
+strings ``"inf"`` / ``"-inf"`` (:func:`mmctl._io.to_jsonable`, the one converter); a
+quantity that cannot be measured (no sample after Ta, a zero-length run) is ``null``.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from .._io import atomic_write_bytes, atomic_write_text  # noqa: F401 (re-exported)
+from .._io import atomic_write_bytes, atomic_write_json, atomic_write_text  # noqa: F401
+from .._io import to_jsonable
 from ..errors import ParameterError
 
 __all__ = [
-    "compute_metrics", "to_jsonable", "atomic_write_text", "atomic_write_bytes",
-    "write_metrics_json", "load_run", "envelope_from", "beta_from_params",
+    "compute_metrics", "atomic_write_text", "atomic_write_bytes",
+    "write_metrics_json", "envelope_from", "qppc_of", "beta_series", "envelope_series",
     "settling_time", "mean_abs_last", "sign_change_rate", "trapezoid",
-    "convergence_measures", "beta_inf_of",
+    "convergence_measures", "beta_inf_of", "reached_Ta",
     "CONVERGENCE_BAND", "CONVERGENCE_WINDOW_S",
 ]
 
@@ -66,53 +75,10 @@ CONVERGENCE_WINDOW_S = 100.0
 _NN_KEYS = ("q", "qhat", "v", "E", "tau_cmd")
 
 
-# --------------------------------------------------------------------------- JSON / IO
-def to_jsonable(obj: Any) -> Any:
-    """Convert numpy scalars/arrays, tuples, Paths and non-finite floats into plain JSON.
-
-    NaN -> ``None``; +inf / -inf -> ``"inf"`` / ``"-inf"``; dict keys -> ``str``.
-    """
-    if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        x = float(obj)
-        if math.isnan(x):
-            return None
-        if math.isinf(x):
-            return "inf" if x > 0 else "-inf"
-        return x
-    if isinstance(obj, Path):
-        return str(obj)
-    if obj is None or isinstance(obj, str):
-        return obj
-    raise TypeError(f"cannot convert {type(obj).__name__} to JSON: {obj!r}")
-
-
+# --------------------------------------------------------------------------- JSON
 def write_metrics_json(path: str | os.PathLike, metrics: Mapping) -> Path:
-    """Write a metrics dict as strict JSON (see :func:`to_jsonable`), atomically."""
-    text = json.dumps(to_jsonable(metrics), indent=2, allow_nan=False)
-    return atomic_write_text(path, text + "\n")
-
-
-def load_run(folder: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
-    """Read ``trajectory.npz`` and ``meta.json`` of a results folder into memory."""
-    folder = Path(folder)
-    tpath, mpath = folder / "trajectory.npz", folder / "meta.json"
-    for p in (tpath, mpath):
-        if not p.is_file():
-            raise ParameterError(f"results folder {folder}: missing {p.name}")
-    with np.load(tpath, allow_pickle=False) as npz:
-        traj = {k: np.asarray(npz[k]) for k in npz.files}
-    meta = json.loads(mpath.read_text(encoding="utf-8"))
-    return traj, meta
+    """Write a metrics dict as strict JSON (:func:`mmctl._io.to_jsonable`), atomically."""
+    return atomic_write_json(path, metrics)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -126,18 +92,39 @@ def trapezoid(y: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.sum(0.5 * (y[1:] + y[:-1]) * dt, axis=0)
 
 
-def beta_from_params(t: np.ndarray, beta0: float, beta_inf: float, Ta: float) -> np.ndarray:
-    """QPPC β(t) (Section 4 of EQUATIONS.md): quadratic from β0 to β∞ over [0, Ta]."""
-    t = np.asarray(t, dtype=float)
-    s = np.clip((Ta - t) / Ta, 0.0, None)
-    return (beta0 - beta_inf) * s * s + beta_inf
+def qppc_of(meta: Mapping | None):
+    """The QPPC component (:class:`mmctl.control.qppc.QPPC`) of a run, from
+    ``meta["qppc"]`` (beta0, beta_inf, Ta); None if meta has none."""
+    from ..control.qppc import QPPC, QPPCParams  # numba-backed: imported when needed
+    if meta is None or not isinstance(meta.get("qppc"), Mapping):
+        return None
+    qp = meta["qppc"]
+    try:
+        return QPPC(QPPCParams(beta0=float(qp["beta0"]), beta_inf=float(qp["beta_inf"]),
+                               Ta=float(qp["Ta"])))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ParameterError(f"meta['qppc'] = {dict(qp)!r} is not a QPPC parameter set: "
+                             f"{exc}") from None
+
+
+def beta_series(t: np.ndarray, qppc) -> np.ndarray:
+    """β at each time of ``t`` (eq. 14), evaluated by ``qppc.beta`` (the QPPC kernel)."""
+    return np.array([qppc.beta(x) for x in np.asarray(t, dtype=float).ravel()],
+                    dtype=float).reshape(np.shape(t))
+
+
+def envelope_series(t: np.ndarray, qppc) -> np.ndarray:
+    """tan(π β / 2) at each time of ``t`` (eqs. 17-18; inf while β >= 1), by
+    ``qppc.envelope``."""
+    return np.array([qppc.envelope(x) for x in np.asarray(t, dtype=float).ravel()],
+                    dtype=float).reshape(np.shape(t))
 
 
 def envelope_from(traj: Mapping, meta: Mapping | None = None) -> np.ndarray:
     """The envelope tan(π β / 2) per logged sample (inf while β >= 1).
 
-    Taken from ``traj["envelope"]``, else computed from ``traj["beta"]``, else from
-    ``meta["qppc"]`` (beta0, beta_inf, Ta)."""
+    Taken from ``traj["envelope"]``, else computed from ``traj["beta"]``, else from the
+    QPPC of ``meta["qppc"]`` (:func:`qppc_of`)."""
     t = np.asarray(traj["t"], dtype=float)
     if "envelope" in traj:
         env = np.asarray(traj["envelope"], dtype=float)
@@ -146,22 +133,19 @@ def envelope_from(traj: Mapping, meta: Mapping | None = None) -> np.ndarray:
         return env
     if "beta" in traj:
         beta = np.asarray(traj["beta"], dtype=float)
-    elif meta is not None and "qppc" in meta:
-        qp = meta["qppc"]
-        beta = beta_from_params(t, qp["beta0"], qp["beta_inf"], qp["Ta"])
-    else:
+        with np.errstate(over="ignore"):
+            return np.where(beta < 1.0, np.tan(np.pi * np.minimum(beta, 1.0) / 2.0), np.inf)
+    qp = qppc_of(meta)
+    if qp is None:
         raise ParameterError("trajectory has neither 'envelope' nor 'beta' and meta has no 'qppc'")
-    with np.errstate(over="ignore"):
-        return np.where(beta < 1.0, np.tan(np.pi * np.minimum(beta, 1.0) / 2.0), np.inf)
+    return envelope_series(t, qp)
 
 
 def _beta(traj: Mapping, meta: Mapping | None) -> np.ndarray | None:
     if "beta" in traj:
         return np.asarray(traj["beta"], dtype=float)
-    if meta is not None and "qppc" in meta:
-        qp = meta["qppc"]
-        return beta_from_params(traj["t"], qp["beta0"], qp["beta_inf"], qp["Ta"])
-    return None
+    qp = qppc_of(meta)
+    return beta_series(traj["t"], qp) if qp is not None else None
 
 
 def beta_inf_of(traj: Mapping, meta: Mapping | None) -> float:
@@ -172,6 +156,12 @@ def beta_inf_of(traj: Mapping, meta: Mapping | None) -> float:
     if b is None or b.size == 0:
         raise ParameterError("cannot tell beta_inf: meta has no 'qppc' and the trajectory no 'beta'")
     return float(b[-1])
+
+
+def reached_Ta(t: np.ndarray, Ta: float) -> bool:
+    """Whether a run has logged samples at or after Ta (its "after Ta" measures exist)."""
+    t = np.asarray(t, dtype=float)
+    return bool(np.any(t >= Ta))
 
 
 def settling_time(t: np.ndarray, E: np.ndarray, threshold: float) -> float | None:
@@ -285,7 +275,9 @@ def compute_metrics(traj: Mapping[str, np.ndarray], meta: Mapping, *, Ta: float 
     (n, N), used instead of integrating the logged samples.
 
     Keys: scenario, status, partial, duration, t_end, dt, log_dt, arms (the number of
-    follower arms n), arm_specs (meta's arm specs), dof,
+    follower arms n; with ``meta["log_arms"]`` the per-arm measures of the logged
+    arrays cover the logged arms only, the integrals every arm), arm_specs (meta's
+    arm specs), dof,
     wall_time_s, Ta, samples, samples_used, nonfinite_from_t, integrals_source,
     per_joint {IAE, ITAE, ISV: [N]}, per_arm {IAE, ITAE, ISV: [[N]] * n},
     max_abs_E_after_Ta / max_abs_tracking_error_after_Ta {per_arm, per_joint, overall},
@@ -314,6 +306,9 @@ def compute_metrics(traj: Mapping[str, np.ndarray], meta: Mapping, *, Ta: float 
         except (KeyError, TypeError):
             raise ParameterError("compute_metrics: Ta not given and meta has no qppc.Ta") from None
     Ta = float(Ta)
+    # a run that logged only some arms (meta["log_arms"], 1-based): the integrals
+    # cover every arm, the logged measures the logged ones
+    n_all = int(meta.get("n", n)) if meta.get("log_arms") is not None else n
 
     env_full = envelope_from(tr, meta)
     beta_full = _beta(tr, meta)
@@ -333,8 +328,9 @@ def compute_metrics(traj: Mapping[str, np.ndarray], meta: Mapping, *, Ta: float 
             if key not in integrals:
                 raise ParameterError(f"integrals: missing {key!r}")
             a = np.asarray(integrals[key], dtype=float)
-            if a.shape != (n, N):
-                raise ParameterError(f"integrals[{key!r}] has shape {a.shape}, expected {(n, N)}")
+            if a.shape != (n_all, N):
+                raise ParameterError(f"integrals[{key!r}] has shape {a.shape}, "
+                                     f"expected {(n_all, N)}")
             per_arm[key] = a
         if "ISV_feedback" in integrals:      # ∫ (τ_cmd − model feed-forward)² dt
             per_arm["ISV_feedback"] = np.asarray(integrals["ISV_feedback"], dtype=float)
@@ -394,6 +390,11 @@ def compute_metrics(traj: Mapping[str, np.ndarray], meta: Mapping, *, Ta: float 
     conv = convergence_measures(cut, meta, band=band, window_s=window_s)
 
     duration = meta.get("duration")
+    t_run = meta.get("t_end")
+    if not isinstance(t_run, (int, float)):
+        t_run = float(tr["t"][-1]) if T else None
+    has_reversals = (integrals is not None and "tau_reversals_per_s" in integrals
+                     and t_run is not None and t_run > Ta)
     out = {
         "scenario": meta.get("scenario"),
         "status": meta.get("status", "ok"),
@@ -402,7 +403,7 @@ def compute_metrics(traj: Mapping[str, np.ndarray], meta: Mapping, *, Ta: float 
         "t_end": float(t[-1]) if t.size else None,
         "dt": meta.get("dt"),
         "log_dt": log_dt,
-        "arms": n,
+        "arms": n_all,
         "arm_specs": list(meta.get("arms", [])),
         "dof": int(meta.get("dof", N)),
         "wall_time_s": meta.get("wall_time_s"),
@@ -416,7 +417,8 @@ def compute_metrics(traj: Mapping[str, np.ndarray], meta: Mapping, *, Ta: float 
         "max_abs_E_after_Ta": _stat_block(max_E),
         "max_abs_tracking_error_after_Ta": _stat_block(max_track),
         "peak_abs_tau": peak_block,
-        "envelope_violations": int(np.sum(per_arm_viol)),
+        # n/a (null) when no sample had beta < 1: nothing was checked
+        "envelope_violations": int(np.sum(per_arm_viol)) if env_detail["samples_checked"] else None,
         "envelope_violations_detail": env_detail,
         "final_observer_error": obs,
         "theta_final": theta_final,
@@ -425,12 +427,11 @@ def compute_metrics(traj: Mapping[str, np.ndarray], meta: Mapping, *, Ta: float 
         # full-rate chatter measure from the engine: direction reversals of τ_cmd per
         # second after Ta (a smooth torque reverses ~2x per period of its fastest
         # component, the 3 rad/s disturbance: ~1/s; step-rate chatter: ~1/(2 dt))
+        # (n/a when the run ended at or before Ta: the engine then counts over no time)
         "tau_reversals_per_s": (float(np.mean(integrals["tau_reversals_per_s"]))
-                                if integrals is not None and "tau_reversals_per_s" in integrals
-                                else None),
+                                if has_reversals else None),
         "tau_reversals_per_s_max": (float(np.max(integrals["tau_reversals_per_s"]))
-                                    if integrals is not None and "tau_reversals_per_s" in integrals
-                                    else None),
+                                    if has_reversals else None),
         "convergence": conv,
     }
     return to_jsonable(out)

@@ -1,6 +1,6 @@
 """The paper's published numbers: Table 5 and the headline claims.
 
-Values copied from EQUATIONS.md section 9 (itself copied from the paper's Table 5):
+Values copied from docs/equations.md section 9 (itself copied from the paper's Table 5):
 IAE = ∫₀³⁵⁰ |E| dt, ITAE = ∫₀³⁵⁰ t |E| dt, ISV = ∫₀³⁵⁰ τ² dt, averaged over the seven
 arms, per joint.
 """

@@ -1,6 +1,6 @@
 """``mmctl compare [SCENARIO] [--out DIR] [--duration S] [--strategies a,b,...]
 [--workers N] [--no-literal] [--quiet]``: the comparative study of Section 4.3
-(Table 5, the headline claims, Figures 10-19). See :mod:`mmctl.analysis.compare`."""
+(Table 5, the headline claims, Figures 10-19). See :mod:`mmctl.study.compare`."""
 from __future__ import annotations
 
 import os
@@ -9,7 +9,7 @@ from ..errors import ParameterError
 
 
 def add_parser(sub) -> None:
-    from ..analysis.compare import LITERAL_SCENARIO, STRATEGIES
+    from ..study.strategies import LITERAL_SCENARIO, STRATEGIES
     p = sub.add_parser(
         "compare", help="the comparative study of Section 4.3 (Table 5, claims, Figures 10-19)",
         description="Run the four sliding surfaces (AGITSMC, Case 1-3, learner CNNODP) and the "
@@ -35,7 +35,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from ..analysis.compare import STRATEGY_LABELS, parse_strategies, run_comparison
+    from ..study.compare import run_comparison
+    from ..study.strategies import STRATEGY_LABELS, parse_strategies
     if args.duration is not None and not args.duration > 0:
         raise ParameterError(f"--duration must be > 0, got {args.duration}")
     if args.workers is not None and args.workers < 1:

@@ -1,4 +1,27 @@
-"""Atomic result folders.
+"""A run's result: the validated :class:`SimulationResult` type, the one loader of a
+result folder (:func:`load_result`), and atomic result folders.
+
+**SimulationResult** (in the spirit of python-control's ``TimeResponseData``): on
+construction it checks every array's name and shape against :data:`TRAJ_SHAPES` /
+:data:`INTEGRAL_SHAPES` (the list in ``docs/architecture.md``) and raises
+:class:`ResultError` naming the array, its shape and the expected one. Dimensions:
+``T`` = len(t); ``N`` = ``meta["dof"]``; ``n`` = every follower arm (``meta["n"]``,
+else ``len(meta["arms"])``); the arm axis of the logged ``(T, n, N)`` arrays is
+``len(meta["log_arms"])`` when the run logged only some arms (``meta["log_arms"]``:
+**1-based** arm numbers, as in a scenario file, unique); the integrals always cover
+all n arms; ``K`` (basis size, ``theta``'s last axis) is taken from the data. An
+engine result (``scenario`` given) must hold every name; a loaded one (``scenario``
+None) may hold a subset, but always ``t``.
+
+**load_result(folder)** reads ``meta.json``, ``trajectory.npz`` and (if present)
+``metrics.json`` into a SimulationResult with ``scenario=None``, ``integrals={}`` (the
+folder keeps the integrals inside ``metrics.json``: ``result.metrics["per_arm"]``),
+``status``/``wall_time_s`` from meta.json, ``error=None``, ``folder`` set and
+``metrics`` the parsed metrics.json (``{}`` if absent). JSON is read back with
+:func:`mmctl._io.from_jsonable` (``"inf"`` -> inf), the converter pair every JSON file
+of mmctl uses. Every problem is one :class:`ResultFolderError` line naming the file.
+
+**Atomic result folders.**
 
 Every file is written to a temporary name in the target folder and moved into place
 with :func:`os.replace`, so an interrupted run leaves either the previous complete
@@ -11,13 +34,24 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._io import (atomic_save_npz, atomic_write_bytes, atomic_write_json,  # noqa: F401
-                   atomic_write_text, json_ready)
-from ..errors import MmctlError
+                   atomic_write_text, from_jsonable, to_jsonable)
+from ..errors import MmctlError, SimulationError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .scenario import Scenario
+
+__all__ = ["SimulationResult", "load_result", "ResultError", "ResultFolderError",
+           "TRAJ_SHAPES", "INTEGRAL_SHAPES", "logged_arm_indices",
+           "begin", "finish", "is_complete", "MARKER"]
 
 MARKER = "COMPLETE"
 
@@ -39,18 +73,218 @@ def is_complete(out_dir: Path) -> bool:
     return (Path(out_dir) / MARKER).is_file()
 
 
-def load_result(out_dir: Path) -> tuple[dict, dict, dict]:
-    """``(traj, meta, metrics)`` of a result folder (metrics may be empty)."""
-    out = Path(out_dir)
-    if not out.is_dir():
-        raise MmctlError(f"result folder {str(out)!r} not found")
+
+
+# --------------------------------------------------------------------------- the result type
+class ResultError(MmctlError, ValueError):
+    """A run's arrays do not have the documented names or shapes."""
+
+
+class ResultFolderError(ResultError):
+    """A result folder (``meta.json`` + ``trajectory.npz``) is missing or malformed."""
+
+
+_TNN = ("T", "n", "N")
+#: every logged array of a run and its axes (``n``: the logged arms, see module docstring)
+TRAJ_SHAPES: dict[str, tuple[str, ...]] = {
+    "t": ("T",),
+    **{k: _TNN for k in ("q", "dq", "qhat", "v", "h", "E", "e", "sigma", "tau_h", "tau_cmd",
+                         "tau_applied", "gamma1", "gamma2")},
+    "theta": ("T", "n", "N", "K"),
+    "beta": ("T",), "envelope": ("T",),
+    "q_L": ("T", "N"), "v_0": ("T", "N"), "h_0": ("T", "N"),
+}
+#: the engine's full-rate accumulators, per arm (all n arms) and joint
+INTEGRAL_SHAPES: dict[str, tuple[str, ...]] = {
+    k: ("n_all", "N") for k in ("IAE", "ITAE", "ISV", "ISV_feedback", "tau_reversals_per_s")}
+#: what an engine result must hold besides every name of TRAJ_SHAPES
+_ENGINE_INTEGRALS = ("IAE", "ITAE", "ISV")
+
+
+def _arm_count(meta: Mapping, scenario) -> int | None:
+    if isinstance(meta.get("n"), int) and not isinstance(meta.get("n"), bool):
+        return int(meta["n"])
+    if isinstance(meta.get("arms"), list):
+        return len(meta["arms"])
+    if scenario is not None:
+        return len(scenario.formation.arms)
+    return None
+
+
+def logged_arm_indices(meta: Mapping, n: int | None = None) -> np.ndarray | None:
+    """0-based indices of the arms a run logged (``meta["log_arms"]``, 1-based), or
+    None when every arm was logged. ``n`` (all arms) bounds the numbers if given."""
+    sel = meta.get("log_arms")
+    if sel is None:
+        return None
+    if not isinstance(sel, (list, tuple)) or not sel or not all(
+            isinstance(a, (int, np.integer)) and not isinstance(a, bool) for a in sel):
+        raise ResultError(f"meta['log_arms'] must be a non-empty list of 1-based arm numbers, "
+                          f"got {sel!r}")
+    idx = np.asarray(sel, dtype=int) - 1
+    if len(set(idx.tolist())) != idx.size or idx.min() < 0 or (n is not None and idx.max() >= n):
+        raise ResultError(f"meta['log_arms'] = {list(sel)!r}: expected distinct arm numbers in "
+                          f"1..{n if n is not None else 'n'}")
+    return idx
+
+
+def _check_arrays(arrays: Mapping, shapes: Mapping[str, tuple[str, ...]], dims: dict,
+                  where: str, what: str, err) -> dict[str, np.ndarray]:
+    out = {}
+    for name, value in arrays.items():
+        if name not in shapes:
+            raise err(f"{where}: unknown {what} {name!r} (known: {', '.join(shapes)})")
+        a = np.asarray(value)
+        if not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
+            raise err(f"{where}: {name} must hold numbers, got dtype {a.dtype}")
+        axes = shapes[name]
+        ok = a.ndim == len(axes)
+        if ok:
+            for ax, size in zip(axes, a.shape):
+                if dims.get(ax) is None:
+                    dims[ax] = int(size)
+                elif dims[ax] != size:
+                    ok = False
+        if not ok:
+            want = ", ".join(f"{ax}={dims[ax]}" if dims.get(ax) is not None else ax for ax in axes)
+            raise err(f"{where}: {name} must have shape ({want}), got {a.shape}")
+        out[name] = a
+    return out
+
+
+@dataclass
+class SimulationResult:
+    """What a run produced, with its arrays checked on construction (module docstring).
+
+    ``scenario``: the :class:`~mmctl.sim.scenario.Scenario` run (None for a result
+    loaded from disk); ``traj``: the logged arrays (:data:`TRAJ_SHAPES`); ``integrals``:
+    the full-rate accumulators (:data:`INTEGRAL_SHAPES`; ``{}`` when loaded);
+    ``meta``: the meta.json dict; ``status``: "ok" or why the run stopped;
+    ``wall_time_s``; ``error``: the :class:`~mmctl.errors.SimulationError` of a stop
+    (None when loaded); ``folder``: where it was loaded from; ``metrics``: the folder's
+    metrics.json (``{}`` otherwise)."""
+
+    scenario: "Scenario | None"
+    traj: dict
+    integrals: dict
+    meta: dict
+    status: str = "ok"
+    wall_time_s: float = 0.0
+    error: SimulationError | None = field(default=None, repr=False)
+    folder: Path | None = field(default=None, repr=False)
+    metrics: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        where = (f"{self.folder / 'trajectory.npz'}" if self.folder is not None
+                 else "SimulationResult")
+        err = ResultFolderError if self.folder is not None else ResultError
+        if not isinstance(self.meta, Mapping):
+            raise err(f"{where}: meta must be a dict, got {type(self.meta).__name__}")
+        if not isinstance(self.status, str):
+            raise err(f"{where}: status must be a string, got {self.status!r}")
+        for name, d in (("traj", self.traj), ("integrals", self.integrals)):
+            if not isinstance(d, Mapping):
+                raise err(f"{where}: {name} must be a dict of arrays, got {type(d).__name__}")
+        if "t" not in self.traj:
+            raise err(f"{where}: no 't' array")
+        if self.scenario is not None:
+            missing = [k for k in TRAJ_SHAPES if k not in self.traj] + \
+                [k for k in _ENGINE_INTEGRALS if k not in self.integrals]
+            if missing:
+                raise err(f"{where}: missing {', '.join(missing)}")
+        n_all = _arm_count(self.meta, self.scenario)
+        try:
+            sel = logged_arm_indices(self.meta, n_all)
+        except ResultError as exc:
+            raise err(f"{where}: {exc}") from None
+        N = self.meta.get("dof")
+        dims = {"n_all": n_all, "n": (len(sel) if sel is not None else n_all),
+                "N": int(N) if isinstance(N, (int, np.integer)) and not isinstance(N, bool) else None}
+        self.traj = _check_arrays(self.traj, TRAJ_SHAPES, dims, where, "trajectory array", err)
+        self.integrals = _check_arrays(self.integrals, INTEGRAL_SHAPES, dims, where, "integral",
+                                       err)
+
+    # ------------------------------------------------------------------ views
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def T(self) -> int:
+        """Number of logged samples."""
+        return int(self.traj["t"].shape[0])
+
+    @property
+    def t_end(self) -> float | None:
+        """The simulated time reached (``meta["t_end"]``, else the last logged t)."""
+        t = self.meta.get("t_end")
+        if isinstance(t, (int, float)):
+            return float(t)
+        return float(self.traj["t"][-1]) if self.T else None
+
+    @property
+    def logged_arms(self) -> np.ndarray:
+        """0-based indices of the arms the (T, n, N) arrays hold (all arms if not a subset)."""
+        sel = logged_arm_indices(self.meta)
+        if sel is not None:
+            return sel
+        for k, a in self.traj.items():
+            if TRAJ_SHAPES[k][:2] == ("T", "n"):
+                return np.arange(a.shape[1])
+        return np.arange(_arm_count(self.meta, self.scenario) or 0)
+
+    def require(self, *names: str) -> SimulationResult:
+        """Raise :class:`ResultFolderError`/:class:`ResultError` unless every named
+        trajectory array is present; returns self."""
+        missing = [k for k in names if k not in self.traj]
+        if missing:
+            where = (f"{self.folder / 'trajectory.npz'}" if self.folder is not None
+                     else "SimulationResult")
+            err = ResultFolderError if self.folder is not None else ResultError
+            raise err(f"{where} has no {', '.join(repr(k) for k in missing)} array"
+                      + ("s" if len(missing) > 1 else ""))
+        return self
+
+
+def _read_json_file(path: Path, what: str) -> Any:
+    try:
+        return from_jsonable(json.loads(path.read_text(encoding="utf-8")))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ResultFolderError(f"{path} is not valid JSON: {exc}") from None
+
+
+def load_result(folder, *, require: Iterable[str] = ("t",)) -> SimulationResult:
+    """The one loader of a result folder (module docstring): a
+    :class:`SimulationResult` with ``scenario=None``, checked on construction, plus
+    the trajectory arrays named in ``require``. Raises :class:`ResultFolderError`
+    (an :class:`~mmctl.errors.MmctlError`) with one line naming the file."""
+    d = Path(folder)
+    if not d.exists():
+        raise ResultFolderError(f"result folder {d} does not exist")
+    if not d.is_dir():
+        raise ResultFolderError(f"{d} is not a folder (expected a result folder holding "
+                                f"meta.json and trajectory.npz)")
     for f in ("meta.json", "trajectory.npz"):
-        if not (out / f).is_file():
-            raise MmctlError(f"{out}: {f} is missing (not a result folder, or an incomplete run)")
-    meta = json.loads((out / "meta.json").read_text())
-    with np.load(out / "trajectory.npz") as z:
-        traj = {k: z[k] for k in z.files}
+        if not (d / f).is_file():
+            raise ResultFolderError(f"{d / f} is missing: {d} is not a complete result folder")
+    meta = _read_json_file(d / "meta.json", "meta")
+    if not isinstance(meta, dict):
+        raise ResultFolderError(f"{d / 'meta.json'} must hold a JSON object")
     metrics = {}
-    if (out / "metrics.json").is_file():
-        metrics = json.loads((out / "metrics.json").read_text())
-    return traj, meta, metrics
+    if (d / "metrics.json").is_file():
+        metrics = _read_json_file(d / "metrics.json", "metrics")
+        if not isinstance(metrics, dict):
+            raise ResultFolderError(f"{d / 'metrics.json'} must hold a JSON object")
+    try:
+        with np.load(d / "trajectory.npz", allow_pickle=False) as z:
+            traj = {k: np.asarray(z[k]) for k in z.files}
+    except Exception as exc:  # zipfile / pickle / OS errors
+        raise ResultFolderError(f"{d / 'trajectory.npz'} cannot be read: {exc}") from None
+    status = meta.get("status", "ok")
+    wall = meta.get("wall_time_s")
+    res = SimulationResult(scenario=None, traj=traj, integrals={}, meta=meta,
+                           status=status if isinstance(status, str) else str(status),
+                           wall_time_s=float(wall) if isinstance(wall, (int, float))
+                           and math.isfinite(wall) else 0.0,
+                           folder=d, metrics=metrics)
+    return res.require(*require)

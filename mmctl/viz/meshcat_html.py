@@ -46,6 +46,7 @@ import numpy as np
 
 from .._io import atomic_write_text
 from ..errors import MmctlError, ParameterError
+from ..sim.results import ResultFolderError, SimulationResult, load_result
 
 __all__ = [
     "RecordingWindow",
@@ -70,10 +71,6 @@ GHOST_OPACITY = 0.35
 ROOT = "/meshcat/formation"
 
 _F32 = 0x17  # msgpack ext code meshcat's viewer decodes as Float32Array
-
-
-class ResultFolderError(MmctlError):
-    """A result folder (``meta.json`` + ``trajectory.npz``) is missing or malformed."""
 
 
 # --------------------------------------------------------------------------------------
@@ -759,49 +756,25 @@ def _check_fps(fps) -> float:
     return fps
 
 
-def read_run(result_dir) -> tuple[dict, dict]:
-    """``(meta, traj)`` of a result folder, with the arrays the viewer needs checked."""
+def read_run(result_dir) -> SimulationResult:
+    """The run of a result folder (:func:`mmctl.sim.results.load_result`) with what the
+    viewer needs checked: ``t`` (non-empty) and ``q`` arrays, and ``arms`` /
+    ``base_poses`` in meta.json, one pose per arm. With ``meta["log_arms"]`` the
+    logged arms are drawn."""
+    res = load_result(result_dir, require=("t", "q"))
     d = Path(result_dir)
-    if not d.exists():
-        raise ResultFolderError(f"result folder {d} does not exist")
-    if not d.is_dir():
-        raise ResultFolderError(f"{d} is not a folder (expected a result folder holding "
-                                f"meta.json and trajectory.npz)")
-    for f in ("meta.json", "trajectory.npz"):
-        if not (d / f).is_file():
-            raise ResultFolderError(f"{d / f} is missing: {d} is not a complete result folder")
-    try:
-        meta = json.loads((d / "meta.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise ResultFolderError(f"{d / 'meta.json'} is not valid JSON: {exc}") from None
-    if not isinstance(meta, dict):
-        raise ResultFolderError(f"{d / 'meta.json'} must hold a JSON object")
+    meta = res.meta
     for key in ("arms", "base_poses"):
         if key not in meta:
             raise ResultFolderError(f"{d / 'meta.json'} has no {key!r}")
-    try:
-        with np.load(d / "trajectory.npz") as z:
-            traj = {k: np.asarray(z[k]) for k in ("t", "q", "q_L") if k in z.files}
-    except Exception as exc:  # zipfile / pickle / OS errors
-        raise ResultFolderError(f"{d / 'trajectory.npz'} cannot be read: {exc}") from None
-    for key in ("t", "q"):
-        if key not in traj:
-            raise ResultFolderError(f"{d / 'trajectory.npz'} has no {key!r} array")
-    t, q = traj["t"], traj["q"]
     n = len(meta["arms"])
-    if t.ndim != 1 or t.size == 0:
-        raise ResultFolderError(f"{d / 'trajectory.npz'}: t must be a non-empty 1-D array, "
-                                f"got shape {t.shape}")
-    if q.ndim != 3 or q.shape[:2] != (t.size, n):
-        raise ResultFolderError(f"{d / 'trajectory.npz'}: q must have shape (T={t.size}, "
-                                f"n={n}, N), got {q.shape}")
     if len(meta["base_poses"]) != n:
         raise ResultFolderError(f"{d / 'meta.json'}: {n} arms but "
                                 f"{len(meta['base_poses'])} base poses")
-    if "q_L" in traj and traj["q_L"].shape != (t.size, q.shape[2]):
-        raise ResultFolderError(f"{d / 'trajectory.npz'}: q_L must have shape (T={t.size}, "
-                                f"N={q.shape[2]}), got {traj['q_L'].shape}")
-    return meta, traj
+    if res.T == 0:
+        raise ResultFolderError(f"{d / 'trajectory.npz'}: t must be a non-empty 1-D array, "
+                                f"got shape {res.traj['t'].shape}")
+    return res
 
 
 def default_output(result_dir, snapshot_time: float | None = None) -> Path:
@@ -825,7 +798,11 @@ def render_run_html(result_dir, out=None, fps: float = 20, snapshot_time: float 
     Returns the path written.
     """
     fps = _check_fps(fps)
-    meta, traj = read_run(result_dir)
+    res = read_run(result_dir)
+    meta, traj = res.meta, res.traj
+    arms_drawn = res.logged_arms                       # 0-based; all arms unless log_arms
+    arm_specs = [meta["arms"][i] for i in arms_drawn]
+    base_poses = [meta["base_poses"][i] for i in arms_drawn]
     t, q, qL = traj["t"].astype(float), traj["q"].astype(float), traj.get("q_L")
     # a run that stopped on a non-finite state logs NaN/inf at its end: show the rest
     finite = np.isfinite(t) & np.isfinite(q).all(axis=(1, 2))
@@ -859,7 +836,7 @@ def render_run_html(result_dir, out=None, fps: float = 20, snapshot_time: float 
         partial += f" ({dropped} non-finite samples left out)"
     title = f"mmctl: {scenario}{partial}"
     html = formation_scene_html(
-        meta["arms"], meta["base_poses"], q[idx], t[idx],
+        arm_specs, base_poses, q[idx], t[idx],
         None if qL is None else qL[idx], mode=mode, ghost=ghost,
         title=title, compress=compress, locked_joints=tuple(meta.get("locked_joints") or ()))
     target = Path(out) if out is not None else default_output(result_dir, snapshot_time)

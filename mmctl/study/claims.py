@@ -1,9 +1,13 @@
-"""The paper's claims checked against our runs, Table 5 beside the paper's, the writers.
+"""The paper's claims checked against our runs: the claims.json objects.
 
-Every ``claim_*`` function is pure: it takes metrics dicts (:func:`compute_metrics`
-output, one per strategy) or measured costs, and returns one claims.json object::
+Every ``claim_*`` function is pure: it takes metrics dicts
+(:func:`mmctl.analysis.metrics.compute_metrics` output, one per strategy) or measured
+costs, and returns one claims.json object::
 
     {"id": str, "claim": str, "paper": ..., "measured": ..., "holds": bool, "note": str}
+
+:func:`build_claims` assembles every claim of the study from one reading's runs and
+the learner cost measurement (:mod:`mmctl.study.learner_cost`).
 
 Definitions (argued in ``docs/notes/analysis.md``):
 
@@ -36,32 +40,27 @@ with nothing left to compare has ``holds: false`` and a note starting
 """
 from __future__ import annotations
 
-import csv
-import io
-import json
 import math
-import os
 import statistics
-import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from pathlib import Path
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from .._io import to_jsonable
+from ..analysis.paper_tables import (BASELINES, HEADLINE, METRICS, PROPOSED, STRATEGIES, TABLE5,
+                                     canonical_strategy)
 from ..errors import ParameterError
-from .metrics import atomic_write_text, to_jsonable
-from .paper_tables import (BASELINES, HEADLINE, METRICS, PROPOSED, STRATEGIES, TABLE5,
-                           canonical_strategy)
+from .strategies import STRATEGY_LABELS, SURFACE_STRATEGIES
 
 __all__ = [
-    "make_claim", "reduction_matrix",
+    "CLAIM_KEYS", "make_claim", "reduction_matrix", "run_usable", "by_canonical", "get_path",
+    "competition_rank", "pct",
     "claim_max_position_error_reduction", "claim_peak_torque_reduction",
     "claims_lowest_indices", "claim_cnnodp_faster", "claim_cnnodp_smaller_error",
-    "claim_critic_cost_ratio", "measure_step_cost",
-    "build_table5", "rankings", "table5_markdown",
-    "write_table5_csv", "write_table5_md", "write_claims_json", "write_report_md",
+    "claim_critic_cost_ratio", "cost_claims", "build_claims",
 ]
+
 
 CLAIM_KEYS = ("id", "claim", "paper", "measured", "holds", "note")
 
@@ -72,8 +71,7 @@ def make_claim(id: str, claim: str, paper: Any, measured: Any, holds: bool, note
                         "holds": bool(holds), "note": note})
 
 
-# --------------------------------------------------------------------------- helpers
-def _usable(m: Mapping | None) -> tuple[bool, str]:
+def run_usable(m: Mapping | None) -> tuple[bool, str]:
     if m is None:
         return False, "no run"
     status = m.get("status", "ok")
@@ -82,7 +80,7 @@ def _usable(m: Mapping | None) -> tuple[bool, str]:
     return True, ""
 
 
-def _by_canonical(metrics_by_strategy: Mapping[str, Mapping]) -> dict[str, Mapping]:
+def by_canonical(metrics_by_strategy: Mapping[str, Mapping]) -> dict[str, Mapping]:
     out: dict[str, Mapping] = {}
     for label, m in metrics_by_strategy.items():
         name = canonical_strategy(label)
@@ -92,7 +90,7 @@ def _by_canonical(metrics_by_strategy: Mapping[str, Mapping]) -> dict[str, Mappi
     return out
 
 
-def _get(m: Mapping, path: Sequence[str]) -> Any:
+def get_path(m: Mapping, path: Sequence[str]) -> Any:
     cur: Any = m
     for p in path:
         if not isinstance(cur, Mapping) or p not in cur:
@@ -102,7 +100,7 @@ def _get(m: Mapping, path: Sequence[str]) -> Any:
 
 
 def _matrix(m: Mapping, path: Sequence[str]) -> np.ndarray | None:
-    v = _get(m, path)
+    v = get_path(m, path)
     if v is None:
         return None
     a = np.array(v, dtype=float)  # None -> nan
@@ -118,7 +116,7 @@ def reduction_matrix(proposed: np.ndarray, baseline: np.ndarray) -> np.ndarray:
     return np.where(b > 0, r, np.nan)
 
 
-def _pct(x: float | None) -> str:
+def pct(x: float | None) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{100 * x:+.1f} %"
 
 
@@ -128,7 +126,7 @@ def _split_usable(ms: Mapping[str, Mapping], names: Iterable[str]) -> tuple[list
     for s in names:
         if s not in ms:
             continue
-        good, why = _usable(ms[s])
+        good, why = run_usable(ms[s])
         if good:
             ok.append(s)
         else:
@@ -136,15 +134,14 @@ def _split_usable(ms: Mapping[str, Mapping], names: Iterable[str]) -> tuple[list
     return ok, skipped
 
 
-# --------------------------------------------------------------------------- reductions
 def _reduction_claim(metrics_by_strategy, *, cid, text, paper_value_, path, what,
                      proposed, baselines, min_fraction) -> dict:
-    ms = _by_canonical(metrics_by_strategy)
+    ms = by_canonical(metrics_by_strategy)
     proposed = canonical_strategy(proposed)
     baselines = [canonical_strategy(b) for b in (baselines or [s for s in ms if s != proposed])]
     paper = {"value": paper_value_, "where": "Abstract",
              "text": f"up to {100 * paper_value_:g} %"}
-    good, why = _usable(ms.get(proposed))
+    good, why = run_usable(ms.get(proposed))
     if not good:
         return make_claim(cid, text, paper, None, False,
                           f"not evaluable: {proposed} {why}")
@@ -191,11 +188,11 @@ def _reduction_claim(metrics_by_strategy, *, cid, text, paper_value_, path, what
     holds = all_positive and reaches
     measured = {"quantity": ".".join(path), "max": best, "max_case": best_case, "max_at": best_at,
                 "per_case": per_case}
-    parts = [f"{what}: largest per-arm/joint reduction of {proposed} {_pct(best)}"
+    parts = [f"{what}: largest per-arm/joint reduction of {proposed} {pct(best)}"
              + (f" (vs {best_case}, arm {best_at['arm']} joint {best_at['joint']})" if best_at else "")
              + f" against the paper's up to {100 * paper_value_:g} %;"]
     parts.append("formation-level reduction " + ", ".join(
-        f"vs {c} {_pct(v['formation'])}" for c, v in per_case.items()) + ".")
+        f"vs {c} {pct(v['formation'])}" for c, v in per_case.items()) + ".")
     crit = (f"Holds if the formation-level reduction is > 0 against every case and the "
             f"largest reduction reaches {100 * min_fraction * paper_value_:g} % "
             f"({min_fraction:g} of the paper's).")
@@ -252,8 +249,7 @@ def claim_peak_torque_reduction(metrics_by_strategy: Mapping[str, Mapping], *,
         min_fraction=min_fraction)
 
 
-# --------------------------------------------------------------------------- rankings
-def _rank(values: Mapping[str, float]) -> dict[str, int]:
+def competition_rank(values: Mapping[str, float]) -> dict[str, int]:
     """Competition ranking (1 = lowest; ties share the better rank); NaN/None left out."""
     finite = {k: v for k, v in values.items() if v is not None and math.isfinite(v)}
     order = sorted(finite.values())
@@ -264,10 +260,10 @@ def claims_lowest_indices(metrics_by_strategy: Mapping[str, Mapping], *,
                           proposed: str = PROPOSED) -> list[dict]:
     """One claim per index (IAE, ITAE, ISV): the proposed strategy's per-joint value
     (``metrics["per_joint"]``, mean over arms) is strictly the lowest on every joint."""
-    ms = _by_canonical(metrics_by_strategy)
+    ms = by_canonical(metrics_by_strategy)
     proposed = canonical_strategy(proposed)
-    usable = [s for s in ms if _usable(ms[s])[0]]
-    skipped = [f"{s} ({_usable(ms[s])[1]})" for s in ms if s not in usable]
+    usable = [s for s in ms if run_usable(ms[s])[0]]
+    skipped = [f"{s} ({run_usable(ms[s])[1]})" for s in ms if s not in usable]
     out = []
     for metric in METRICS:
         cid = f"lowest_{metric}"
@@ -276,7 +272,7 @@ def claims_lowest_indices(metrics_by_strategy: Mapping[str, Mapping], *,
         paper = {"values": paper_vals,
                  "ranking": [sorted(STRATEGIES, key=lambda s: TABLE5[s][metric][j]) for j in range(2)]}
         if proposed not in usable or len(usable) < 2:
-            why = (f"{proposed} {_usable(ms.get(proposed))[1]}" if proposed not in usable
+            why = (f"{proposed} {run_usable(ms.get(proposed))[1]}" if proposed not in usable
                    else "fewer than two finished runs")
             out.append(make_claim(cid, text, paper, None, False, f"not evaluable: {why}"))
             continue
@@ -285,7 +281,7 @@ def claims_lowest_indices(metrics_by_strategy: Mapping[str, Mapping], *,
         ranking, ranks, fails = [], [], []
         for j in range(nj):
             col = {s: float(v[j]) for s, v in vals.items()}
-            r = _rank(col)
+            r = competition_rank(col)
             order = sorted(r, key=lambda s: (r[s], s))
             ranking.append(order)
             others = [col[s] for s in col if s != proposed and math.isfinite(col[s])]
@@ -309,14 +305,13 @@ def claims_lowest_indices(metrics_by_strategy: Mapping[str, Mapping], *,
     return out
 
 
-# --------------------------------------------------------------------------- learners
 def _learner_pair(cnnodp: Mapping | None, ac: Mapping | None, key: str):
     for name, m in (("CNNODP", cnnodp), ("actor-critic", ac)):
-        good, why = _usable(m)
+        good, why = run_usable(m)
         if not good:
             return None, f"not evaluable: {name} {why}"
-    c = _get(cnnodp, ("convergence", key))
-    a = _get(ac, ("convergence", key))
+    c = get_path(cnnodp, ("convergence", key))
+    a = get_path(ac, ("convergence", key))
     return (c, a), ""
 
 
@@ -330,9 +325,9 @@ def claim_cnnodp_faster(cnnodp: Mapping, actor_critic: Mapping, *, margin: float
     if pair is None:
         return make_claim("cnnodp_faster", text, paper, None, False, why)
     tc, ta = pair
-    thr = _get(cnnodp, ("convergence", "threshold"))
+    thr = get_path(cnnodp, ("convergence", "threshold"))
     measured = {"settling_time_s": {"CNNODP": tc, "actor-critic": ta}, "threshold": thr,
-                "band": _get(cnnodp, ("convergence", "band")),
+                "band": get_path(cnnodp, ("convergence", "band")),
                 "ratio": (tc / ta) if (tc is not None and ta) else None}
     if tc is None:
         holds, note = False, "CNNODP never stays inside the band until the end of the run."
@@ -343,7 +338,7 @@ def claim_cnnodp_faster(cnnodp: Mapping, actor_critic: Mapping, *, margin: float
         note = (f"settling time CNNODP {tc:.3g} s vs actor-critic {ta:.3g} s "
                 f"(ratio {tc / ta:.3g}, needs <= {1 - margin:g})." if ta > 0 else
                 f"settling time CNNODP {tc:.3g} s vs actor-critic {ta:.3g} s.")
-    band = _get(cnnodp, ("convergence", "band"))
+    band = get_path(cnnodp, ("convergence", "band"))
     thr_s = f"{thr:.3g}" if isinstance(thr, (int, float)) else str(thr)
     band_s = f"{100 * band:g} %" if isinstance(band, (int, float)) else "a band"
     note += (f" Settling: first time after which |E| < {thr_s} rad ({band_s} of tan(pi beta_inf/2)) "
@@ -361,7 +356,7 @@ def claim_cnnodp_smaller_error(cnnodp: Mapping, actor_critic: Mapping, *,
     if pair is None:
         return make_claim("cnnodp_smaller_error", text, paper, None, False, why)
     mc, ma = pair
-    win = _get(cnnodp, ("convergence", "window_used_s"))
+    win = get_path(cnnodp, ("convergence", "window_used_s"))
     measured = {"mean_abs_E_last_window": {"CNNODP": mc, "actor-critic": ma},
                 "window_s": win, "ratio": (mc / ma) if (mc is not None and ma) else None}
     if mc is None or ma is None or not ma > 0:
@@ -371,21 +366,6 @@ def claim_cnnodp_smaller_error(cnnodp: Mapping, actor_critic: Mapping, *,
     note = (f"mean |E| over the last {win:.4g} s: CNNODP {mc:.4g} rad vs actor-critic {ma:.4g} rad "
             f"(ratio {mc / ma:.3g}, needs <= {1 - margin:g}).")
     return make_claim("cnnodp_smaller_error", text, paper, measured, holds, note)
-
-
-def measure_step_cost(fn: Callable[[], Any], *, repeats: int = 21, number: int = 50) -> list[float]:
-    """Time ``fn()`` (one learner update): ``repeats`` samples, each the mean wall time of
-    ``number`` consecutive calls (``time.perf_counter``). Returns seconds per call."""
-    if repeats < 1 or number < 1:
-        raise ParameterError(f"measure_step_cost: repeats and number must be >= 1, got {repeats}, {number}")
-    fn()  # warm-up (caches, lazy compilation)
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        out.append((time.perf_counter() - t0) / number)
-    return out
 
 
 def claim_critic_cost_ratio(cnnodp_costs: float | Sequence[float],
@@ -412,235 +392,62 @@ def claim_critic_cost_ratio(cnnodp_costs: float | Sequence[float],
     return make_claim("critic_only_half_cost", text, paper, measured, holds, note)
 
 
-# --------------------------------------------------------------------------- Table 5
-def build_table5(metrics_by_strategy: Mapping[str, Mapping]) -> list[dict]:
-    """Rows of Table 5, ours beside the paper's.
-
-    One row per strategy (paper order first, then any other labels as given)::
-
-        {"strategy", "label", "status", "ok",
-         "ours":     {"IAE": [j1, j2, ...], "ITAE": [...], "ISV": [...]} | None,
-         "paper":    {...} | None,                   # Table 5 (2 joints)
-         "rel_diff": {...} | None,                   # (ours − paper) / paper
-         "rank_ours": {...}, "rank_paper": {...}}    # 1 = lowest, among the rows run
-
-    ``ours`` is ``metrics["per_joint"]`` (mean over arms). A run that did not finish has
-    ``ours = None`` and its ``status`` says why; it is left out of the rankings.
-    """
-    ms = _by_canonical(metrics_by_strategy)
-    labels = {canonical_strategy(k): k for k in metrics_by_strategy}
-    order = [s for s in STRATEGIES if s in ms] + [s for s in ms if s not in STRATEGIES]
-    rows = []
-    for s in order:
-        m = ms[s]
-        good, why = _usable(m)
-        ours = None
-        if good:
-            ours = {k: [float(x) if x is not None else math.nan for x in m["per_joint"][k]]
-                    for k in METRICS}
-        paper = {k: list(TABLE5[s][k]) for k in METRICS} if s in TABLE5 else None
-        rel = None
-        if ours is not None and paper is not None:
-            rel = {k: [((o - paper[k][j]) / paper[k][j]) if (j < len(paper[k]) and math.isfinite(o))
-                       else None for j, o in enumerate(ours[k])] for k in METRICS}
-        rows.append({"strategy": s, "label": labels[s], "status": m.get("status", "ok") if m else why,
-                     "ok": good, "ours": ours, "paper": paper, "rel_diff": rel,
-                     "rank_ours": {}, "rank_paper": {}})
-    # rankings per metric and joint
-    nj_ours = max((len(r["ours"]["IAE"]) for r in rows if r["ours"]), default=0)
-    for k in METRICS:
-        for r in rows:
-            r["rank_ours"][k] = [None] * nj_ours
-            r["rank_paper"][k] = [None] * (2 if r["paper"] else 0)
-        for j in range(nj_ours):
-            rk = _rank({r["strategy"]: r["ours"][k][j] for r in rows if r["ours"]})
-            for r in rows:
-                if r["strategy"] in rk:
-                    r["rank_ours"][k][j] = rk[r["strategy"]]
-        ran = [r for r in rows if r["paper"] is not None]
-        for j in range(2):
-            rk = _rank({r["strategy"]: r["paper"][k][j] for r in ran})
-            for r in ran:
-                r["rank_paper"][k][j] = rk[r["strategy"]]
-    return rows
+def cost_claims(costs: dict | None, error: str | None = None) -> list[dict]:
+    """The two computation claims from :func:`mmctl.study.learner_cost.measure_learner_costs`
+    output: timed (medians of the per-step samples) and counted (operation counts);
+    one "not evaluable" claim when ``costs`` is None (``error`` says why)."""
+    if costs is None:
+        text = HEADLINE["critic_only_cost_ratio"]["text"]
+        return [make_claim("critic_only_half_cost", text, {"value": 0.5}, None, False,
+                           f"not evaluable: {error or 'the learner cost was not measured'}")]
+    timed = claim_critic_cost_ratio(costs["samples_s"]["cnnodp"], costs["samples_s"]["actor_critic"],
+                                    unit="s per control step")
+    timed["measured"]["what"] = costs["what"]
+    timed["measured"]["shape"] = costs["shape"]
+    timed["note"] += (f" Timed on identical recorded inputs ({costs['recorded_steps']} steps of "
+                      f"the scenario, shape {tuple(costs['shape'])}, K = {costs['K']}, "
+                      f"replay L = {costs['L']}), {costs['repeats']} interleaved repeats of "
+                      f"{costs['number']} steps, median. Operation count ratio: "
+                      f"{costs['ratio_flops']:.3g} (see critic_only_half_cost_flops).")
+    if costs.get("scaled"):
+        sc = costs["scaled"]
+        timed["measured"]["scaled"] = sc
+        timed["note"] += (f" On the inputs tiled to shape {tuple(sc['shape'])} (per-call overhead "
+                          f"amortised) the ratio per joint is {sc['ratio_time']:.3g}.")
+    fc, fa = (costs["flops_per_joint_step"][k] for k in ("cnnodp", "actor_critic"))
+    flop = claim_critic_cost_ratio(fc["total"], fa["total"], unit="flops per joint and step")
+    flop["id"] = "critic_only_half_cost_flops"
+    flop["measured"]["terms"] = {"CNNODP": fc["terms"], "actor-critic": fa["terms"]}
+    no_replay = fc["total"] - fc["terms"].get("replay", 0)
+    flop["note"] += (f" Counted from the code (learner_flops): CNNODP {fc['total']} = "
+                     + " + ".join(f"{k} {v}" for k, v in fc["terms"].items())
+                     + f"; actor-critic {fa['total']} = "
+                     + " + ".join(f"{k} {v}" for k, v in fa["terms"].items())
+                     + f". Without the experience replay CNNODP would need {no_replay} "
+                     f"(ratio {no_replay / fa['total']:.3g}).")
+    return [timed, flop]
 
 
-def rankings(rows: Sequence[Mapping], source: str = "ours") -> dict[str, list[list[str]]]:
-    """``{metric: [[strategies best -> worst] per joint]}`` from :func:`build_table5` rows;
-    ``source`` is "ours" or "paper"."""
-    if source not in ("ours", "paper"):
-        raise ParameterError(f"rankings: source must be 'ours' or 'paper', got {source!r}")
-    key = "rank_ours" if source == "ours" else "rank_paper"
-    out: dict[str, list[list[str]]] = {}
-    for k in METRICS:
-        nj = max((len(r[key].get(k, [])) for r in rows), default=0)
-        out[k] = []
-        for j in range(nj):
-            ranked = [(r[key][k][j], r["strategy"]) for r in rows
-                      if j < len(r[key].get(k, [])) and r[key][k][j] is not None]
-            out[k].append([s for _, s in sorted(ranked)])
+def build_claims(metrics: Mapping[str, Mapping], costs: dict | None = None,
+                 cost_error: str | None = None) -> list[dict]:
+    """Every claim of the study from the metrics of one reading's runs
+    (``{strategy: metrics}``, strategy names of :data:`STRATEGIES`) and the learner
+    cost measurement (None: not evaluable)."""
+    surf = {STRATEGY_LABELS[s]: metrics[s] for s in SURFACE_STRATEGIES if s in metrics}
+    out = [claim_max_position_error_reduction(surf)]
+    vs_leader = claim_max_position_error_reduction(surf, quantity="max_abs_tracking_error_after_Ta")
+    vs_leader["id"] = "max_position_error_reduction_vs_leader"
+    out.append(vs_leader)
+    out.append(claim_peak_torque_reduction(surf))
+    out.append(claim_peak_torque_reduction(surf, window="after_Ta"))
+    out += claims_lowest_indices(surf)
+    cn, ac = metrics.get("agitsmc"), metrics.get("actor_critic")
+    out.append(claim_cnnodp_faster(cn, ac))
+    out.append(claim_cnnodp_smaller_error(cn, ac))
+    out += cost_claims(costs, cost_error)
+    h = HEADLINE["identifier_actor_critic_cost_ratio"]
+    out.append(make_claim("identifier_actor_critic_third_cost", h["text"],
+                          {"value": h["value"], "where": h["where"]}, None, False,
+                          "not evaluable: the identifier-actor-critic baseline [25,26] is not "
+                          "implemented."))
     return out
-
-
-def _fmt(x: float | None) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "—"
-    ax = abs(x)
-    return f"{x:.4f}" if (ax == 0 or 1e-3 <= ax < 1e6) else f"{x:.4g}"
-
-
-def _fmt_paper(x: float | None) -> str:
-    return "—" if x is None else f"{x:.4f}"
-
-
-def table5_markdown(rows: Sequence[Mapping]) -> str:
-    """Table 5 as Markdown: one table per index (ours | paper | relative difference per
-    joint, ranks ours/paper), then the rankings."""
-    lines: list[str] = []
-    nj = max([len(r["ours"]["IAE"]) for r in rows if r["ours"]] + [2])
-    for k in METRICS:
-        lines.append(f"### {k}")
-        lines.append("")
-        head = ["strategy"]
-        for j in range(nj):
-            head += [f"j{j + 1} ours", f"j{j + 1} paper", f"j{j + 1} rel. diff", f"j{j + 1} rank ours/paper"]
-        lines.append("| " + " | ".join(head) + " |")
-        lines.append("|" + "---|" * len(head))
-        for r in rows:
-            cells = [r["strategy"]]
-            for j in range(nj):
-                if r["ours"] is None:
-                    o = f"stopped: {r['status']}" if j == 0 else "—"
-                    d, ro = "—", "—"
-                else:
-                    o = _fmt(r["ours"][k][j]) if j < len(r["ours"][k]) else "—"
-                    dv = r["rel_diff"][k][j] if (r["rel_diff"] and j < len(r["rel_diff"][k])) else None
-                    d = _pct(dv)
-                    rv = r["rank_ours"][k][j] if j < len(r["rank_ours"][k]) else None
-                    ro = str(rv) if rv is not None else "—"
-                p = _fmt_paper(r["paper"][k][j]) if (r["paper"] and j < len(r["paper"][k])) else "—"
-                rp = (str(r["rank_paper"][k][j])
-                      if (r["paper"] and j < len(r["rank_paper"][k]) and r["rank_paper"][k][j] is not None)
-                      else "—")
-                cells += [o, p, d, f"{ro}/{rp}"]
-            lines.append("| " + " | ".join(cells) + " |")
-        lines.append("")
-    ours, paper = rankings(rows, "ours"), rankings(rows, "paper")
-    lines.append("### Rankings (lowest first)")
-    lines.append("")
-    lines.append("| index | joint | ours | paper |")
-    lines.append("|---|---|---|---|")
-    for k in METRICS:
-        for j in range(max(len(ours[k]), len(paper[k]))):
-            o = " < ".join(ours[k][j]) if j < len(ours[k]) else "—"
-            p = " < ".join(paper[k][j]) if j < len(paper[k]) else "—"
-            lines.append(f"| {k} | {j + 1} | {o} | {p} |")
-    lines.append("")
-    lines.append("Relative difference = (ours − paper) / paper. Ours: mean over the arms of "
-                 "∫|E|dt, ∫t|E|dt, ∫τ_cmd²dt per joint over the whole run.")
-    return "\n".join(lines) + "\n"
-
-
-def write_table5_md(rows: Sequence[Mapping], path: str | os.PathLike, *,
-                    title: str = "Table 5: performance indices, ours beside the paper's",
-                    preamble: str | None = None) -> Path:
-    """Write :func:`table5_markdown` (with a title) to ``path`` atomically."""
-    text = f"# {title}\n\n" + (preamble.rstrip() + "\n\n" if preamble else "") + table5_markdown(rows)
-    return atomic_write_text(path, text)
-
-
-CSV_COLUMNS = ("strategy", "label", "status", "metric", "joint", "ours", "paper", "rel_diff",
-               "rank_ours", "rank_paper")
-
-
-def write_table5_csv(rows: Sequence[Mapping], path: str | os.PathLike) -> Path:
-    """Long-format CSV, one line per (strategy, metric, joint): columns
-    ``strategy,label,status,metric,joint,ours,paper,rel_diff,rank_ours,rank_paper``
-    (joint 1-based; empty cell = not available)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(CSV_COLUMNS)
-
-    def cell(x):
-        if x is None or (isinstance(x, float) and not math.isfinite(x)):
-            return ""
-        return repr(float(x)) if isinstance(x, float) else str(x)
-
-    for r in rows:
-        nj = max(len(r["ours"]["IAE"]) if r["ours"] else 0, 2 if r["paper"] else 0)
-        for k in METRICS:
-            for j in range(nj):
-                def at(d, key=k, jj=j):
-                    return d[key][jj] if (d and key in d and jj < len(d[key])) else None
-                w.writerow([r["strategy"], r["label"], r["status"], k, j + 1,
-                            cell(at(r["ours"])), cell(at(r["paper"])), cell(at(r["rel_diff"])),
-                            cell(at(r["rank_ours"])), cell(at(r["rank_paper"]))])
-    return atomic_write_text(path, buf.getvalue())
-
-
-def write_claims_json(claims: Sequence[Mapping], path: str | os.PathLike) -> Path:
-    """Write the claims list as strict JSON (NaN -> null), atomically."""
-    for c in claims:
-        missing = [k for k in CLAIM_KEYS if k not in c]
-        if missing:
-            raise ParameterError(f"claim {c.get('id')!r} lacks {', '.join(missing)}")
-    text = json.dumps(to_jsonable(list(claims)), indent=2, allow_nan=False)
-    return atomic_write_text(path, text + "\n")
-
-
-def write_report_md(path: str | os.PathLike, *, table_rows: Sequence[Mapping],
-                    claims: Sequence[Mapping], runs: Mapping[str, Mapping] | None = None,
-                    title: str = "Comparative study (Section 4.3)",
-                    what_was_run: str | None = None, discussion: str | None = None,
-                    figures: Sequence[str | os.PathLike] = (),
-                    literal_table_rows: Sequence[Mapping] | None = None,
-                    literal_note: str | None = None) -> Path:
-    """A short report a reader can follow: what was run, Table 5, the claims that hold
-    and those that do not (with their notes), optional discussion, the figures, and the
-    literal reading's table if given. ``runs`` maps label -> metrics dict."""
-    L: list[str] = [f"# {title}", ""]
-    L += ["## What was run", ""]
-    if what_was_run:
-        L += [what_was_run.rstrip(), ""]
-    if runs:
-        L += ["| run | status | simulated (s) | max abs E after Ta (rad) | peak abs tau (Nm) "
-              "| envelope violations | tau reversals /s (full rate) | integrals |",
-              "|---|---|---|---|---|---|---|---|"]
-        for label, m in runs.items():
-            L.append("| " + " | ".join([
-                str(label), str(m.get("status", "ok")), _fmt(m.get("t_end")),
-                _fmt(_get(m, ("max_abs_E_after_Ta", "overall"))),
-                _fmt(_get(m, ("peak_abs_tau", "overall"))),
-                str(m.get("envelope_violations", "—")),
-                _fmt(m.get("tau_reversals_per_s", m.get("tau_sign_changes_per_s"))),
-                str(m.get("integrals_source", "—"))]) + " |")
-        L.append("")
-    L += ["## Table 5", "", table5_markdown(table_rows).replace("### ", "#### ")]
-    held = [c for c in claims if c["holds"]]
-    failed = [c for c in claims if not c["holds"]]
-    L += ["## Claims", "",
-          f"{len(held)} of {len(claims)} claims hold in our runs (details in `claims.json`).", ""]
-    L += ["### Claims that hold", ""]
-    L += [f"- **{c['id']}** — {c['claim']}. {c['note']}" for c in held] or ["- none"]
-    L += ["", "### Claims that do not hold (or cannot be evaluated)", ""]
-    L += [f"- **{c['id']}** — {c['claim']}. {c['note']}" for c in failed] or ["- none"]
-    L.append("")
-    if discussion:
-        L += ["## Why we think so", "", discussion.rstrip(), ""]
-    if literal_table_rows is not None:
-        L += ["## The literal reading", ""]
-        if literal_note:
-            L += [literal_note.rstrip(), ""]
-        L += [table5_markdown(literal_table_rows).replace("### ", "#### ")]
-    if figures:
-        L += ["## Figures", ""]
-        base = Path(path).parent
-        for f in figures:
-            f = Path(f)
-            try:
-                rel = f.relative_to(base)
-            except ValueError:
-                rel = f
-            L.append(f"- [{f.name}]({rel.as_posix()})")
-        L.append("")
-    return atomic_write_text(path, "\n".join(L).rstrip() + "\n")
