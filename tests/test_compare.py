@@ -125,6 +125,20 @@ def test_a_strategy_that_blows_up_gets_a_stopped_row(tmp_path, capsys):
     assert claims["critic_only_half_cost"]["note"].startswith("not evaluable")
     with open(tmp_path / "table5.csv", newline="") as fh:
         assert all(ln["ours"] == "" for ln in csv.DictReader(fh))
+    # issue 12: a run that stopped before Ta has no "after Ta" measures: null / n/a, not 0
+    for s in ("agitsmc", "case2"):
+        m = json.loads((tmp_path / "runs" / "paper" / s / "metrics.json").read_text())
+        assert m["t_end"] < m["Ta"]
+        assert m["tau_reversals_per_s"] is None and m["tau_reversals_per_s_max"] is None
+        assert m["envelope_violations"] is None and m["max_abs_E_after_Ta"]["overall"] is None
+    rows = [ln for ln in (tmp_path / "report.md").read_text().splitlines()
+            if ln.startswith("| AGITSMC |") or ln.startswith("| Case 2 |")]
+    run_rows = [ln for ln in rows if "engine (full rate)" in ln]
+    assert len(run_rows) == 2
+    for ln in run_rows:
+        cells = [c.strip() for c in ln.strip("|").split(" | ")]
+        assert cells[3:7] == ["n/a", cells[4], "n/a", "n/a"], ln   # max E, peak, viol., rev.
+        assert cells[4] not in ("n/a", "0", "0.0000")              # the peak torque exists
 
 
 def _metrics(iae, status="ok", settle=5.0, mean_last=0.01, maxE=0.1, peak=20.0):

@@ -54,7 +54,6 @@ __all__ = [
     "recording_visualizer",
     "formation_scene_html",
     "render_run_html",
-    "read_run",
     "select_frames",
     "pose_to_matrix",
     "read_scene_commands",
@@ -756,7 +755,7 @@ def _check_fps(fps) -> float:
     return fps
 
 
-def read_run(result_dir) -> SimulationResult:
+def _viewer_run(result_dir) -> SimulationResult:
     """The run of a result folder (:func:`mmctl.sim.results.load_result`) with what the
     viewer needs checked: ``t`` (non-empty) and ``q`` arrays, and ``arms`` /
     ``base_poses`` in meta.json, one pose per arm. With ``meta["log_arms"]`` the
@@ -798,7 +797,7 @@ def render_run_html(result_dir, out=None, fps: float = 20, snapshot_time: float 
     Returns the path written.
     """
     fps = _check_fps(fps)
-    res = read_run(result_dir)
+    res = _viewer_run(result_dir)
     meta, traj = res.meta, res.traj
     arms_drawn = res.logged_arms                       # 0-based; all arms unless log_arms
     arm_specs = [meta["arms"][i] for i in arms_drawn]
