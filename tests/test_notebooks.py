@@ -150,7 +150,9 @@ def test_02_paper_reproduction(tmp_path, kernel_name, monkeypatch):
     assert metrics["scenario"] == "paper"
     assert metrics["t_end"] == pytest.approx(DURATION_02)
     assert metrics["samples"] == round(DURATION_02 / 0.01) + 1
-    assert metrics["envelope_violations"] == 0
+    # 2 s ends before beta < 1 (t ~ 15.4 s): no sample was checked, so n/a (null), not 0
+    assert metrics["envelope_violations"] is None
+    assert metrics["envelope_violations_detail"]["samples_checked"] == 0
     assert all(math.isfinite(v) and v > 0 for v in metrics["per_joint"]["IAE"])
 
     folder = tmp_path / "results" / f"nb02_paper_{DURATION_02:g}s"
