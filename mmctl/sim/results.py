@@ -33,7 +33,6 @@ their ``status`` in ``meta.json`` and ``metrics.json``.
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -43,7 +42,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._io import (atomic_save_npz, atomic_write_bytes, atomic_write_json,  # noqa: F401
-                   atomic_write_text, from_jsonable, to_jsonable)
+                   atomic_write_text, read_json)
 from ..errors import MmctlError, SimulationError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -71,8 +70,6 @@ def finish(out_dir: Path) -> None:
 
 def is_complete(out_dir: Path) -> bool:
     return (Path(out_dir) / MARKER).is_file()
-
-
 
 
 # --------------------------------------------------------------------------- the result type
@@ -246,9 +243,9 @@ class SimulationResult:
         return self
 
 
-def _read_json_file(path: Path, what: str) -> Any:
+def _read_json_file(path: Path) -> Any:
     try:
-        return from_jsonable(json.loads(path.read_text(encoding="utf-8")))
+        return read_json(path)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ResultFolderError(f"{path} is not valid JSON: {exc}") from None
 
@@ -267,12 +264,12 @@ def load_result(folder, *, require: Iterable[str] = ("t",)) -> SimulationResult:
     for f in ("meta.json", "trajectory.npz"):
         if not (d / f).is_file():
             raise ResultFolderError(f"{d / f} is missing: {d} is not a complete result folder")
-    meta = _read_json_file(d / "meta.json", "meta")
+    meta = _read_json_file(d / "meta.json")
     if not isinstance(meta, dict):
         raise ResultFolderError(f"{d / 'meta.json'} must hold a JSON object")
     metrics = {}
     if (d / "metrics.json").is_file():
-        metrics = _read_json_file(d / "metrics.json", "metrics")
+        metrics = _read_json_file(d / "metrics.json")
         if not isinstance(metrics, dict):
             raise ResultFolderError(f"{d / 'metrics.json'} must hold a JSON object")
     try:

@@ -34,6 +34,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from .._io import read_json
 from ..errors import MmctlError, ParameterError
 from ..sim import results as rio
 from .claims import build_claims
@@ -179,9 +180,8 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
 
 def _previous_files(out: Path) -> list[str]:
     """The files a previous study in ``out`` wrote (from its summary.json)."""
-    import json
     try:
-        prev = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+        prev = read_json(out / "summary.json")
         return [str(f) for f in prev.get("files", []) if isinstance(f, str)]
     except (OSError, ValueError, AttributeError):
         return []

@@ -27,6 +27,7 @@ from .strategies import build_scenario, scenario_spec, strategy_overrides
 __all__ = ["measure_learner_costs", "learner_flops", "measure_step_cost", "COST_RECORD_S",
            "COST_WARMUP_STEPS", "COST_REPEATS", "COST_NUMBER", "COST_SCALE"]
 
+
 #: learner cost measurement: recorded seconds, warm-up steps, repeats, calls per
 #: repeat, and the tiling factor of the scaled measurement
 COST_RECORD_S = 1.0

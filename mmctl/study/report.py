@@ -249,6 +249,8 @@ def _runs_table(runs_by_reading) -> str:
 
 
 def write_study_table5_md(path: Path, summary, readings, T) -> Path:
+    """``table5.md`` of a study: the main reading's Table 5, the learner comparison and
+    the literal reading's table."""
     main_name = readings[0][0]
     main = summary[main_name]
     L = ["# Table 5: performance indices, ours beside the paper's", "",
@@ -289,7 +291,10 @@ def _split_table(split: Mapping[str, Any], T: float) -> list[str]:
 
 
 def write_study_report(path: Path, summary, readings, T, costs, cost_error, fig_files,
-                  analysis=None, *, workers, wall) -> Path:
+                       analysis=None, *, workers, wall) -> Path:
+    """``report.md`` of a study: what was run, the runs, Table 5, the claims, the
+    discussion (stopped runs, integral split, common horizon, learners, learner cost),
+    the literal reading and the figures."""
     main_name = readings[0][0]
     main = summary[main_name]
     runs_by_reading = {r: summary[r]["runs"] for r, _ in readings}

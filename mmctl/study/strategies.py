@@ -32,18 +32,14 @@ __all__ = ["STRATEGIES", "SURFACE_STRATEGIES", "LEARNER_STRATEGIES", "LITERAL_SC
 #: every strategy, in the order they are run and reported
 STRATEGIES: tuple[str, ...] = ("agitsmc", "case1", "case2", "case3", "actor_critic")
 
-
 #: the Table-5 strategies (surfaces, learner CNNODP)
 SURFACE_STRATEGIES: tuple[str, ...] = ("agitsmc", "case1", "case2", "case3")
-
 
 #: the learner comparison: (CNNODP run, actor-critic run)
 LEARNER_STRATEGIES: tuple[str, ...] = ("agitsmc", "actor_critic")
 
-
 #: the second reading run with ``literal=True``
 LITERAL_SCENARIO = "paper-literal"
-
 
 #: how a strategy is called in the tables and figures
 STRATEGY_LABELS: dict[str, str] = {
@@ -51,10 +47,8 @@ STRATEGY_LABELS: dict[str, str] = {
     "actor_critic": "actor-critic",
 }
 
-
 #: the label of the ``agitsmc`` run in the learner comparison
 CNNODP_LABEL = "CNNODP"
-
 
 _ALIASES = {
     "agitsmc": "agitsmc", "proposed": "agitsmc", "cnnodp": "agitsmc",
