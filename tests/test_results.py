@@ -164,3 +164,19 @@ def test_the_engine_output_is_a_valid_result_and_loads_back_equal(tmp_path, fast
         np.testing.assert_array_equal(back.traj[k], a)
     assert back.metrics == json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert back.metrics["per_joint"] == metrics["per_joint"]
+
+
+def test_the_viewer_draws_the_logged_arms_at_their_own_bases(tmp_path):
+    from mmctl.viz import meshcat_html as mh
+    t = np.linspace(0.0, 1.0, 11)
+    q = np.zeros((11, 2, 2))
+    meta = {"scenario": "sub", "status": "ok", "arms": ["R-1", "R-2", "R-3"], "n": 3, "dof": 2,
+            "base_poses": [[8.0 * k, 0, 0, 0, 0, 0] for k in range(3)], "log_arms": [1, 3]}
+    rio.atomic_save_npz(tmp_path / "trajectory.npz", {"t": t, "q": q})
+    rio.atomic_write_json(tmp_path / "meta.json", meta)
+    html = mh.render_run_html(tmp_path, snapshot_time=0.5).read_text()
+    tf = {c["path"]: np.array(c["matrix"]).reshape(4, 4).T
+          for c in mh.read_scene_commands(html) if c["type"] == "set_transform"}
+    bases = sorted(p for p in tf if p.count("/") == 3 and p.startswith("/meshcat/formation/arm"))
+    assert bases == ["/meshcat/formation/arm0_R-1", "/meshcat/formation/arm1_R-3"]
+    assert np.allclose(tf[bases[1]][:3, 3], [16.0, 0, 0])      # arm 3's base, not arm 2's
