@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field
 import time as _time
 
 import numpy as np
@@ -52,6 +51,7 @@ from . import kernels as sk
 from .disturbance import Disturbance
 from .plan import LOG_KEYS_NN, Plan
 from .progress import Progress
+from .results import SimulationResult
 from .scenario import Scenario, as_array
 
 __all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", "run_meta",
@@ -62,25 +62,6 @@ __all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", 
 LOG_ALL_ARMS_UP_TO = 64
 #: the number of arms logged by default beyond LOG_ALL_ARMS_UP_TO
 LOG_SUBSET_SIZE = 16
-
-
-@dataclass
-class SimulationResult:
-    """What a run produced. ``traj`` holds the logged arrays (see docs/architecture.md),
-    ``integrals`` the full-rate accumulators (n, N): IAE/ITAE/ISV, ISV_feedback,
-    tau_reversals_per_s and the full-rate extremes; ``status`` is "ok" or the reason
-    the run stopped early."""
-    scenario: Scenario
-    traj: dict
-    integrals: dict
-    meta: dict
-    status: str = "ok"
-    wall_time_s: float = 0.0
-    error: SimulationError | None = field(default=None, repr=False)
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
 
 
 class System:
