@@ -73,7 +73,11 @@ def test_model_text_and_locks(mmctl):
     code, out, _ = mmctl("model", "panda", "--lock", "panda_finger_joint1",
                          "--lock", "panda_finger_joint2=0.01")
     assert code == 0 and "nv = 7" in out and "panda_joint7" in out
-    assert "panda_finger_joint" not in out
+    table = out.split("\n  #  joint", 1)[1]
+    assert "locked: panda_finger_joint1, panda_finger_joint2" in out
+    assert "panda_finger_joint" not in table
+    code, out, _ = mmctl("model", "panda", "--all-joints")
+    assert code == 0 and "nv = 9" in out and "locked:" not in out
     code, out, _ = mmctl("model", str(REPO / "urdf" / "R-5.urdf"))
     assert code == 0 and "joint2" in out and "revolute z" in out
 

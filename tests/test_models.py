@@ -284,11 +284,15 @@ def test_example_robot_data_arms(name, locked, nv):
 
 
 def test_locking_keeps_mass_and_uses_reduced_model():
-    full = load_arm("panda")
+    full = load_arm("panda", locked_joints=())
     reduced = load_arm("panda", locked_joints={"panda_finger_joint1": 0.02,
                                                "panda_finger_joint2": 0.02})
     assert full.nv == 9 and reduced.nv == 7
     assert reduced.total_mass == pytest.approx(full.total_mass)
+    # the default rule locks the fingers (at 0): same joints as the explicit lock
+    default = load_arm("panda")
+    assert default.joint_names == reduced.joint_names
+    assert default.locked_joint_names == ["panda_finger_joint1", "panda_finger_joint2"]
 
 
 def test_continuous_joints_become_one_angle():

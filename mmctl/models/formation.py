@@ -99,11 +99,14 @@ class Formation:
                 raise ParameterError(f"Formation.arms[{k}] must be an ArmModel, "
                                      f"got {type(arm).__name__}")
         N = arms[0].nv
-        for k, arm in enumerate(arms):
-            if arm.nv != N:
-                raise ParameterError(
-                    f"Formation.arms: every arm needs the same number of joints; arms[0] "
-                    f"{arms[0].name!r} has {N}, arms[{k}] {arm.name!r} has {arm.nv}")
+        if any(arm.nv != N for arm in arms):
+            counts: dict[str, int] = {}
+            for arm in arms:
+                counts.setdefault(arm.name, arm.nv)
+            listed = ", ".join(f"{name!r} {nv}" for name, nv in counts.items())
+            raise ParameterError(
+                f"a formation needs the same number of joints on every arm, got {listed} "
+                f"joints (lock joints with locked_joints to match them)")
         _checks.choice("Formation", "gravity", gravity, GRAVITY_MODES)
         n = len(arms)
         if base_poses is None:

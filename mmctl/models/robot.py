@@ -1,50 +1,69 @@
 """One fixed-base arm as a Pinocchio model: from a URDF, a Table-2 name, or example-robot-data.
 
 Every URDF goes through the same pipeline before Pinocchio sees it, so that bad input
-gives one clear :class:`mmctl.errors.ModelError` naming the file, element and field:
+gives one clear :class:`mmctl.errors.ModelError` naming the file, element and field
+(the checks live in :mod:`mmctl.models.urdf_checks`):
 
-1. read it (missing / unreadable file), parse it with lxml (malformed XML, with line);
+1. read it (missing / unreadable file), parse it with lxml (malformed XML, with line;
+   libxml2's ``huge_tree`` option, so large valid files are read);
 2. check its structure: a ``<robot>`` root, named and unique links and joints, joint
    parents/children that exist, one root link, a tree; joint types mmctl can model (a
    ``floating`` or ``planar`` joint means a floating base and is refused); the
    ``<limit>`` attributes URDF requires for revolute / prismatic joints; complete
    ``<inertial>`` elements with numeric values;
-3. parse it with yourdfpy and check every link's inertial: mass > 0, inertia tensor
+3. check its numbers: every number finite (anywhere in the file), the right count in
+   ``xyz``/``rpy``/``size``/``rgba``..., revolute/prismatic ``lower <= upper``,
+   ``effort``/``velocity`` >= 0; warn (:class:`ModelWarning`, one line) on a non-root
+   link with no ``<inertial>`` that carries a child joint;
+4. parse it with yourdfpy and check every link's inertial: mass > 0, inertia tensor
    symmetric positive definite and satisfying the triangle inequalities. Two ROS
    conventions are accepted: a massless frame link (mass 0 and a zero tensor) and a
    point mass (mass > 0 and a zero tensor);
-4. build the Pinocchio model (``continuous`` joints become unbounded revolute joints,
-   so every joint has one angle: ``nq == nv``), lock the requested joints with
-   ``pin.buildReducedModel``, and check there is at least one actuated joint and that
-   the mass matrix at the neutral configuration is positive definite.
+5. build the Pinocchio model (``continuous`` joints become unbounded revolute joints,
+   so every joint has one angle: ``nq == nv``), lock joints with
+   ``pin.buildReducedModel`` (by default the gripper and finger joints, see
+   :func:`default_locked_joints`), give frames that share a name (a link and a joint
+   both called ``gripper``) unique names, and check there is at least one actuated
+   joint and that the mass matrix at the neutral configuration is positive definite;
+6. read each joint's effort limit; where the file gives none (no ``<limit effort>``, or
+   ``effort="0"``) use the documented model-derived default
+   (:meth:`ArmModel.default_effort_limit`), flagged in ``effort_limit_defaulted``.
+
+One file is one model, whatever name it is loaded under: its world gravity comes from
+its ``<mmctl gravity="gx gy gz"/>`` element when present (the Table-2 generator writes
+``0 -9.81 0``), else REP-103's ``0 0 -9.81``; the lock rule and the effort default
+depend only on the file's content.
 
 Visual and collision geometry models are built lazily on first access (meshes are only
 loaded when a viewer asks for them).
 """
 from __future__ import annotations
 
-import contextlib
 import functools
 import importlib.metadata
-import io
 import math
 import os
-import tempfile
+import re
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import yourdfpy
-from lxml import etree
 
 from ..errors import ModelError
 from .table2 import TABLE2, TABLE2_NAMES, ArmParams, get_params
+from .urdf_checks import (MMCTL_ELEMENT, ModelWarning, captured_c_stderr, check_inertials,
+                          check_numbers, check_structure, declared_efforts, mmctl_gravity,
+                          parse_xml, parse_yourdfpy, pinocchio_xml, read_source,
+                          warn_massless_links)
 
 __all__ = ["ArmModel", "load_arm", "EXAMPLE_ROBOTS", "example_robot_data_dir",
            "example_robot_names", "known_robot_names", "STANDARD_GRAVITY",
-           "TABLE2_GRAVITY", "URDF_GRAVITY"]
+           "TABLE2_GRAVITY", "URDF_GRAVITY", "ModelWarning", "DEFAULT_LOCK_PATTERN",
+           "default_locked_joints", "DEFAULT_EFFORT_GRAVITY_FACTOR",
+           "DEFAULT_EFFORT_ACCELERATION", "MMCTL_ELEMENT"]
 
 #: magnitude used by the physical gravity mode (Pinocchio's default), m/s^2
 STANDARD_GRAVITY = 9.81
@@ -76,9 +95,24 @@ EXAMPLE_ROBOTS: dict[str, str] = {
     "so101": "so_arm_description/urdf/so101.urdf",
 }
 
-_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
-_FLOATING_TYPES = ("floating", "planar")
-_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+#: default lock rule: a movable joint whose name contains "gripper" or "finger" (any
+#: case) is locked at 0, e.g. panda_finger_joint1/2, z1's jointGripper, so100's gripper
+DEFAULT_LOCK_PATTERN = re.compile(r"gripper|finger", re.IGNORECASE)
+#: default effort limit (no ``<limit effort>`` or ``effort="0"`` in the file):
+#: FACTOR * max |G_j| + max M_jj * ACCELERATION over sampled configurations
+DEFAULT_EFFORT_GRAVITY_FACTOR = 2.0
+#: rad/s^2 (or m/s^2 for a prismatic joint); see :meth:`ArmModel.default_effort_limit`
+DEFAULT_EFFORT_ACCELERATION = 10.0
+_EFFORT_SAMPLES = 64
+
+
+def default_locked_joints(model: pin.Model) -> list[str]:
+    """Movable joints the default rule locks: names matching :data:`DEFAULT_LOCK_PATTERN`.
+
+    Nothing is locked when that would leave no actuated joint (a gripper on its own).
+    """
+    names = [n for n in list(model.names)[1:] if DEFAULT_LOCK_PATTERN.search(n)]
+    return [] if len(names) >= model.njoints - 1 else names
 
 
 # ----------------------------------------------------------------------------------
@@ -118,229 +152,30 @@ def known_robot_names() -> tuple[str, ...]:
     return TABLE2_NAMES + example_robot_names()
 
 
-# ----------------------------------------------------------------------------------
-# URDF checks
-# ----------------------------------------------------------------------------------
-@contextlib.contextmanager
-def _captured_c_stderr():
-    """Redirect file descriptor 2 (urdfdom prints there) and collect what was written."""
-    box = {"text": ""}
-    try:
-        fd = os.dup(2)
-    except OSError:  # pragma: no cover - no stderr at all
-        yield box
+def _unique_frame_names(model: pin.Model) -> None:
+    """Rename frames that share a name so that every frame name is unique (in place).
+
+    URDFs may give a link and a joint the same name (so100: link and joint
+    ``gripper``; z1: link ``gripperStator`` and its fixed joint): Pinocchio then has a
+    BODY frame and a JOINT / FIXED_JOINT frame of one name, and ``pin.appendModel``
+    (used by :class:`~mmctl.models.formation.Formation`) refuses to look either up.
+    The BODY frame (the link) keeps the name; every other frame of that name gets the
+    suffix ``[<type>]``, e.g. ``gripper[joint]``, ``gripperStator[fixed_joint]``.
+    """
+    counts = Counter(f.name for f in model.frames)
+    dup = {n for n, c in counts.items() if c > 1}
+    if not dup:
         return
-    with tempfile.TemporaryFile(mode="w+b") as tmp:
-        try:
-            os.dup2(tmp.fileno(), 2)
-            yield box
-        finally:
-            os.dup2(fd, 2)
-            os.close(fd)
-            tmp.seek(0)
-            box["text"] = tmp.read().decode("utf-8", "replace")
-
-
-def _read_source(path_or_xml: Any) -> tuple[bytes, Path | None, str]:
-    """(bytes, path or None, label for messages) of a URDF path or XML text."""
-    if isinstance(path_or_xml, bytes):
-        return path_or_xml, None, "<URDF string>"
-    if isinstance(path_or_xml, str) and path_or_xml.lstrip().startswith("<"):
-        return path_or_xml.encode("utf-8"), None, "<URDF string>"
-    if not isinstance(path_or_xml, (str, os.PathLike)):
-        raise ModelError(f"expected a URDF path or XML string, got {type(path_or_xml).__name__}")
-    path = Path(path_or_xml).expanduser()
-    label = str(path)
-    if not path.exists():
-        raise ModelError(f"URDF file not found: {label}")
-    if not path.is_file():
-        raise ModelError(f"URDF path is not a file: {label}")
-    try:
-        return path.read_bytes(), path.resolve(), label
-    except OSError as exc:
-        raise ModelError(f"cannot read URDF file {label}: {exc.strerror or exc}") from None
-
-
-def _parse_xml(data: bytes, label: str) -> etree._Element:
-    parser = etree.XMLParser(remove_comments=True, resolve_entities=False, no_network=True)
-    try:
-        root = etree.fromstring(data, parser)
-    except etree.XMLSyntaxError as exc:
-        line = f" at line {exc.lineno}" if getattr(exc, "lineno", None) else ""
-        msg = getattr(exc, "msg", None) or str(exc)
-        raise ModelError(f"{label}: malformed XML{line}: {msg}") from None
-    if root is None or not isinstance(root.tag, str) or root.tag != "robot":
-        tag = getattr(root, "tag", None)
-        raise ModelError(f"{label}: root element is <{tag}>, expected <robot>")
-    return root
-
-
-def _float_attr(el: etree._Element, attr: str, where: str, label: str) -> float:
-    raw = el.get(attr)
-    if raw is None:
-        raise ModelError(f"{label}: {where} <{el.tag}> has no '{attr}' attribute")
-    try:
-        return float(raw)
-    except ValueError:
-        raise ModelError(f"{label}: {where} <{el.tag} {attr}={raw!r}> is not a number") from None
-
-
-def _check_structure(root: etree._Element, label: str) -> None:
-    """Structural checks on the raw XML (what yourdfpy silently defaults or drops)."""
-    links: dict[str, etree._Element] = {}
-    for k, link in enumerate(root.findall("link")):
-        name = link.get("name")
-        if not name:
-            raise ModelError(f"{label}: <link> #{k + 1} has no 'name' attribute")
-        if name in links:
-            raise ModelError(f"{label}: duplicate <link name={name!r}>")
-        links[name] = link
-        inertial = link.find("inertial")
-        if inertial is not None:
-            where = f"link {name!r} <inertial>"
-            mass = inertial.find("mass")
-            if mass is None:
-                raise ModelError(f"{label}: {where} has no <mass> element")
-            _float_attr(mass, "value", where, label)
-            inertia = inertial.find("inertia")
-            if inertia is None:
-                raise ModelError(f"{label}: {where} has no <inertia> element")
-            for key in _INERTIA_KEYS:
-                _float_attr(inertia, key, where, label)
-    if not links:
-        raise ModelError(f"{label}: <robot> has no <link>")
-    joints: set[str] = set()
-    children: dict[str, str] = {}
-    for k, joint in enumerate(root.findall("joint")):
-        name = joint.get("name")
-        if not name:
-            raise ModelError(f"{label}: <joint> #{k + 1} has no 'name' attribute")
-        if name in joints:
-            raise ModelError(f"{label}: duplicate <joint name={name!r}>")
-        joints.add(name)
-        jtype = joint.get("type")
-        if jtype in _FLOATING_TYPES:
-            raise ModelError(
-                f"{label}: joint {name!r} has type={jtype!r}: a floating base; mmctl models "
-                f"fixed-base arms only (types {', '.join(_JOINT_TYPES)})")
-        if jtype not in _JOINT_TYPES:
-            raise ModelError(f"{label}: joint {name!r} has unsupported type={jtype!r} "
-                             f"(supported: {', '.join(_JOINT_TYPES)})")
-        ends = {}
-        for end in ("parent", "child"):
-            el = joint.find(end)
-            if el is None or not el.get("link"):
-                raise ModelError(f"{label}: joint {name!r} has no <{end} link=...>")
-            if el.get("link") not in links:
-                raise ModelError(f"{label}: joint {name!r} <{end} link={el.get('link')!r}> "
-                                 f"names no <link>")
-            ends[end] = el.get("link")
-        if ends["child"] in children:
-            raise ModelError(f"{label}: link {ends['child']!r} is the child of two joints "
-                             f"({children[ends['child']]!r} and {name!r}); not a tree")
-        children[ends["child"]] = name
-        if jtype in ("revolute", "prismatic"):
-            limit = joint.find("limit")
-            if limit is None:
-                raise ModelError(f"{label}: joint {name!r} (type {jtype}) has no <limit> "
-                                 f"element (URDF requires lower, upper, effort, velocity)")
-            for attr in ("effort", "velocity"):
-                _float_attr(limit, attr, f"joint {name!r}", label)
-            for attr in ("lower", "upper"):
-                if limit.get(attr) is not None:
-                    _float_attr(limit, attr, f"joint {name!r}", label)
-        axis = joint.find("axis")
-        if axis is not None and jtype != "fixed":
-            raw = (axis.get("xyz") or "").split()
-            try:
-                vec = np.array([float(x) for x in raw])
-            except ValueError:
-                vec = np.zeros(0)
-            if vec.shape != (3,) or not np.all(np.isfinite(vec)) or not np.any(vec):
-                raise ModelError(f"{label}: joint {name!r} <axis xyz={axis.get('xyz')!r}> "
-                                 f"must be three finite numbers, not all zero")
-    roots = [n for n in links if n not in children]
-    if len(roots) != 1:
-        raise ModelError(f"{label}: expected one root link, found {len(roots)}: "
-                         f"{', '.join(map(repr, roots[:8]))}")
-    # every link reachable from the root (no cycle)
-    parent_of = {}
-    for joint in root.findall("joint"):
-        parent_of[joint.find("child").get("link")] = joint.find("parent").get("link")
-    for link in links:
-        seen, cur = set(), link
-        while cur in parent_of:
-            if cur in seen:
-                raise ModelError(f"{label}: the joints form a cycle through link {link!r}")
-            seen.add(cur)
-            cur = parent_of[cur]
-
-
-def _inertia_text(I: np.ndarray) -> str:
-    idx = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-    return " ".join(f"{k}={float(I[i, j]):g}" for k, (i, j) in zip(_INERTIA_KEYS, idx))
-
-
-def _check_inertials(robot: yourdfpy.Robot, label: str) -> None:
-    """Physical consistency of every link's inertial (parsed by yourdfpy)."""
-    for link in robot.links:
-        inertial = link.inertial
-        if inertial is None:
-            continue
-        where = f"{label}: link {link.name!r} <inertial>"
-        m = inertial.mass
-        I = np.asarray(inertial.inertia, dtype=float) if inertial.inertia is not None else None
-        if m is None or I is None or I.shape != (3, 3):
-            raise ModelError(f"{where} is incomplete (needs <mass> and <inertia>)")
-        if not math.isfinite(m) or not np.all(np.isfinite(I)):
-            raise ModelError(f"{where} has a non-finite mass or inertia value")
-        zero_tensor = not np.any(I)
-        if m < 0 or (m == 0 and not zero_tensor):
-            raise ModelError(f"{where} <mass value={float(m):g}>: mass must be > 0 "
-                             f"(mass 0 only for a massless frame with a zero inertia tensor)")
-        if zero_tensor:
-            continue  # massless frame link or point mass
-        scale = float(np.max(np.abs(I)))
-        eig = np.linalg.eigvalsh(I)
-        if eig[0] <= 1e-12 * scale:
-            raise ModelError(
-                f"{where} <inertia {_inertia_text(I)}> is not positive definite "
-                f"(principal moments {', '.join(f'{e:.6g}' for e in eig)})")
-        a, b, c = eig
-        if a + b < c * (1.0 - 1e-9):
-            raise ModelError(
-                f"{where} <inertia>: principal moments {a:.6g}, {b:.6g}, {c:.6g} violate "
-                f"the triangle inequality ({a:.6g} + {b:.6g} < {c:.6g})")
-
-
-def _pinocchio_xml(root: etree._Element) -> tuple[str, list[str]]:
-    """XML for Pinocchio: continuous joints -> revolute (limits fixed up afterwards)."""
-    root = etree.fromstring(etree.tostring(root))  # private copy
-    converted = []
-    for joint in root.findall("joint"):
-        if joint.get("type") != "continuous":
-            continue
-        joint.set("type", "revolute")
-        limit = joint.find("limit")
-        if limit is None:
-            limit = etree.SubElement(joint, "limit")
-        limit.set("lower", "0")
-        limit.set("upper", "0")
-        for attr in ("effort", "velocity"):
-            if limit.get(attr) is None:
-                limit.set(attr, "0")  # placeholder, set to inf after building
-        converted.append(joint.get("name"))
-    return etree.tostring(root, encoding="unicode"), converted
-
-
-def _no_limit_flags(root: etree._Element) -> dict[str, tuple[bool, bool]]:
-    flags = {}
-    for joint in root.findall("joint"):
-        if joint.get("type") == "continuous":
-            limit = joint.find("limit")
-            flags[joint.get("name")] = (limit is None or limit.get("effort") is None,
-                                        limit is None or limit.get("velocity") is None)
-    return flags
+    taken = set(counts)
+    for k in range(len(model.frames)):
+        frame = model.frames[k]
+        if frame.name in dup and frame.type != pin.FrameType.BODY:
+            new = f"{frame.name}[{str(frame.type).rsplit('.', 1)[-1].lower()}]"
+            while new in taken:
+                new += "'"
+            taken.add(new)
+            frame.name = new
+            model.frames[k] = frame
 
 
 # ----------------------------------------------------------------------------------
@@ -353,20 +188,33 @@ class ArmModel:
     ----------
     name : str
     model : pin.Model
-        the (possibly reduced) model; ``model.gravity`` is ``default_gravity``
+        the (possibly reduced) model; ``model.gravity`` is ``default_gravity``;
+        ``model.effortLimit`` is ``effort_limit``; frame names are unique
     nq, nv : int
         equal: every joint is one angle or one displacement
     joint_names : list[str]
         actuated joints, in Pinocchio's (depth-first) order
+    locked_joint_names : list[str]
+        joints removed by ``pin.buildReducedModel``. By default (``locked_joints=None``)
+        these are the movable joints whose name contains ``gripper`` or ``finger`` (any
+        case): ``panda_finger_joint1/2``, z1's ``jointGripper``, so100/so101's
+        ``gripper``; nothing is locked if that would lock every joint. Pass
+        ``locked_joints=()`` to keep every joint, or a list / mapping to choose.
+    effort_limit : ndarray (nv,)
+        per-joint effort bound (N m or N) from the URDF's ``<limit effort>``; where the
+        file gives none (no attribute, or ``effort="0"``), the default of
+        :meth:`default_effort_limit`
+    effort_limit_defaulted : ndarray (nv,) of bool
+        True where ``effort_limit`` is that default
     urdf_path : Path | None
         the URDF file, or None when built from a string
     package_dirs : list[str]
         where ``package://`` mesh URIs are resolved
     default_gravity : ndarray (3,)
-        the world gravity vector (m/s^2) this arm is meant for: -z for URDF /
-        example-robot-data arms (z up), -y for Table-2 arms (they move in the x-y
-        plane, taken as vertical). A physical-mode Formation uses it as its world
-        gravity; base rotations are mountings in that world.
+        the world gravity vector (m/s^2) this arm is meant for: the file's
+        ``<mmctl gravity>`` element (the Table-2 files: -y, they move in the x-y plane,
+        taken as vertical), else -z (REP-103, z up). A physical-mode Formation uses it
+        as its world gravity; base rotations are mountings in that world.
     visual_model, collision_model : pin.GeometryModel
         built on first access
     """
@@ -374,7 +222,8 @@ class ArmModel:
     def __init__(self, *, name: str, model: pin.Model, full_model: pin.Model, urdf_xml: str,
                  urdf_path: Path | None, package_dirs: list[str],
                  default_gravity: Sequence[float], locked_ids: list[int],
-                 q_ref: np.ndarray, source: str):
+                 q_ref: np.ndarray, source: str,
+                 declared_effort: Mapping[str, float | None] | None = None):
         self.name = name
         self.model = model
         self.urdf_path = urdf_path
@@ -387,33 +236,34 @@ class ArmModel:
         self._locked_ids = list(locked_ids)
         self._q_ref = q_ref
         self._geometry: tuple[pin.GeometryModel, pin.GeometryModel] | None = None
+        self.locked_joint_names = [str(full_model.names[j]).removesuffix("[joint]")
+                                   for j in self._locked_ids]
+        self._set_effort_limits(declared_effort)
 
     # ------------------------------------------------------------------ builders
     @classmethod
     def from_urdf(cls, path_or_xml: str | os.PathLike | bytes, name: str | None = None,
                   package_dirs: Sequence[str | os.PathLike] | None = None,
-                  locked_joints: Sequence[str] | Mapping[str, float] = (), *,
+                  locked_joints: Sequence[str] | Mapping[str, float] | None = None, *,
                   default_gravity: Sequence[float] | None = None) -> "ArmModel":
         """Load a fixed-base arm from a URDF file path or an XML string.
 
-        ``locked_joints``: joint names to lock at 0 (or a mapping name -> position);
-        they are removed with ``pin.buildReducedModel``. ``package_dirs`` default to
-        the file's folder and its parent (and example-robot-data's share folder).
-        ``default_gravity`` defaults to ``URDF_GRAVITY`` (-z).
+        ``locked_joints``: joint names to lock at 0 (or a mapping name -> position),
+        removed with ``pin.buildReducedModel``; None (the default) applies the
+        gripper/finger rule (:func:`default_locked_joints`), ``()`` locks nothing.
+        ``package_dirs`` default to the file's folder and its parent (and
+        example-robot-data's share folder). ``default_gravity`` defaults to the file's
+        ``<mmctl gravity>`` element, else ``URDF_GRAVITY`` (-z).
         """
-        data, path, label = _read_source(path_or_xml)
-        root = _parse_xml(data, label)
-        _check_structure(root, label)
-        try:
-            urdf = yourdfpy.URDF.load(io.BytesIO(data), build_scene_graph=False,
-                                      build_collision_scene_graph=False, load_meshes=False,
-                                      load_collision_meshes=False)
-        except Exception as exc:  # yourdfpy raises assorted types on bad content
-            raise ModelError(f"{label}: yourdfpy cannot parse it: {exc}") from None
-        _check_inertials(urdf.robot, label)
-        xml, converted = _pinocchio_xml(root)
-        no_limit = _no_limit_flags(root)
-        with _captured_c_stderr() as err:
+        data, path, label = read_source(path_or_xml)
+        root = parse_xml(data, label)
+        check_structure(root, label)
+        check_numbers(root, label)
+        warn_massless_links(root, label)
+        check_inertials(parse_yourdfpy(root, label), label)
+        xml, converted = pinocchio_xml(root)
+        declared = declared_efforts(root)
+        with captured_c_stderr() as err:
             try:
                 full = pin.buildModelFromXML(xml)
             except Exception as exc:
@@ -421,26 +271,34 @@ class ArmModel:
         if isinstance(full, Exception):
             detail = " ".join(line.strip() for line in err["text"].splitlines()
                               if line.strip() and not line.strip().startswith("at line"))
-            raise ModelError(f"{label}: Pinocchio cannot build a model: "
-                             f"{detail or full}") from None
+            detail = " ".join(str(detail or full).split())
+            raise ModelError(f"{label}: Pinocchio cannot build a model: {detail}") from None
         if full.nv == 0:
             raise ModelError(f"{label}: no actuated joint (every joint is fixed)")
-        # continuous joints: unbounded angle, no invented effort / velocity bound
+        if full.nq != full.nv:  # pragma: no cover - every accepted joint type is 1-DOF
+            raise ModelError(f"{label}: a joint has more than one coordinate")
+        # continuous joints: unbounded angle, no invented velocity bound
         for jname in converted:
             jid = full.getJointId(jname)
             iq, iv = full.idx_qs[jid], full.idx_vs[jid]
             full.lowerPositionLimit[iq] = -np.inf
             full.upperPositionLimit[iq] = np.inf
-            no_effort, no_velocity = no_limit.get(jname, (True, True))
-            if no_effort:
-                full.effortLimit[iv] = np.inf
-            if no_velocity:
+            if declared.get(jname, (None, None))[1] is None:
                 full.velocityLimit[iv] = np.inf
         robot_name = name or root.get("name") or (path.stem if path else "robot")
         full.name = robot_name
+        _unique_frame_names(full)
         model, locked_ids, q_ref = cls._reduce(full, locked_joints, label)
-        gravity = URDF_GRAVITY if default_gravity is None else default_gravity
-        g = np.asarray(gravity, dtype=float)
+        _unique_frame_names(model)
+        if default_gravity is None:
+            file_g = mmctl_gravity(root, label)
+            gravity = URDF_GRAVITY if file_g is None else file_g
+        else:
+            gravity = default_gravity
+        try:
+            g = np.asarray(gravity, dtype=float)
+        except (TypeError, ValueError):
+            g = np.zeros(0)
         if g.shape != (3,) or not np.all(np.isfinite(g)):
             raise ModelError(f"default_gravity must be 3 finite numbers, got {gravity!r}")
         model.gravity = pin.Motion(g, np.zeros(3))
@@ -454,16 +312,20 @@ class ArmModel:
             dirs = [str(Path(d)) for d in package_dirs]
         arm = cls(name=robot_name, model=model, full_model=full, urdf_xml=xml, urdf_path=path,
                   package_dirs=dirs, default_gravity=g, locked_ids=locked_ids, q_ref=q_ref,
-                  source=label)
+                  source=label, declared_effort={k: v[0] for k, v in declared.items()})
         arm._check_mass_matrix()
         return arm
 
     @classmethod
-    def from_table2(cls, name: str | ArmParams, locked_joints: Sequence[str] = ()) -> "ArmModel":
+    def from_table2(cls, name: str | ArmParams,
+                    locked_joints: Sequence[str] | Mapping[str, float] | None = None
+                    ) -> "ArmModel":
         """A Table-2 arm (``"R-1"`` .. ``"R-7"``, or any :class:`ArmParams`).
 
         Uses the packaged ``mmctl/urdf/R-k.urdf`` when it matches the generator, else
-        the generator's output in memory. ``default_gravity`` is ``TABLE2_GRAVITY``.
+        the generator's output in memory. Its gravity (``TABLE2_GRAVITY``) is written in
+        the file (``<mmctl gravity="0 -9.81 0"/>``), so loading the file by path gives
+        the same model.
         """
         from .urdf import package_urdf_dir, table2_urdf_string
         params = get_params(name) if isinstance(name, str) else name
@@ -478,12 +340,11 @@ class ArmModel:
                     source = packaged
             except OSError:
                 pass
-        return cls.from_urdf(source, name=params.name, locked_joints=locked_joints,
-                             default_gravity=TABLE2_GRAVITY)
+        return cls.from_urdf(source, name=params.name, locked_joints=locked_joints)
 
     @classmethod
     def from_example_robot_data(cls, name: str,
-                                locked_joints: Sequence[str] | Mapping[str, float] = ()
+                                locked_joints: Sequence[str] | Mapping[str, float] | None = None
                                 ) -> "ArmModel":
         """An example-robot-data arm by name (see :data:`EXAMPLE_ROBOTS`)."""
         if name not in EXAMPLE_ROBOTS:
@@ -492,11 +353,13 @@ class ArmModel:
         share = example_robot_data_dir()
         path = share / "example-robot-data" / "robots" / EXAMPLE_ROBOTS[name]
         return cls.from_urdf(path, name=name, package_dirs=[str(share)],
-                             locked_joints=locked_joints, default_gravity=URDF_GRAVITY)
+                             locked_joints=locked_joints)
 
     @staticmethod
-    def _reduce(full: pin.Model, locked_joints: Sequence[str] | Mapping[str, float],
+    def _reduce(full: pin.Model, locked_joints: Sequence[str] | Mapping[str, float] | None,
                 label: str) -> tuple[pin.Model, list[int], np.ndarray]:
+        if locked_joints is None:
+            locked_joints = default_locked_joints(full)
         if isinstance(locked_joints, str):
             locked_joints = [locked_joints]
         values = dict(locked_joints) if isinstance(locked_joints, Mapping) \
@@ -524,11 +387,59 @@ class ArmModel:
         if len(ids) == full.njoints - 1:
             raise ModelError(f"{label}: no actuated joint left after locking "
                              f"{', '.join(values)}")
+        # a locked joint becomes a FIXED_JOINT frame of the joint's name: rename it when a
+        # link has that name (so100's joint and link "gripper") so frames stay unique
+        bodies = {f.name for f in full.frames if f.type == pin.FrameType.BODY}
+        for jid in ids:
+            if full.names[jid] in bodies:
+                full.names[jid] = full.names[jid] + "[joint]"
         model = pin.buildReducedModel(full, sorted(ids), q_ref)
         model.name = full.name
         return model, sorted(ids), q_ref
 
+    # ------------------------------------------------------------------ effort limits
+    def default_effort_limit(self, samples: int = _EFFORT_SAMPLES, seed: int = 0) -> np.ndarray:
+        """The documented effort bound (nv,) for joints whose URDF gives none.
+
+        ``DEFAULT_EFFORT_GRAVITY_FACTOR * max|G_j(q)| + DEFAULT_EFFORT_ACCELERATION *
+        max M_jj(q)``, the maxima over the neutral configuration and ``samples`` seeded
+        uniform configurations (within the joint limits, [-pi, pi] where unbounded),
+        with the arm's own gravity: twice the worst static load plus the torque that
+        accelerates the joint at 10 rad/s^2 with the rest of the arm rigid. It depends
+        only on the file's content (deterministic).
+        """
+        model = self.model
+        data = model.createData()
+        lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -math.pi)
+        hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, math.pi)
+        rng = np.random.default_rng(seed)
+        qs = np.vstack([pin.neutral(model), rng.uniform(lo, hi, (samples, model.nq))])
+        gmax = np.zeros(model.nv)
+        mmax = np.zeros(model.nv)
+        for q in qs:
+            gmax = np.maximum(gmax, np.abs(pin.computeGeneralizedGravity(model, data, q)))
+            mmax = np.maximum(mmax, np.diag(pin.crba(model, data, q)))
+        return DEFAULT_EFFORT_GRAVITY_FACTOR * gmax + DEFAULT_EFFORT_ACCELERATION * mmax
+
+    def _set_effort_limits(self, declared: Mapping[str, float | None] | None) -> None:
+        names = self.joint_names
+        if declared is None:  # built by hand: trust the model where it is positive, finite
+            given = [float(e) if np.isfinite(e) and e > 0 else None
+                     for e in self.model.effortLimit]
+        else:
+            given = [declared.get(n) for n in names]
+        defaulted = np.array([g is None for g in given], dtype=bool)
+        limit = np.array([np.nan if g is None else g for g in given], dtype=float)
+        if defaulted.any():
+            limit[defaulted] = self.default_effort_limit()[defaulted]
+        self.model.effortLimit = limit.copy()
+        limit.setflags(write=False)
+        defaulted.setflags(write=False)
+        self.effort_limit = limit
+        self.effort_limit_defaulted = defaulted
+
     def _check_mass_matrix(self) -> None:
+        """M at the neutral configuration positive definite (every joint moves inertia)."""
         M = self.mass_matrix()
         try:
             np.linalg.cholesky(M)
@@ -578,7 +489,7 @@ class ArmModel:
         if self._geometry is None:
             geoms = []
             for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION):
-                with _captured_c_stderr() as err:
+                with captured_c_stderr() as err:
                     try:
                         g = pin.buildGeomFromUrdfString(self._full_model, self._urdf_xml, kind,
                                                         package_dirs=self.package_dirs)
@@ -608,12 +519,17 @@ class ArmModel:
 
 
 def load_arm(spec: str | os.PathLike, *,
-             locked_joints: Sequence[str] | Mapping[str, float] = ()) -> ArmModel:
+             locked_joints: Sequence[str] | Mapping[str, float] | None = None) -> ArmModel:
     """An arm from a Table-2 name, a URDF path (or XML string), or an example-robot-data name.
 
     Names are tried first; anything that looks like a path (ends in ``.urdf`` / ``.xml``
     or contains a path separator) or names an existing file is loaded as a URDF.
+    ``locked_joints=None`` applies the default gripper/finger rule
+    (:func:`default_locked_joints`); ``()`` keeps every joint.
     """
+    if isinstance(spec, str) and not spec.strip():
+        raise ModelError(f"robot {spec!r} is empty: give a Table-2 name (R-1..R-7), an "
+                         f"example-robot-data name (ur5, panda, ...) or a URDF file path")
     if isinstance(spec, str) and spec in TABLE2:
         return ArmModel.from_table2(spec, locked_joints=locked_joints)
     if isinstance(spec, str) and spec in EXAMPLE_ROBOTS:

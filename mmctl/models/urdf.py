@@ -6,7 +6,10 @@ Each arm R-k becomes a planar two-link manipulator (the model behind eq. 64):
 * ``link1``: centre of mass at (ra1, 0, 0), mass m1, rod inertia with izz = iyy = J1;
 * ``joint2``: continuous about z at (r1, 0, 0) of link1;
 * ``link2``: centre of mass at (ra2, 0, 0), mass m2, izz = iyy = J2;
-* ``tool_joint``: fixed, at (r2, 0, 0) of link2, carrying the massless ``tool`` frame.
+* ``tool_joint``: fixed, at (r2, 0, 0) of link2, carrying the massless ``tool`` frame;
+* ``<mmctl gravity="0 -9.81 0"/>``: the world gravity the arm is meant for (it moves in
+  the x-y plane, taken as vertical). urdfdom and yourdfpy ignore the element; mmctl
+  reads it, so the file gives the same model by name (``R-1``) or by path.
 
 Inertia tensors (about the centre of mass, axes of the link frame) are those of a
 slender rod along x: ``iyy = izz = J`` (the table's value) and a small axial moment
@@ -34,6 +37,7 @@ from lxml import etree
 
 from ..errors import ModelError
 from .table2 import TABLE2, ArmParams, get_params
+from .urdf_checks import MMCTL_ELEMENT
 
 __all__ = ["ROD_AXIAL_RATIO", "LINK_RADIUS", "rod_inertia", "table2_robot", "table2_urdf",
            "table2_urdf_string", "write_table2_urdfs", "default_urdf_dir", "package_urdf_dir",
@@ -153,6 +157,10 @@ def table2_urdf_string(params: ArmParams | str) -> str:
         f" {GENERATOR_HEADER}. {p.name}: J1={p.J1} J2={p.J2} m1={p.m1} m2={p.m2} "
         f"r1={p.r1} r2={p.r2} ra1={p.ra1} ra2={p.ra2} ")
     root.insert(0, comment)
+    # the world gravity this arm is meant for, in the file itself (one file, one model)
+    from .robot import TABLE2_GRAVITY
+    root.insert(1, etree.Element(MMCTL_ELEMENT,
+                                 gravity=" ".join(f"{_num(g):g}" for g in TABLE2_GRAVITY)))
     text = etree.tostring(root, pretty_print=True, encoding="unicode")
     return '<?xml version="1.0" encoding="utf-8"?>\n' + text
 
