@@ -63,7 +63,7 @@ __all__ = ["ArmModel", "load_arm", "EXAMPLE_ROBOTS", "example_robot_data_dir",
            "example_robot_names", "known_robot_names", "STANDARD_GRAVITY",
            "TABLE2_GRAVITY", "URDF_GRAVITY", "ModelWarning", "DEFAULT_LOCK_PATTERN",
            "default_locked_joints", "DEFAULT_EFFORT_GRAVITY_FACTOR",
-           "DEFAULT_EFFORT_ACCELERATION", "MMCTL_ELEMENT"]
+           "DEFAULT_EFFORT_ACCELERATION", "MMCTL_ELEMENT", "sampling_range"]
 
 #: magnitude used by the physical gravity mode (Pinocchio's default), m/s^2
 STANDARD_GRAVITY = 9.81
@@ -104,6 +104,17 @@ DEFAULT_EFFORT_GRAVITY_FACTOR = 2.0
 #: rad/s^2 (or m/s^2 for a prismatic joint); see :meth:`ArmModel.default_effort_limit`
 DEFAULT_EFFORT_ACCELERATION = 10.0
 _EFFORT_SAMPLES = 64
+
+
+def sampling_range(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) (nq,) to draw random configurations from: the joint limits, or
+    [-pi, pi] where a joint is unbounded or its range is empty (``lower >= upper``:
+    URDF's default ``lower = upper = 0`` when a file gives no range)."""
+    lo = np.array(model.lowerPositionLimit, dtype=float)
+    hi = np.array(model.upperPositionLimit, dtype=float)
+    free = ~np.isfinite(lo) | ~np.isfinite(hi) | (lo >= hi)
+    lo[free], hi[free] = -math.pi, math.pi
+    return lo, hi
 
 
 def default_locked_joints(model: pin.Model) -> list[str]:
@@ -403,15 +414,14 @@ class ArmModel:
 
         ``DEFAULT_EFFORT_GRAVITY_FACTOR * max|G_j(q)| + DEFAULT_EFFORT_ACCELERATION *
         max M_jj(q)``, the maxima over the neutral configuration and ``samples`` seeded
-        uniform configurations (within the joint limits, [-pi, pi] where unbounded),
+        uniform configurations (within the joint limits, see :func:`sampling_range`),
         with the arm's own gravity: twice the worst static load plus the torque that
         accelerates the joint at 10 rad/s^2 with the rest of the arm rigid. It depends
         only on the file's content (deterministic).
         """
         model = self.model
         data = model.createData()
-        lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -math.pi)
-        hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, math.pi)
+        lo, hi = sampling_range(model)
         rng = np.random.default_rng(seed)
         qs = np.vstack([pin.neutral(model), rng.uniform(lo, hi, (samples, model.nq))])
         gmax = np.zeros(model.nv)
