@@ -87,7 +87,17 @@ def test_model_text_and_locks(mmctl):
     (("model", "missing/arm.urdf"), "URDF file not found: missing/arm.urdf"),
     (("model", "ur5", "--lock", "nope"), "cannot lock joint 'nope'"),
     (("model", "ur5", "--lock", "elbow_joint=x"), "--lock 'elbow_joint=x'"),
-    (("validate", "--states", "-3"), "n_random"),
+    (("validate", "--states", "-3"), r"--states must be an integer >= 0, got -3"),
+    (("validate", "--states", "1e10"), r"--states 1e10 exceeds the limit 100000"),
+    (("validate", "--states", "abc"), r"--states 'abc' is not a number"),
+    (("validate", "--seed", "-1"), r"--seed must be an integer >= 0, got -1"),
+    (("validate", "ur5", "--states", "0"), r"--states must be an integer >= 1, got 0"),
+    (("validate", "--params", "x.toml"), r"--params needs ARM"),
+    (("validate", "R-1", "--params", "missing.toml"), r"--params file not found: missing\.toml"),
+    (("validate", "ur5", "--params", str(REPO / "pyproject.toml")), r"unknown key"),
+    (("validate", "nosuchbot"), "unknown robot 'nosuchbot'"),
+    (("model", ""), r"robot '' is empty: give a Table-2 name"),
+    (("model", "   "), r"robot '   ' is empty"),
 ])
 def test_cli_errors_are_one_line(mmctl, argv, pattern):
     import re
@@ -117,3 +127,111 @@ def test_cli_bad_urdf_files(mmctl, tmp_path):
         path.write_text(text)
         code, _, err = mmctl("model", str(path))
         assert code == 2 and str(path) in err and message in err, err
+
+
+# ---------------------------------------------------------------------- validate ARM
+def test_validate_arm_json_reports_every_identity(mmctl):
+    code, out, err = mmctl("validate", "ur3", "--json", "--states", "40")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["arm"] == "ur3" and d["nv"] == 6 and d["states"] == 40 and d["passed"]
+    from mmctl.models.identities import IDENTITIES
+    assert set(d["identities"]) == set(IDENTITIES)
+    for name, entry in d["identities"].items():
+        assert {"error", "tolerance", "passed"} <= set(entry), name
+        assert entry["passed"] and entry["error"] <= entry["tolerance"], (name, entry)
+    assert d["identities"]["M_positive_definite"]["min_eigenvalue_ratio"] > 0
+    assert "closed_form" not in d
+
+
+def test_validate_params_file_checks_a_labs_urdf(mmctl, tmp_path):
+    """A lab's 2-link URDF (here R-4's file under another name) against its own table:
+    the right table passes, a table with one wrong entry fails with exit 1."""
+    urdf = tmp_path / "my_arm.urdf"
+    urdf.write_text(table2_urdf_string("R-4"))
+    p = TABLE2["R-4"]
+    keys = ("J1", "J2", "m1", "m2", "r1", "r2", "ra1", "ra2")
+    good = tmp_path / "good.toml"
+    good.write_text("".join(f"{k} = {getattr(p, k)!r}\n" for k in keys))
+    code, out, err = mmctl("validate", str(urdf), "--params", str(good), "--json",
+                           "--states", "30")
+    assert code == 0, err
+    d = json.loads(out)
+    cf = d["closed_form"]
+    assert cf["passed"] and set(cf["quantities"]) == {"M", "C", "Minv", "ddq"}
+    assert all(q["error"] < 1e-12 for q in cf["quantities"].values())
+    bad = tmp_path / "bad.toml"
+    bad.write_text(good.read_text().replace(f"m2 = {p.m2!r}", f"m2 = {p.m2 * 1.01!r}"))
+    code, out, _ = mmctl("validate", str(urdf), "--params", str(bad), "--states", "30")
+    assert code == 1 and "FAIL" in out
+    # r2 does not enter the dynamics (docs/notes/models.md): a wrong r2 still passes
+    r2 = tmp_path / "r2.toml"
+    r2.write_text(good.read_text().replace(f"r2 = {p.r2!r}", "r2 = 9.0"))
+    assert mmctl("validate", str(urdf), "--params", str(r2), "--states", "30")[0] == 0
+
+
+@pytest.mark.parametrize("text,pattern", [
+    ("J1 = 1\n", r"missing keys J2, m1"),
+    ("J1 = 1\nJ2 = 1\nm1 = 1\nm2 = 1\nr1 = 1\nr2 = 1\nra1 = 1\nra2 = 'x'\n",
+     r"ra2 = 'x' is not a number"),
+    ("J1 = 1\nJ2 = 1\nm1 = -1\nm2 = 1\nr1 = 1\nr2 = 1\nra1 = 1\nra2 = 1\n",
+     r"m1 = -1 must be a finite number > 0"),
+    ("J1 = 1\nJ2 = 1\nm1 = true\nm2 = 1\nr1 = 1\nr2 = 1\nra1 = 1\nra2 = 1\n",
+     r"m1 = True is not a number"),
+    ("J1 = nan\nJ2 = 1\nm1 = 1\nm2 = 1\nr1 = 1\nr2 = 1\nra1 = 1\nra2 = 1\n",
+     r"J1 = nan must be a finite number > 0"),
+    ("J1 = 1\nJ3 = 1\n", r"unknown key 'J3'"),
+    ("J1 = = 1\n", r"invalid TOML"),
+])
+def test_validate_bad_params_file_is_one_line(mmctl, tmp_path, text, pattern):
+    import re
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    code, out, err = mmctl("validate", "R-1", "--params", str(f))
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert str(f) in err and re.search(pattern, err), err
+
+
+def test_validate_params_needs_a_planar_two_link_arm(mmctl, tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("".join(f"{k} = 1.0\n" for k in ("J1", "J2", "m1", "m2", "r1", "r2",
+                                                  "ra1", "ra2")))
+    code, _, err = mmctl("validate", "ur5", "--params", str(f))
+    assert code == 2 and "needs a 2-joint planar arm; 'ur5' has 6 joints" in err
+
+
+def test_model_json_reports_effort_and_gravity(mmctl):
+    code, out, _ = mmctl("model", "double_pendulum", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["effort_limit_defaulted"] == [True, True]   # effort="0" in file
+    assert all(e > 0 for e in d["effort_limit"]) and d["locked_joints"] == []
+    code, out, _ = mmctl("model", "ur5", "--json")
+    d = json.loads(out)
+    assert d["effort_limit"] == [150, 150, 150, 28, 28, 28] and not any(d["effort_limit_defaulted"])
+    code, out, _ = mmctl("model", "double_pendulum")
+    assert code == 0 and "* effort not given in the URDF" in out
+
+
+def test_model_same_file_same_gravity(mmctl):
+    """Issue 12: `mmctl model R-1` and `mmctl model mmctl/urdf/R-1.urdf` describe one model."""
+    by_name = json.loads(mmctl("model", "R-1", "--json")[1])
+    by_path = json.loads(mmctl("model", str(REPO / "mmctl" / "urdf" / "R-1.urdf"), "--json")[1])
+    assert by_name["default_gravity"] == by_path["default_gravity"] == [0.0, -9.81, 0.0]
+    for key in ("mass_matrix_neutral", "effort_limit", "total_mass"):
+        assert by_name[key] == by_path[key], key
+
+
+def test_model_warns_on_a_massless_link_with_a_child_joint(mmctl, tmp_path):
+    inertial = ("<inertial><mass value='1'/><inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' "
+                "izz='1'/></inertial>")
+    f = tmp_path / "m.urdf"
+    f.write_text(
+        "<robot name='m'><link name='base'/><link name='mid'/>"
+        f"<link name='tip'>{inertial}</link>"
+        "<joint name='a' type='fixed'><parent link='base'/><child link='mid'/></joint>"
+        "<joint name='b' type='continuous'><parent link='mid'/><child link='tip'/>"
+        "<axis xyz='0 0 1'/></joint></robot>")
+    code, out, err = mmctl("model", str(f))
+    assert code == 0 and "nv = 1" in out
+    assert err.strip() == (f"mmctl model: warning: {f}: link 'mid' has no <inertial> but "
+                           f"carries a child joint; it is taken as massless")

@@ -1,33 +1,104 @@
-"""``mmctl validate``: Pinocchio against the closed-form model (eq. 64) for every Table-2 arm."""
+"""``mmctl validate [ARM] [--params FILE.toml]``: check a robot model.
+
+Without ARM: Pinocchio against the closed-form model (eq. 64) for every Table-2 arm.
+With ARM (a URDF path, an example-robot-data name or a Table-2 name): the rigid-body
+identities of :mod:`mmctl.models.identities`, and for a 2-link planar arm with
+``--params`` (or a Table-2 name, with its own row) eq. 64 with that parameter table.
+"""
 from __future__ import annotations
 
 import argparse
 import json
 
-from ..models.validate import DEFAULT_TOLERANCE, validate_table2
+from ..errors import ParameterError
+from ..models.identities import check_identities
+from ..models.table2 import TABLE2
+from ..models.validate import (DEFAULT_TOLERANCE, MAX_STATES, check_planar_two_link,
+                               check_sizes, load_params_file, validate_closed_form,
+                               validate_table2)
+from .model_cmd import load_with_warnings
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "validate", help="check Pinocchio against the closed-form 2-link model (eq. 64)",
-        description="Compare M, C, ddq, M^-1 and G from Pinocchio with eq. 64 for every "
-                    "Table-2 arm at random and edge-case states; exit 1 if an absolute "
-                    "error exceeds the tolerance or a mass matrix is not symmetric "
-                    "positive definite.")
+        "validate", help="check a robot model: rigid-body identities, eq. 64",
+        description="Without ARM: compare M, C, ddq, M^-1 and G from Pinocchio with eq. 64 "
+                    "for every Table-2 arm at random and edge-case states. With ARM (a URDF "
+                    "path, an example-robot-data name or a Table-2 name): check the "
+                    "identities every rigid-body model obeys (M symmetric positive "
+                    "definite, Mdot - 2C skew, C from the Christoffel symbols of M, ABA = "
+                    "M^-1 (tau - C dq - G), energy balance) at random states, and with "
+                    "--params (a TOML file with J1 J2 m1 m2 r1 r2 ra1 ra2) a 2-link planar "
+                    "arm against eq. 64 with that table. Exit 1 if a check fails.")
+    p.add_argument("arm", nargs="?", metavar="ARM",
+                   help="URDF path, example-robot-data name or Table-2 name")
+    p.add_argument("--params", metavar="FILE.toml",
+                   help="the arm's own Table-2 row (J1, J2, m1, m2, r1, r2, ra1, ra2) for the "
+                        "eq.-64 check of a 2-link planar URDF")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--states", type=int, default=1000, metavar="N",
-                   help="random states per arm, besides the edge cases (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--states", default="1000", metavar="N",
+                   help=f"random states (per arm), besides the edge cases (default 1000, "
+                        f"at most {MAX_STATES})")
+    p.add_argument("--seed", type=int, default=0, help="random seed >= 0 (default 0)")
     p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
-                   help=f"absolute tolerance (default {DEFAULT_TOLERANCE:g})")
+                   help=f"tolerance (default {DEFAULT_TOLERANCE:g}): absolute without ARM, "
+                        f"relative for the exact identities and eq. 64 with ARM")
     p.set_defaults(func=run)
     return p
 
 
+def _states(raw: str) -> int:
+    """``--states`` as an integer (``1e4`` accepted), bounded before any work."""
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        raise ParameterError(f"--states {raw!r} is not a number") from None
+    if value != value or value in (float("inf"), float("-inf")) or value != int(value):
+        raise ParameterError(f"--states {raw!r} must be a whole number")
+    n = int(value)
+    if n > MAX_STATES:
+        raise ParameterError(f"--states {raw} exceeds the limit {MAX_STATES}")
+    return n
+
+
 def run(args: argparse.Namespace) -> int:
-    report = validate_table2(n_random=args.states, seed=args.seed, tolerance=args.tolerance)
+    n = _states(args.states)
+    if args.arm is None:
+        if args.params:
+            raise ParameterError("--params needs ARM (the URDF the table describes)")
+        check_sizes(n, args.seed, args.tolerance)
+        report = validate_table2(n_random=n, seed=args.seed, tolerance=args.tolerance)
+        if args.json:
+            print(json.dumps(report.to_dict(), indent=2))
+        else:
+            print(report.format_table())
+        return 0 if report.passed else 1
+
+    check_sizes(n, args.seed, args.tolerance, minimum=1)
+    params, params_source = None, ""
+    if args.params is not None:
+        params, params_source = load_params_file(args.params), args.params
+    arm = load_with_warnings(args.arm, None, "validate")
+    if params is None and args.arm in TABLE2:
+        params, params_source = TABLE2[args.arm], f"Table 2 row {args.arm}"
+    if params is not None:
+        check_planar_two_link(arm)
+    identities = check_identities(arm, n_states=n, seed=args.seed, tolerance=args.tolerance)
+    closed = None
+    if params is not None:
+        closed = validate_closed_form(arm, params, n_random=n, seed=args.seed,
+                                      tolerance=args.tolerance, params_source=params_source)
+    passed = identities.passed and (closed is None or closed.passed)
     if args.json:
-        print(json.dumps(report.to_dict(), indent=2))
+        out = identities.to_dict()
+        out["passed"] = passed
+        if closed is not None:
+            out["closed_form"] = closed.to_dict()
+        print(json.dumps(out, indent=2))
     else:
-        print(report.format_table())
-    return 0 if report.passed else 1
+        print(identities.format_table())
+        if closed is not None:
+            print()
+            print(closed.format_table())
+            print(f"\n{'PASS' if passed else 'FAIL'}")
+    return 0 if passed else 1

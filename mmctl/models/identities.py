@@ -41,9 +41,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .. import _checks
-from ..errors import ParameterError
 from .robot import ArmModel, sampling_range
+from .validate import MAX_STATES, check_sizes
 
 __all__ = ["IDENTITIES", "IdentityResult", "IdentityReport", "check_identities",
            "random_states", "EXACT_TOLERANCE", "FD_TOLERANCE", "FREE_MOTION_DT",
@@ -56,8 +55,6 @@ FREE_MOTION_DT = 1e-4
 FREE_MOTION_T = 0.05
 #: free-motion integrations (from the first states)
 FREE_MOTION_RUNS = 4
-#: bound on the number of states (``--states``), checked before anything is allocated
-MAX_STATES = 1_000_000
 _FD_STEP = 1e-5
 _POWER_STEP = 1e-4
 
@@ -195,11 +192,7 @@ def _rk4_free_motion(model, data, q, dq, dt, steps) -> tuple[float, float, float
 def check_identities(arm: ArmModel, n_states: int = 200, seed: int = 0,
                      tolerance: float = EXACT_TOLERANCE) -> IdentityReport:
     """Check :data:`IDENTITIES` on ``arm`` at ``n_states`` seeded random states."""
-    _checks.positive_int("", "--states", n_states, minimum=1)
-    if n_states > MAX_STATES:
-        raise ParameterError(f"--states {n_states} exceeds the limit {MAX_STATES}")
-    _checks.positive_int("", "--seed", seed, minimum=0)
-    _checks.positive("", "--tolerance", tolerance)
+    check_sizes(n_states, seed, tolerance, minimum=1)
     t0 = time.perf_counter()
     model = arm.model
     data = model.createData()
