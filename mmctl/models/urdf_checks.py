@@ -110,7 +110,11 @@ def read_source(path_or_xml: Any) -> tuple[bytes, Path | None, str]:
     if isinstance(path_or_xml, bytes):
         return path_or_xml, None, "<URDF string>"
     if isinstance(path_or_xml, str) and path_or_xml.lstrip().startswith("<"):
-        return path_or_xml.encode("utf-8"), None, "<URDF string>"
+        try:
+            return path_or_xml.encode("utf-8"), None, "<URDF string>"
+        except UnicodeEncodeError as exc:
+            raise ModelError(f"<URDF string>: character {exc.start + 1} cannot be encoded "
+                             f"as UTF-8 ({exc.reason})") from None
     if not isinstance(path_or_xml, (str, os.PathLike)):
         raise ModelError(f"expected a URDF path or XML string, got {type(path_or_xml).__name__}")
     if not str(os.fspath(path_or_xml)).strip():
