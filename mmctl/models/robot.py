@@ -249,6 +249,7 @@ class ArmModel:
         self._geometry: tuple[pin.GeometryModel, pin.GeometryModel] | None = None
         self.locked_joint_names = [str(full_model.names[j]).removesuffix("[joint]")
                                    for j in self._locked_ids]
+        self._check_mass_matrix()
         self._set_effort_limits(declared_effort)
 
     # ------------------------------------------------------------------ builders
@@ -324,7 +325,6 @@ class ArmModel:
         arm = cls(name=robot_name, model=model, full_model=full, urdf_xml=xml, urdf_path=path,
                   package_dirs=dirs, default_gravity=g, locked_ids=locked_ids, q_ref=q_ref,
                   source=label, declared_effort={k: v[0] for k, v in declared.items()})
-        arm._check_mass_matrix()
         return arm
 
     @classmethod
@@ -442,6 +442,10 @@ class ArmModel:
         limit = np.array([np.nan if g is None else g for g in given], dtype=float)
         if defaulted.any():
             limit[defaulted] = self.default_effort_limit()[defaulted]
+            if not np.all(np.isfinite(limit)):
+                bad = [n for n, v in zip(names, limit) if not np.isfinite(v)]
+                raise ModelError(f"{self.source}: the default effort limit of joint "
+                                 f"{bad[0]!r} is not finite (an inertial value overflows)")
         self.model.effortLimit = limit.copy()
         limit.setflags(write=False)
         defaulted.setflags(write=False)
@@ -451,6 +455,9 @@ class ArmModel:
     def _check_mass_matrix(self) -> None:
         """M at the neutral configuration positive definite (every joint moves inertia)."""
         M = self.mass_matrix()
+        if not np.all(np.isfinite(M)):
+            raise ModelError(f"{self.source}: the mass matrix at the neutral configuration is "
+                             f"not finite (an inertial value overflows: max |M| > 1e308)")
         try:
             np.linalg.cholesky(M)
         except np.linalg.LinAlgError:
