@@ -10,7 +10,7 @@ mmctl reads dynamics from :class:`mmctl.models.Formation`.
           [ P2 sin q2 dq1,   0                   ]]
 
 The extracted text lost its minus signs and prints the (1,1) and (2,1) velocity
-factors swapped; the reading above (EQUATIONS.md section 1) is the standard
+factors swapped; the reading above (docs/equations.md, section 1) is the standard
 Christoffel-symbol Coriolis matrix of this arm (dM/dt - 2C skew-symmetric), and it is
 the one a URDF with the Table-2 geometry reproduces.
 

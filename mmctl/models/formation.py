@@ -11,7 +11,7 @@ seven per-arm calls (see docs/notes/models.md).
 Per-arm results are returned vectorised: joint quantities ``(n, N)``, matrices
 ``(n, N, N)`` (N joints per arm, the same for every arm).
 
-Gravity modes (assumption A-2 of EQUATIONS.md):
+Gravity modes (assumption A-2 of docs/equations.md):
 
 * ``"paper"``: the model's gravity is off and G is the constant vector of Table 3
   (``paper_gravity``, default ``(9.8, 9.8)``), added as a joint torque;
