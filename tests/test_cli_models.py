@@ -235,3 +235,21 @@ def test_model_warns_on_a_massless_link_with_a_child_joint(mmctl, tmp_path):
     assert code == 0 and "nv = 1" in out
     assert err.strip() == (f"mmctl model: warning: {f}: link 'mid' has no <inertial> but "
                            f"carries a child joint; it is taken as massless")
+
+
+def test_validate_params_on_a_third_party_urdf(mmctl, tmp_path):
+    """example-robot-data's double_pendulum_simple against its own row, read off the file
+    by hand: axes along x, joint 2 at 0.1 m along z from joint 1 (the x offset is along the
+    axis), centres of mass at 0.05 m and 0.1 m, J = ixx about each centre of mass."""
+    f = tmp_path / "dp.toml"
+    f.write_text("J1 = 0.000177083\nJ2 = 0.001015625\nm1 = 0.2\nm2 = 0.3\n"
+                 "r1 = 0.1\nr2 = 0.2\nra1 = 0.05\nra2 = 0.1\n")
+    code, out, err = mmctl("validate", "double_pendulum_simple", "--params", str(f), "--json",
+                           "--states", "30")
+    assert code == 0, err
+    q = json.loads(out)["closed_form"]["quantities"]
+    assert all(v["error"] < 1e-12 for v in q.values()), q
+    f.write_text(f.read_text().replace("ra2 = 0.1", "ra2 = 0.12"))
+    code, out, _ = mmctl("validate", "double_pendulum_simple", "--params", str(f), "--json",
+                         "--states", "30")
+    assert code == 1 and json.loads(out)["closed_form"]["quantities"]["M"]["error"] > 1e-3
