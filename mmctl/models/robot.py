@@ -288,14 +288,14 @@ class ArmModel:
             raise ModelError(f"{label}: no actuated joint (every joint is fixed)")
         if full.nq != full.nv:  # pragma: no cover - every accepted joint type is 1-DOF
             raise ModelError(f"{label}: a joint has more than one coordinate")
-        # continuous joints: unbounded angle, no invented velocity bound
+        # continuous joints: unbounded angle; no velocity given (absent or 0): unbounded
         for jname in converted:
-            jid = full.getJointId(jname)
-            iq, iv = full.idx_qs[jid], full.idx_vs[jid]
+            iq = full.idx_qs[full.getJointId(jname)]
             full.lowerPositionLimit[iq] = -np.inf
             full.upperPositionLimit[iq] = np.inf
-            if declared.get(jname, (None, None))[1] is None:
-                full.velocityLimit[iv] = np.inf
+        for jname, (_, velocity) in declared.items():
+            if velocity is None and full.existJointName(jname):
+                full.velocityLimit[full.idx_vs[full.getJointId(jname)]] = np.inf
         robot_name = name or root.get("name") or (path.stem if path else "robot")
         full.name = robot_name
         _unique_frame_names(full)
