@@ -101,6 +101,11 @@ def test_effort_limits_from_the_urdf():
     np.testing.assert_array_equal(ur5.model.effortLimit, ur5.effort_limit)
     panda = load_arm("panda")
     np.testing.assert_array_equal(panda.effort_limit, [87, 87, 87, 87, 12, 12, 12])
+    F = Formation([load_arm("ur3"), ur5, load_arm("ur10")], gravity="physical")
+    np.testing.assert_array_equal(F.effort_limit[1], [150, 150, 150, 28, 28, 28])
+    np.testing.assert_array_equal(F.effort_limit[0], F.effort_limit[2])   # UR3 = UR10 file
+    assert F.effort_limit.shape == F.effort_limit_defaulted.shape == (3, 6)
+    np.testing.assert_array_equal(F.model.effortLimit, F.effort_limit.ravel())
 
 
 @pytest.mark.parametrize("name", ["R-1", "R-5"])

@@ -231,6 +231,16 @@ class Formation:
         return self._geometry_model(pin.GeometryType.COLLISION)
 
     @property
+    def effort_limit(self) -> np.ndarray:
+        """(n, N) per-joint effort bounds, ``ArmModel.effort_limit`` of each arm."""
+        return np.stack([arm.effort_limit for arm in self.arms])
+
+    @property
+    def effort_limit_defaulted(self) -> np.ndarray:
+        """(n, N) bool: True where the URDF gave no effort (mmctl's default is used)."""
+        return np.stack([arm.effort_limit_defaulted for arm in self.arms])
+
+    @property
     def joint_names(self) -> list[list[str]]:
         """Per arm, its joint names (without prefix)."""
         return [arm.joint_names for arm in self.arms]
