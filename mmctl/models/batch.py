@@ -1,0 +1,455 @@
+"""A formation's dynamics batched over arms: build and step cost linear in arms (issue 10).
+
+:class:`ArmBatch` is a drop-in backend for the dynamics methods of
+:class:`mmctl.models.formation.Formation`, without its combined model. The arms are
+dynamically independent, so they are grouped by identical Pinocchio model (the same
+``ArmModel.model`` object or an equal one, ``pin.Model.__eq__``), and each group keeps
+one ``pin.ModelPool`` (one model/data per thread). Every quantity is one batched call of
+Pinocchio's parallel algorithms (``pin.abaInParallel``, ``pin.rneaInParallel``) per
+group and per term: the per-step Python loop runs over model groups, never over arms
+(the tiled Table-2 formation has 7 groups whatever its size). No combined model and no
+(nN x nN) matrix is ever formed, so build time, memory and step cost are linear in n.
+
+Per arm i (eqs. 1-2 of docs/equations.md), with M_i, C_i, G_i its mass matrix, Coriolis
+matrix and gravity torque:
+
+* ``M_i^-1`` (eq. 2): column k is ``ABA(q_i, 0, e_k)`` on the arm's model with gravity
+  off (ABA is affine in the torque: ``ABA(q, v, tau) = M^-1 (tau - C v - G)``, so with
+  v = 0 and G = 0 it is ``M^-1 tau``). One ``abaInParallel`` of batch n*N (each arm's q
+  repeated N times, v = 0, unit torques) gives every block; it is fused with the
+  ``ABA(q, dq, tau)`` of the step into one call of batch n*(N+1) when the group's
+  model gravity is off. Pinocchio has no parallel ``computeMinverse`` /
+  ``crba``; the alternative ``M`` by RNEA columns + ``numpy.linalg.inv`` is measured in
+  benchmarks/bench_batch.py (``minv_method="rnea_inv"``).
+* ``M_i`` (eq. 1): column k is ``RNEA(q_i, 0, e_k)`` with gravity off.
+* Gravity modes as in :class:`Formation`: ``"paper"`` (model gravity off, the constant
+  G of Table 3 added as a joint torque), ``"physical"`` (one world vector g; arm i feels
+  ``R_i^T g`` in its base frame), ``"none"``. In physical mode, a group whose arms all
+  feel the same base-frame gravity keeps a second pool with that gravity set; a group
+  whose arms feel different ones (differently rotated bases) uses the linearity of G in
+  g: ``G_i(q) = sum_a g_ia G(q; e_a)``, three batched RNEAs on unit-gravity models, and
+  runs ABA with gravity off on ``tau - G_i(q)``.
+
+Results are vectorised like Formation's: joint quantities (n, N), matrices (n, N, N).
+:meth:`ArmBatch.aba_minv` is the hot-loop entry point (preallocated buffers).
+An ArmBatch holds Pinocchio data and scratch buffers: it is not thread-safe.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .. import _checks
+from ..errors import ParameterError
+from .formation import GRAVITY_MODES, _as_se3
+from .robot import ArmModel
+
+__all__ = ["ArmBatch", "MINV_METHODS"]
+
+#: how :meth:`ArmBatch.aba_minv` / :meth:`ArmBatch.inverse_mass` get M^-1
+MINV_METHODS = ("aba", "rnea_inv")
+
+_OWNER = "ArmBatch"
+
+
+def _zero_gravity(model: pin.Model) -> pin.Model:
+    m = pin.Model(model)
+    m.gravity = pin.Motion.Zero()
+    return m
+
+
+def _with_gravity(model: pin.Model, g: np.ndarray) -> pin.Model:
+    m = pin.Model(model)
+    m.gravity = pin.Motion(np.asarray(g, dtype=float), np.zeros(3))
+    return m
+
+
+class _Group:
+    """Arms ``idx`` sharing one model: pools and batched Pinocchio calls on (m, N) rows.
+
+    Arrays handed to Pinocchio are C-ordered (batch, N) buffers passed transposed, i.e.
+    (N, batch) Fortran-ordered, the column-major layout Pinocchio's batch algorithms
+    take; outputs are written in place.
+    """
+
+    def __init__(self, model: pin.Model, idx: np.ndarray, g_base: np.ndarray | None,
+                 threads: int):
+        self.idx = idx
+        self.m = m = len(idx)
+        self.N = N = model.nv
+        self.threads = threads
+        self.pool0 = pin.ModelPool(_zero_gravity(model), threads)
+        # gravity: None (off), "shared" (one base-frame vector: its own pool) or "basis"
+        self.kind: str | None = None
+        if g_base is not None and np.any(g_base != 0.0):
+            if np.all(g_base == g_base[0]):
+                self.kind = "shared"
+                self.pool_g = pin.ModelPool(_with_gravity(model, g_base[0]), threads)
+            else:
+                self.kind = "basis"
+                self.g_base = np.ascontiguousarray(g_base)              # (m, 3)
+                self.pools_e = [pin.ModelPool(_with_gravity(model, e), threads)
+                                for e in np.eye(3)]
+                self._gb = np.empty((3, m, N))
+        # unit torques / accelerations: row i*N + k is e_k (arm i's column k)
+        self.units = np.ascontiguousarray(np.tile(np.eye(N), (m, 1)))
+        self.zeros = np.zeros((m, N))
+        self.zeros_big = np.zeros((m * N, N))
+        # step buffers: rows [0, m) are the arms' (q, dq, tau), rows [m, m + mN) the
+        # M^-1 columns (q repeated, v = 0, unit torques); fused when gravity is off
+        self.Q = np.empty((m * (N + 1), N))
+        self.V = np.zeros((m * (N + 1), N))
+        self.T = np.zeros((m * (N + 1), N))
+        self.T[m:] = self.units
+        self.A = np.empty((m * (N + 1), N))
+        self.Qrep = self.Q[m:].reshape(m, N, N)
+        self.Mbig = np.empty((m * N, N))
+
+    # ------------------------------------------------------------------ primitives
+    def _aba(self, pool, Q, V, T, out) -> None:
+        pin.abaInParallel(self.threads, pool, Q.T, V.T, T.T, out.T)
+
+    def _rnea(self, pool, Q, V, A, out) -> None:
+        pin.rneaInParallel(self.threads, pool, Q.T, V.T, A.T, out.T)
+
+    def gravity(self, Q: np.ndarray) -> np.ndarray:
+        """G_i(q_i) (m, N) from the model gravity (zeros when it is off)."""
+        out = np.zeros((self.m, self.N))
+        if self.kind == "shared":
+            self._rnea(self.pool_g, Q, self.zeros, self.zeros, out)
+        elif self.kind == "basis":
+            self._gravity_basis(Q, out)
+        return out
+
+    def _gravity_basis(self, Q: np.ndarray, out: np.ndarray) -> None:
+        gb = self._gb
+        for a in range(3):
+            self._rnea(self.pools_e[a], Q, self.zeros, self.zeros, gb[a])
+        np.einsum("ma,amj->mj", self.g_base, gb, out=out)
+
+    def rnea(self, Q, V, A) -> np.ndarray:
+        """RNEA_i(q, v, a) (m, N) with the model gravity: M a + C v + G."""
+        out = np.empty((self.m, self.N))
+        if self.kind == "shared":
+            self._rnea(self.pool_g, Q, V, A, out)
+        else:
+            self._rnea(self.pool0, Q, V, A, out)
+            if self.kind == "basis":
+                out += self.gravity(Q)
+        return out
+
+    def aba(self, Q, V, T) -> np.ndarray:
+        """ABA_i(q, v, tau) (m, N) with the model gravity: M^-1 (tau - C v - G)."""
+        out = np.empty((self.m, self.N))
+        if self.kind == "shared":
+            self._aba(self.pool_g, Q, V, T, out)
+        elif self.kind == "basis":
+            self._aba(self.pool0, Q, V, np.ascontiguousarray(T - self.gravity(Q)), out)
+        else:
+            self._aba(self.pool0, Q, V, T, out)
+        return out
+
+    def _repeat(self, Q: np.ndarray) -> None:
+        self.Qrep[...] = Q[:, None, :]
+
+    def mass(self, Q) -> np.ndarray:
+        """M_i (m, N, N): column k = RNEA(q_i, 0, e_k) with gravity off."""
+        self._repeat(Q)
+        out = np.empty((self.m * self.N, self.N))
+        self._rnea(self.pool0, self.Q[self.m:], self.zeros_big, self.units, out)
+        return out.reshape(self.m, self.N, self.N).transpose(0, 2, 1).copy()
+
+    def minv(self, Q, method: str) -> np.ndarray:
+        """M_i^-1 (m, N, N), by ABA columns or by inverting the RNEA mass matrix."""
+        if method == "rnea_inv":
+            return np.linalg.inv(self.mass(Q))
+        self._repeat(Q)
+        out = np.empty((self.m * self.N, self.N))
+        self._aba(self.pool0, self.Q[self.m:], self.zeros_big, self.units, out)
+        return out.reshape(self.m, self.N, self.N).transpose(0, 2, 1).copy()
+
+    # ------------------------------------------------------------------ hot step
+    def step(self, method: str) -> None:
+        """Fill ``A[:m]`` with ABA(q, dq, tau) and ``A[m:]`` with the M^-1 columns.
+
+        Inputs are already in ``Q[:m]``, ``V[:m]``, ``T[:m]``. Row m + i*N + k of ``A``
+        is column k of M_i^-1, i.e. its row k by symmetry.
+        """
+        m = self.m
+        Q, V, T, A = self.Q, self.V, self.T, self.A
+        self.Qrep[...] = Q[:m, None, :]
+        if self.kind == "shared":
+            self._aba(self.pool_g, Q[:m], V[:m], T[:m], A[:m])
+        elif self.kind == "basis":
+            self._gravity_basis(Q[:m], A[:m])
+            np.subtract(T[:m], A[:m], out=T[:m])
+        if method == "rnea_inv":
+            if self.kind != "shared":
+                self._aba(self.pool0, Q[:m], V[:m], T[:m], A[:m])
+            self._rnea(self.pool0, Q[m:], V[m:], T[m:], self.Mbig)
+            A[m:].reshape(m, self.N, self.N)[...] = np.linalg.inv(
+                self.Mbig.reshape(m, self.N, self.N))
+        elif self.kind == "shared":
+            self._aba(self.pool0, Q[m:], V[m:], T[m:], A[m:])
+        else:
+            self._aba(self.pool0, Q, V, T, A)                   # fused: batch m(N+1)
+
+
+class ArmBatch:
+    """n arms at base poses, their dynamics batched per model group (no combined model).
+
+    Parameters (as :class:`mmctl.models.formation.Formation`)
+    ----------
+    arms : list[ArmModel]
+        same number of joints N each (the same or different robots)
+    base_poses : list[pin.SE3| 4x4] | None
+        world pose of each arm's base (None: identity); only the rotation matters, and
+        only in physical gravity mode
+    gravity : "paper" | "physical" | "none"
+    paper_gravity : (N,) or (n, N)
+        the constant G of the paper mode (Table 3: [9.8, 9.8])
+    world_gravity : (3,) | None
+        physical mode only; by default the arms' common ``default_gravity``
+    threads : int >= 1
+        ``num_threads`` of the Pinocchio parallel calls
+    minv_method : "aba" | "rnea_inv"
+        M^-1 by ABA columns (default, Pinocchio only) or by RNEA columns of M and
+        ``numpy.linalg.inv``
+    """
+
+    def __init__(self, arms: Sequence[ArmModel], base_poses: Sequence[Any] | None = None,
+                 gravity: str = "paper", paper_gravity: Any = (9.8, 9.8), *,
+                 world_gravity: Any = None, threads: int = 1, minv_method: str = "aba"):
+        arms = [arms] if isinstance(arms, ArmModel) else list(arms)
+        if not arms:
+            raise ParameterError(f"{_OWNER}.arms must hold at least one ArmModel, got []")
+        for k, arm in enumerate(arms):
+            if not isinstance(arm, ArmModel):
+                raise ParameterError(f"{_OWNER}.arms[{k}] (arm {k + 1}) must be an ArmModel, "
+                                     f"got {type(arm).__name__}")
+        N = arms[0].nv
+        for k, arm in enumerate(arms):
+            if arm.nv != N or arm.model.nq != arm.nv:
+                raise ParameterError(
+                    f"{_OWNER}.arms: every arm needs the same number of joints (nq == nv); "
+                    f"arm 1 {arms[0].name!r} has {N}, arm {k + 1} {arm.name!r} has "
+                    f"nv={arm.nv}, nq={arm.model.nq}")
+        _checks.choice(_OWNER, "gravity", gravity, GRAVITY_MODES)
+        _checks.choice(_OWNER, "minv_method", minv_method, MINV_METHODS)
+        _checks.positive_int(_OWNER, "threads", threads)
+        n = len(arms)
+        if base_poses is None:
+            poses = [pin.SE3.Identity() for _ in arms]
+        else:
+            base_poses = list(base_poses)
+            if len(base_poses) != n:
+                raise ParameterError(f"{_OWNER}.base_poses must have one pose per arm "
+                                     f"({n}), got {len(base_poses)}")
+            poses = [_as_se3(p, k) for k, p in enumerate(base_poses)]
+        try:
+            G = np.asarray(paper_gravity, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{_OWNER}.paper_gravity must be numbers, "
+                                 f"got {paper_gravity!r}") from None
+        if G.shape == (N,):
+            G = np.broadcast_to(G, (n, N)).copy()
+        if G.shape != (n, N) or not np.all(np.isfinite(G)):
+            if gravity == "paper":
+                raise ParameterError(f"{_OWNER}.paper_gravity must be finite with shape "
+                                     f"({N},) or ({n}, {N}), got {paper_gravity!r}")
+            G = np.zeros((n, N))  # unused outside the paper mode
+
+        self.arms: list[ArmModel] = arms
+        self.base_poses: list[pin.SE3] = poses
+        self.gravity_mode: str = gravity
+        self.n: int = n
+        self.dof: int = N
+        self.threads: int = int(threads)
+        self.minv_method: str = minv_method
+        self._shape = (n, N)
+        self.paper_gravity = G
+        self.paper_gravity.setflags(write=False)
+        self._paper = gravity == "paper"
+        self.world_gravity = self._world_gravity(world_gravity)
+        if gravity == "physical":
+            R = np.stack([p.rotation for p in poses])                 # (n, 3, 3)
+            g_base = np.einsum("nab,a->nb", R, self.world_gravity)    # R_i^T g
+        else:
+            g_base = None
+        self.groups: list[_Group] = [
+            _Group(model, idx, None if g_base is None else g_base[idx], self.threads)
+            for model, idx in self._group_arms()]
+        self._in_order = len(self.groups) == 1          # one group holding 0..n-1 in order
+        self._alloc_step()
+
+    # ------------------------------------------------------------------ building
+    def _group_arms(self) -> list[tuple[pin.Model, np.ndarray]]:
+        """(model, arm indices) per distinct model, in order of first appearance."""
+        by_id: dict[int, int] = {}
+        models: list[pin.Model] = []
+        members: list[list[int]] = []
+        for i, arm in enumerate(self.arms):
+            g = by_id.get(id(arm.model))
+            if g is None:
+                g = next((j for j, mj in enumerate(models) if mj == arm.model), None)
+                if g is None:
+                    g = len(models)
+                    models.append(arm.model)
+                    members.append([])
+                by_id[id(arm.model)] = g
+            members[g].append(i)
+        return [(mdl, np.asarray(ix, dtype=np.intp)) for mdl, ix in zip(models, members)]
+
+    def _world_gravity(self, world_gravity: Any) -> np.ndarray:
+        if self.gravity_mode != "physical":
+            return np.zeros(3)
+        if world_gravity is not None:
+            try:
+                g = np.asarray(world_gravity, dtype=float)
+            except (TypeError, ValueError):
+                g = np.zeros(0)
+            if g.shape != (3,) or not np.all(np.isfinite(g)):
+                raise ParameterError(f"{_OWNER}.world_gravity must be 3 finite numbers, "
+                                     f"got {world_gravity!r}")
+            return g.copy()
+        g0 = self.arms[0].default_gravity
+        for k, arm in enumerate(self.arms):
+            if not np.allclose(arm.default_gravity, g0, atol=1e-12):
+                raise ParameterError(
+                    f"{_OWNER}.gravity='physical' needs one world gravity, but arm 1 "
+                    f"{self.arms[0].name!r} has default_gravity {g0.tolist()} and arm {k + 1} "
+                    f"{arm.name!r} {arm.default_gravity.tolist()}; pass world_gravity=...")
+        return np.array(g0, dtype=float)
+
+    def _alloc_step(self) -> None:
+        n, N = self._shape
+        self._ddq = np.empty(n * N)
+        self._minv = np.empty((n, N, N))
+        self._tau_buf = np.empty(self._shape)
+
+    @property
+    def joint_names(self) -> list[list[str]]:
+        """Per arm, its joint names."""
+        return [arm.joint_names for arm in self.arms]
+
+    # ------------------------------------------------------------------ helpers
+    def _arr(self, x: Any, name: str) -> np.ndarray:
+        a = np.asarray(x, dtype=float)
+        if a.shape != self._shape:
+            raise ParameterError(f"{_OWNER}: {name} must have shape {self._shape}, "
+                                 f"got {a.shape}")
+        return a
+
+    def _per_group(self, fn, *arrays: np.ndarray, tail: tuple[int, ...] = ()) -> np.ndarray:
+        """Apply ``fn(group, *rows)`` per group and scatter into an (n, N, *tail) result."""
+        if self._in_order:
+            return fn(self.groups[0], *(np.ascontiguousarray(a) for a in arrays))
+        out = np.empty(self._shape + tail)
+        for grp in self.groups:
+            out[grp.idx] = fn(grp, *(np.ascontiguousarray(a[grp.idx]) for a in arrays))
+        return out
+
+    def _effective_tau(self, tau: Any, tau_ext: Any) -> np.ndarray:
+        """tau (+ tau_ext) (- paper G), (n, N)."""
+        t = self._arr(tau, "tau")
+        if tau_ext is not None:
+            t = t + self._arr(tau_ext, "tau_ext")
+        return t - self.paper_gravity if self._paper else t
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: Any) -> np.ndarray:
+        """M_i(q_i) (n, N, N) by RNEA columns with gravity off (eq. 1)."""
+        return self._per_group(_Group.mass, self._arr(q, "q"), tail=(self.dof,))
+
+    def inverse_mass(self, q: Any) -> np.ndarray:
+        """H_i = M_i^-1 (n, N, N) by ABA columns (eq. 2), or as ``minv_method`` says."""
+        return self._per_group(lambda g, Q: g.minv(Q, self.minv_method), self._arr(q, "q"),
+                               tail=(self.dof,))
+
+    def gravity(self, q: Any) -> np.ndarray:
+        """G_i(q_i) (n, N): the paper's constant, the model's gravity torque, or zeros."""
+        qa = self._arr(q, "q")
+        if self.gravity_mode == "paper":
+            return self.paper_gravity.copy()
+        if self.gravity_mode == "none":
+            return np.zeros(self._shape)
+        return self._per_group(_Group.gravity, qa)
+
+    def nonlinear_effects(self, q: Any, dq: Any) -> np.ndarray:
+        """C_i dq_i + G_i (n, N) (RNEA with zero acceleration, plus paper G)."""
+        qa, va = self._arr(q, "q"), self._arr(dq, "dq")
+        return self.inverse_dynamics(qa, va, np.zeros(self._shape))
+
+    def inverse_dynamics(self, q: Any, dq: Any, ddq: Any) -> np.ndarray:
+        """tau_i = M_i ddq_i + C_i dq_i + G_i (n, N) by RNEA (eq. 1), plus paper G."""
+        tau = self._per_group(_Group.rnea, self._arr(q, "q"), self._arr(dq, "dq"),
+                              self._arr(ddq, "ddq"))
+        if self._paper:
+            tau = tau + self.paper_gravity
+        return tau
+
+    def forward_dynamics(self, q: Any, dq: Any, tau: Any, tau_ext: Any = None) -> np.ndarray:
+        """ddq (n, N) = M^-1 (tau + tau_ext - C dq - G) by ABA (eqs. 1-2)."""
+        qa, va = self._arr(q, "q"), self._arr(dq, "dq")
+        return self._per_group(_Group.aba, qa, va, self._effective_tau(tau, tau_ext))
+
+    def dynamics_step(self, q: Any, dq: Any, tau: Any, tau_ext: Any = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """(ddq (n, N), H = M^-1 (n, N, N)), checked and freshly allocated."""
+        qa, va = self._arr(q, "q"), self._arr(dq, "dq")
+        t = np.ascontiguousarray(self._effective_tau(tau, tau_ext)).reshape(-1)
+        ddq, Minv = self.aba_minv(np.ascontiguousarray(qa).reshape(-1),
+                                  np.ascontiguousarray(va).reshape(-1), t)
+        return ddq.reshape(self._shape).copy(), Minv.copy()
+
+    def aba_minv(self, q_flat: np.ndarray, dq_flat: np.ndarray, tau_flat: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """One step for hot loops: ``(ddq_free (nN,), Minv (n, N, N))``.
+
+        ``ddq_free = ABA(q, dq, tau_flat)`` per arm (``tau_flat`` is the full joint
+        torque: in paper gravity mode subtract ``paper_gravity`` yourself, as with
+        :meth:`Formation.aba_minv`) and the per-arm blocks M_i^-1. Since ABA is affine
+        in the torque, ``ddq_free + Minv @ u`` (per arm) is ABA at ``tau + u``.
+        Inputs are flat (nN,) float arrays, arm-major; only their sizes are checked.
+        Both outputs are preallocated buffers, overwritten by the next call: copy them
+        to keep them. ``Minv[i, k]`` is M_i^-1 e_k (its column k; M_i^-1 is symmetric
+        up to rounding).
+        """
+        n, N = self._shape
+        nv = n * N
+        if q_flat.size != nv or dq_flat.size != nv or tau_flat.size != nv:
+            raise ParameterError(f"{_OWNER}.aba_minv: q, dq, tau must have {nv} entries, got "
+                                 f"{q_flat.size}, {dq_flat.size}, {tau_flat.size}")
+        q2, v2, t2 = (np.reshape(x, self._shape) for x in (q_flat, dq_flat, tau_flat))
+        ddq, minv = self._ddq, self._minv
+        ddq2 = ddq.reshape(self._shape)
+        method = self.minv_method
+        for grp in self.groups:
+            m = grp.m
+            if self._in_order:
+                grp.Q[:m] = q2
+                grp.V[:m] = v2
+                grp.T[:m] = t2
+                grp.step(method)
+                ddq2[...] = grp.A[:m]
+                minv.reshape(n * N, N)[...] = grp.A[m:]
+            else:
+                idx = grp.idx
+                np.take(q2, idx, axis=0, out=grp.Q[:m])
+                np.take(v2, idx, axis=0, out=grp.V[:m])
+                np.take(t2, idx, axis=0, out=grp.T[:m])
+                grp.step(method)
+                ddq2[idx] = grp.A[:m]
+                minv[idx] = grp.A[m:].reshape(m, N, N)
+        return ddq, minv
+
+    def neutral(self) -> np.ndarray:
+        """Zero configuration (n, N)."""
+        return np.zeros(self._shape)
+
+    def __repr__(self) -> str:
+        return (f"ArmBatch(n={self.n}, dof={self.dof}, gravity={self.gravity_mode!r}, "
+                f"groups={len(self.groups)}, threads={self.threads})")
