@@ -47,10 +47,14 @@ from ..errors import ParameterError
 from .formation import GRAVITY_MODES, _as_se3
 from .robot import ArmModel
 
-__all__ = ["ArmBatch", "MINV_METHODS"]
+__all__ = ["ArmBatch", "MINV_METHODS", "MIN_PARALLEL_BATCH"]
 
 #: how :meth:`ArmBatch.aba_minv` / :meth:`ArmBatch.inverse_mass` get M^-1
 MINV_METHODS = ("aba", "rnea_inv")
+
+#: a parallel call uses more than one thread only with at least this many columns per
+#: thread (below, the OpenMP fork/join costs more than it saves; benchmarks/README.md)
+MIN_PARALLEL_BATCH = 16
 
 _OWNER = "ArmBatch"
 
@@ -72,7 +76,8 @@ class _Group:
 
     Arrays handed to Pinocchio are C-ordered (batch, N) buffers passed transposed, i.e.
     (N, batch) Fortran-ordered, the column-major layout Pinocchio's batch algorithms
-    take; outputs are written in place.
+    take; outputs are written in place. A call uses ``threads`` threads only when its
+    batch has at least ``MIN_PARALLEL_BATCH`` columns per thread.
     """
 
     def __init__(self, model: pin.Model, idx: np.ndarray, g_base: np.ndarray | None,
@@ -98,22 +103,27 @@ class _Group:
         self.units = np.ascontiguousarray(np.tile(np.eye(N), (m, 1)))
         self.zeros = np.zeros((m, N))
         self.zeros_big = np.zeros((m * N, N))
-        # step buffers: rows [0, m) are the arms' (q, dq, tau), rows [m, m + mN) the
-        # M^-1 columns (q repeated, v = 0, unit torques); fused when gravity is off
-        self.Q = np.empty((m * (N + 1), N))
-        self.V = np.zeros((m * (N + 1), N))
-        self.T = np.zeros((m * (N + 1), N))
-        self.T[m:] = self.units
-        self.A = np.empty((m * (N + 1), N))
-        self.Qrep = self.Q[m:].reshape(m, N, N)
-        self.Mbig = np.empty((m * N, N))
+
+    def bind(self, Q: np.ndarray, V: np.ndarray, T: np.ndarray, A: np.ndarray) -> None:
+        """Attach the group's block of the step buffers, (m (N + 1), N) each.
+
+        Rows [0, m) are the arms' (q, dq, tau) and their ABA; rows [m, m + mN) the M^-1
+        columns: q repeated, v = 0, unit torques, and row m + i*N + k = M_i^-1 e_k.
+        """
+        self.Q, self.V, self.T, self.A = Q, V, T, A
+        V[self.m:] = 0.0
+        T[self.m:] = self.units
+        self.Mbig = np.empty((self.m * self.N, self.N))
 
     # ------------------------------------------------------------------ primitives
+    def _nth(self, batch: int) -> int:
+        return self.threads if batch >= MIN_PARALLEL_BATCH * self.threads else 1
+
     def _aba(self, pool, Q, V, T, out) -> None:
-        pin.abaInParallel(self.threads, pool, Q.T, V.T, T.T, out.T)
+        pin.abaInParallel(self._nth(len(Q)), pool, Q.T, V.T, T.T, out.T)
 
     def _rnea(self, pool, Q, V, A, out) -> None:
-        pin.rneaInParallel(self.threads, pool, Q.T, V.T, A.T, out.T)
+        pin.rneaInParallel(self._nth(len(Q)), pool, Q.T, V.T, A.T, out.T)
 
     def gravity(self, Q: np.ndarray) -> np.ndarray:
         """G_i(q_i) (m, N) from the model gravity (zeros when it is off)."""
@@ -125,6 +135,7 @@ class _Group:
         return out
 
     def _gravity_basis(self, Q: np.ndarray, out: np.ndarray) -> None:
+        """G_i = sum_a g_ia G(q_i; e_a): three RNEAs on unit-gravity models."""
         gb = self._gb
         for a in range(3):
             self._rnea(self.pools_e[a], Q, self.zeros, self.zeros, gb[a])
@@ -152,35 +163,31 @@ class _Group:
             self._aba(self.pool0, Q, V, T, out)
         return out
 
-    def _repeat(self, Q: np.ndarray) -> None:
-        self.Qrep[...] = Q[:, None, :]
+    def _columns(self, algo, Q) -> np.ndarray:
+        """(m, N, N) whose [i, :, k] is algo(q_i, 0, e_k) with gravity off."""
+        Qrep = np.repeat(Q, self.N, axis=0)
+        out = np.empty((self.m * self.N, self.N))
+        algo(self.pool0, Qrep, self.zeros_big, self.units, out)
+        return out.reshape(self.m, self.N, self.N).transpose(0, 2, 1).copy()
 
     def mass(self, Q) -> np.ndarray:
-        """M_i (m, N, N): column k = RNEA(q_i, 0, e_k) with gravity off."""
-        self._repeat(Q)
-        out = np.empty((self.m * self.N, self.N))
-        self._rnea(self.pool0, self.Q[self.m:], self.zeros_big, self.units, out)
-        return out.reshape(self.m, self.N, self.N).transpose(0, 2, 1).copy()
+        """M_i (m, N, N): column k = RNEA(q_i, 0, e_k) with gravity off (eq. 1)."""
+        return self._columns(self._rnea, Q)
 
     def minv(self, Q, method: str) -> np.ndarray:
-        """M_i^-1 (m, N, N), by ABA columns or by inverting the RNEA mass matrix."""
+        """M_i^-1 (m, N, N), by ABA columns or by inverting the RNEA mass matrix (eq. 2)."""
         if method == "rnea_inv":
             return np.linalg.inv(self.mass(Q))
-        self._repeat(Q)
-        out = np.empty((self.m * self.N, self.N))
-        self._aba(self.pool0, self.Q[self.m:], self.zeros_big, self.units, out)
-        return out.reshape(self.m, self.N, self.N).transpose(0, 2, 1).copy()
+        return self._columns(self._aba, Q)
 
     # ------------------------------------------------------------------ hot step
     def step(self, method: str) -> None:
         """Fill ``A[:m]`` with ABA(q, dq, tau) and ``A[m:]`` with the M^-1 columns.
 
-        Inputs are already in ``Q[:m]``, ``V[:m]``, ``T[:m]``. Row m + i*N + k of ``A``
-        is column k of M_i^-1, i.e. its row k by symmetry.
+        The bound buffers already hold the inputs (see :meth:`bind`).
         """
         m = self.m
         Q, V, T, A = self.Q, self.V, self.T, self.A
-        self.Qrep[...] = Q[:m, None, :]
         if self.kind == "shared":
             self._aba(self.pool_g, Q[:m], V[:m], T[:m], A[:m])
         elif self.kind == "basis":
@@ -325,10 +332,31 @@ class ArmBatch:
         return np.array(g0, dtype=float)
 
     def _alloc_step(self) -> None:
+        """Step buffers: one block of m (N + 1) rows per group (see :meth:`_Group.bind`).
+
+        ``_src[r]``: the arm whose q fills row r (every row of a block holds one arm's q);
+        ``_arm_rows[i]``: arm i's row; ``_col_rows[i*N + k]``: the row of M_i^-1 e_k.
+        """
         n, N = self._shape
+        rows = n * (N + 1)
+        self._Q, self._V, self._T, self._A = (np.zeros((rows, N)) for _ in range(4))
+        src = np.empty(rows, dtype=np.intp)
+        arm_rows = np.empty(n, dtype=np.intp)
+        col_rows = np.empty(n * N, dtype=np.intp)
+        r0 = 0
+        for grp in self.groups:
+            m = grp.m
+            blk = slice(r0, r0 + m * (N + 1))
+            grp.bind(self._Q[blk], self._V[blk], self._T[blk], self._A[blk])
+            src[r0:r0 + m] = grp.idx
+            src[r0 + m:blk.stop] = np.repeat(grp.idx, N)
+            arm_rows[grp.idx] = r0 + np.arange(m)
+            col_rows[(grp.idx[:, None] * N + np.arange(N)).reshape(-1)] = \
+                r0 + m + np.arange(m * N)
+            r0 = blk.stop
+        self._src, self._arm_rows, self._col_rows = src, arm_rows, col_rows
         self._ddq = np.empty(n * N)
         self._minv = np.empty((n, N, N))
-        self._tau_buf = np.empty(self._shape)
 
     @property
     def joint_names(self) -> list[list[str]]:
@@ -424,27 +452,16 @@ class ArmBatch:
             raise ParameterError(f"{_OWNER}.aba_minv: q, dq, tau must have {nv} entries, got "
                                  f"{q_flat.size}, {dq_flat.size}, {tau_flat.size}")
         q2, v2, t2 = (np.reshape(x, self._shape) for x in (q_flat, dq_flat, tau_flat))
-        ddq, minv = self._ddq, self._minv
-        ddq2 = ddq.reshape(self._shape)
+        np.take(q2, self._src, axis=0, out=self._Q)
+        rows = self._arm_rows
+        self._V[rows] = v2
+        self._T[rows] = t2
         method = self.minv_method
         for grp in self.groups:
-            m = grp.m
-            if self._in_order:
-                grp.Q[:m] = q2
-                grp.V[:m] = v2
-                grp.T[:m] = t2
-                grp.step(method)
-                ddq2[...] = grp.A[:m]
-                minv.reshape(n * N, N)[...] = grp.A[m:]
-            else:
-                idx = grp.idx
-                np.take(q2, idx, axis=0, out=grp.Q[:m])
-                np.take(v2, idx, axis=0, out=grp.V[:m])
-                np.take(t2, idx, axis=0, out=grp.T[:m])
-                grp.step(method)
-                ddq2[idx] = grp.A[:m]
-                minv[idx] = grp.A[m:].reshape(m, N, N)
-        return ddq, minv
+            grp.step(method)
+        np.take(self._A, rows, axis=0, out=self._ddq.reshape(n, N))
+        np.take(self._A, self._col_rows, axis=0, out=self._minv.reshape(n * N, N))
+        return self._ddq, self._minv
 
     def neutral(self) -> np.ndarray:
         """Zero configuration (n, N)."""
