@@ -60,6 +60,7 @@ def pair(request):
     arms, poses, gravity, wg = _case(request.param)
     F = Formation(arms, poses, gravity=gravity, world_gravity=wg)
     B = ArmBatch(arms, poses, gravity=gravity, world_gravity=wg)
+    F.case = (arms, poses, gravity, wg)
     return F, B
 
 
@@ -87,9 +88,13 @@ def test_every_method_matches_the_combined_model(pair, seed):
     assert rel(B.inverse_dynamics(q, dq, B.forward_dynamics(q, dq, tau)), tau) < TOL
 
 
-@pytest.mark.parametrize("seed", [2, 3])
-def test_aba_minv_matches_formation_step_and_is_affine(pair, seed):
+@pytest.mark.parametrize("method,seed", [("aba", 2), ("aba", 3), ("rnea_inv", 4),
+                                         ("rnea", 5)])
+def test_aba_minv_matches_formation_step_and_is_affine(pair, method, seed):
     F, B = pair
+    if method != B.minv_method:
+        arms, poses, gravity, wg = F.case
+        B = ArmBatch(arms, poses, gravity=gravity, world_gravity=wg, minv_method=method)
     q, dq, tau, u = states(B, seed)
     tau_free = tau - F.paper_gravity if F.gravity_mode == "paper" else tau
     flat = [np.ascontiguousarray(a).reshape(-1) for a in (q, dq, tau_free)]
@@ -129,7 +134,7 @@ def test_groups_by_equal_model_and_gravity_paths():
     assert [g.kind for g in S.groups] == ["shared"]
 
 
-@pytest.mark.parametrize("method", ["aba", "rnea_inv"])
+@pytest.mark.parametrize("method", ["aba", "rnea_inv", "rnea"])
 def test_two_threads_and_minv_methods_match(method):
     """A batch large enough for 2 threads, interleaved groups; both M^-1 methods."""
     kinds = [load_arm(a) for a in ("R-3", "R-6")]

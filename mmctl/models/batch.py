@@ -13,14 +13,17 @@ group and per term: the per-step Python loop runs over model groups, never over 
 Per arm i (eqs. 1-2 of docs/equations.md), with M_i, C_i, G_i its mass matrix, Coriolis
 matrix and gravity torque:
 
-* ``M_i^-1`` (eq. 2): column k is ``ABA(q_i, 0, e_k)`` on the arm's model with gravity
-  off (ABA is affine in the torque: ``ABA(q, v, tau) = M^-1 (tau - C v - G)``, so with
-  v = 0 and G = 0 it is ``M^-1 tau``). One ``abaInParallel`` of batch n*N (each arm's q
-  repeated N times, v = 0, unit torques) gives every block; it is fused with the
-  ``ABA(q, dq, tau)`` of the step into one call of batch n*(N+1) when the group's
-  model gravity is off. Pinocchio has no parallel ``computeMinverse`` /
-  ``crba``; the alternative ``M`` by RNEA columns + ``numpy.linalg.inv`` is measured in
-  benchmarks/bench_batch.py (``minv_method="rnea_inv"``).
+* ``M_i^-1`` (eq. 2), ``minv_method="aba"`` (the default, Pinocchio only): column k
+  is ``ABA(q_i, 0, e_k)`` on the arm's model with gravity off (ABA is affine in the
+  torque: ``ABA(q, v, tau) = M^-1 (tau - C v - G)``, so with v = 0 and G = 0 it is
+  ``M^-1 tau``). One ``abaInParallel`` of batch n*N (each arm's q repeated N times,
+  v = 0, unit torques) gives every block; it is fused with the step's
+  ``ABA(q, dq, tau)`` into one call of batch n*(N+1) when the group's model gravity
+  is off. Pinocchio has no parallel ``computeMinverse`` / ``crba``. Two alternatives,
+  measured in benchmarks/README.md ("Batched dynamics"): ``"rnea_inv"`` (ABA for ddq,
+  ``numpy.linalg.inv`` of M by RNEA columns) and ``"rnea"`` (one RNEA call of batch
+  n*(N+1) gives C dq (+ G) and the M columns; ``M^-1 = inv(M)``,
+  ``ddq = M^-1 (tau - C dq - G)``), about 1.3x faster for 2 joints and 1.8x for 6.
 * ``M_i`` (eq. 1): column k is ``RNEA(q_i, 0, e_k)`` with gravity off.
 * Gravity modes as in :class:`Formation`: ``"paper"`` (model gravity off, the constant
   G of Table 3 added as a joint torque), ``"physical"`` (one world vector g; arm i feels
@@ -50,7 +53,7 @@ from .robot import ArmModel
 __all__ = ["ArmBatch", "MINV_METHODS", "MIN_PARALLEL_BATCH"]
 
 #: how :meth:`ArmBatch.aba_minv` / :meth:`ArmBatch.inverse_mass` get M^-1
-MINV_METHODS = ("aba", "rnea_inv")
+MINV_METHODS = ("aba", "rnea_inv", "rnea")
 
 #: a parallel call uses more than one thread only with at least this many columns per
 #: thread (below, the OpenMP fork/join costs more than it saves; benchmarks/README.md)
@@ -114,6 +117,8 @@ class _Group:
         V[self.m:] = 0.0
         T[self.m:] = self.units
         self.Mbig = np.empty((self.m * self.N, self.N))
+        self.Acc = np.zeros_like(Q)                     # RNEA accelerations: 0; units
+        self.Acc[self.m:] = self.units
 
     # ------------------------------------------------------------------ primitives
     def _nth(self, batch: int) -> int:
@@ -176,7 +181,7 @@ class _Group:
 
     def minv(self, Q, method: str) -> np.ndarray:
         """M_i^-1 (m, N, N), by ABA columns or by inverting the RNEA mass matrix (eq. 2)."""
-        if method == "rnea_inv":
+        if method != "aba":
             return np.linalg.inv(self.mass(Q))
         return self._columns(self._aba, Q)
 
@@ -184,22 +189,35 @@ class _Group:
     def step(self, method: str) -> None:
         """Fill ``A[:m]`` with ABA(q, dq, tau) and ``A[m:]`` with the M^-1 columns.
 
-        The bound buffers already hold the inputs (see :meth:`bind`).
+        The bound buffers already hold the inputs (see :meth:`bind`). Methods:
+
+        * ``"aba"``: ABA(q, dq, tau) and ABA(q, 0, e_k), fused into one call of batch
+          m (N + 1) when the pool's gravity is off;
+        * ``"rnea_inv"``: ABA(q, dq, tau), and M^-1 = inv(M) with M by RNEA(q, 0, e_k);
+        * ``"rnea"``: one RNEA call gives C dq (+ G) and the M columns, then
+          M^-1 = inv(M) and ddq = M^-1 (tau - C dq - G).
         """
-        m = self.m
+        m, N = self.m, self.N
         Q, V, T, A = self.Q, self.V, self.T, self.A
-        if self.kind == "shared":
-            self._aba(self.pool_g, Q[:m], V[:m], T[:m], A[:m])
-        elif self.kind == "basis":
+        shared = self.kind == "shared"
+        if self.kind == "basis":                    # tau - G_i(q_i), then gravity off
             self._gravity_basis(Q[:m], A[:m])
             np.subtract(T[:m], A[:m], out=T[:m])
-        if method == "rnea_inv":
-            if self.kind != "shared":
-                self._aba(self.pool0, Q[:m], V[:m], T[:m], A[:m])
+        if method == "rnea":
+            if shared:
+                self._rnea(self.pool_g, Q[:m], V[:m], self.Acc[:m], A[:m])
+                self._rnea(self.pool0, Q[m:], V[m:], self.Acc[m:], A[m:])
+            else:
+                self._rnea(self.pool0, Q, V, self.Acc, A)
+            Minv = np.linalg.inv(A[m:].reshape(m, N, N))
+            np.einsum("mij,mj->mi", Minv, T[:m] - A[:m], out=A[:m])
+            A[m:].reshape(m, N, N)[...] = Minv
+        elif method == "rnea_inv":
+            self._aba(self.pool_g if shared else self.pool0, Q[:m], V[:m], T[:m], A[:m])
             self._rnea(self.pool0, Q[m:], V[m:], T[m:], self.Mbig)
-            A[m:].reshape(m, self.N, self.N)[...] = np.linalg.inv(
-                self.Mbig.reshape(m, self.N, self.N))
-        elif self.kind == "shared":
+            A[m:].reshape(m, N, N)[...] = np.linalg.inv(self.Mbig.reshape(m, N, N))
+        elif shared:
+            self._aba(self.pool_g, Q[:m], V[:m], T[:m], A[:m])
             self._aba(self.pool0, Q[m:], V[m:], T[m:], A[m:])
         else:
             self._aba(self.pool0, Q, V, T, A)                   # fused: batch m(N+1)
@@ -222,9 +240,9 @@ class ArmBatch:
         physical mode only; by default the arms' common ``default_gravity``
     threads : int >= 1
         ``num_threads`` of the Pinocchio parallel calls
-    minv_method : "aba" | "rnea_inv"
-        M^-1 by ABA columns (default, Pinocchio only) or by RNEA columns of M and
-        ``numpy.linalg.inv``
+    minv_method : "aba" | "rnea_inv" | "rnea"
+        how :meth:`aba_minv` gets (ddq, M^-1) (see :meth:`_Group.step`): ABA for both
+        (default, Pinocchio only), ABA + inv(M by RNEA), or RNEA only + inv
     """
 
     def __init__(self, arms: Sequence[ArmModel], base_poses: Sequence[Any] | None = None,
