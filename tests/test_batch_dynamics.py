@@ -182,6 +182,13 @@ def test_bad_input_is_one_line_parameter_error():
     _one_line_error(lambda: ArmBatch([r1, load_arm("R-2")],
                                      gravity="physical", world_gravity=[np.nan, 0, 0]),
                     "world_gravity")
+    shear = np.eye(4)
+    shear[0, 1] = 0.5
+    _one_line_error(lambda: ArmBatch([r1, r1], [np.eye(4), shear]), "base_poses[1]", "arm 2",
+                    "rigid")
+    _one_line_error(lambda: ArmBatch([r1, r1], [np.eye(4), np.eye(3)]), "arm 2", "(3, 3)")
+    _one_line_error(lambda: ArmBatch([r1, load_arm("double_pendulum")], gravity="physical"),
+                    "arm 2", "default_gravity", "world_gravity=")
     B = ArmBatch([r1, r1])
     z = np.zeros((2, 2))
     _one_line_error(lambda: B.mass_matrix(np.zeros(4)), "q", "(2, 2)", "(4,)")

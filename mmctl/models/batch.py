@@ -47,7 +47,7 @@ import pinocchio as pin
 
 from .. import _checks
 from ..errors import ParameterError
-from .formation import GRAVITY_MODES, _as_se3
+from .formation_inputs import as_state, check_formation_inputs
 from .robot import ArmModel
 
 __all__ = ["ArmBatch", "MINV_METHODS", "MIN_PARALLEL_BATCH"]
@@ -248,57 +248,22 @@ class ArmBatch:
     def __init__(self, arms: Sequence[ArmModel], base_poses: Sequence[Any] | None = None,
                  gravity: str = "paper", paper_gravity: Any = (9.8, 9.8), *,
                  world_gravity: Any = None, threads: int = 1, minv_method: str = "aba"):
-        arms = [arms] if isinstance(arms, ArmModel) else list(arms)
-        if not arms:
-            raise ParameterError(f"{_OWNER}.arms must hold at least one ArmModel, got []")
-        for k, arm in enumerate(arms):
-            if not isinstance(arm, ArmModel):
-                raise ParameterError(f"{_OWNER}.arms[{k}] (arm {k + 1}) must be an ArmModel, "
-                                     f"got {type(arm).__name__}")
-        N = arms[0].nv
-        for k, arm in enumerate(arms):
-            if arm.nv != N or arm.model.nq != arm.nv:
-                raise ParameterError(
-                    f"{_OWNER}.arms: every arm needs the same number of joints (nq == nv); "
-                    f"arm 1 {arms[0].name!r} has {N}, arm {k + 1} {arm.name!r} has "
-                    f"nv={arm.nv}, nq={arm.model.nq}")
-        _checks.choice(_OWNER, "gravity", gravity, GRAVITY_MODES)
         _checks.choice(_OWNER, "minv_method", minv_method, MINV_METHODS)
         _checks.positive_int(_OWNER, "threads", threads)
-        n = len(arms)
-        if base_poses is None:
-            poses = [pin.SE3.Identity() for _ in arms]
-        else:
-            base_poses = list(base_poses)
-            if len(base_poses) != n:
-                raise ParameterError(f"{_OWNER}.base_poses must have one pose per arm "
-                                     f"({n}), got {len(base_poses)}")
-            poses = [_as_se3(p, k) for k, p in enumerate(base_poses)]
-        try:
-            G = np.asarray(paper_gravity, dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError(f"{_OWNER}.paper_gravity must be numbers, "
-                                 f"got {paper_gravity!r}") from None
-        if G.shape == (N,):
-            G = np.broadcast_to(G, (n, N)).copy()
-        if G.shape != (n, N) or not np.all(np.isfinite(G)):
-            if gravity == "paper":
-                raise ParameterError(f"{_OWNER}.paper_gravity must be finite with shape "
-                                     f"({N},) or ({n}, {N}), got {paper_gravity!r}")
-            G = np.zeros((n, N))  # unused outside the paper mode
-
-        self.arms: list[ArmModel] = arms
-        self.base_poses: list[pin.SE3] = poses
+        inp = check_formation_inputs(_OWNER, arms, base_poses, gravity, paper_gravity,
+                                     world_gravity)
+        self.arms: list[ArmModel] = inp.arms
+        self.base_poses: list[pin.SE3] = inp.base_poses
         self.gravity_mode: str = gravity
-        self.n: int = n
-        self.dof: int = N
+        self.n: int = inp.n
+        self.dof: int = inp.dof
         self.threads: int = int(threads)
         self.minv_method: str = minv_method
-        self._shape = (n, N)
-        self.paper_gravity = G
-        self.paper_gravity.setflags(write=False)
+        self._shape = (self.n, self.dof)
+        self.paper_gravity: np.ndarray = inp.paper_gravity
+        self.world_gravity: np.ndarray = inp.world_gravity
         self._paper = gravity == "paper"
-        self.world_gravity = self._world_gravity(world_gravity)
+        poses = self.base_poses
         if gravity == "physical":
             R = np.stack([p.rotation for p in poses])                 # (n, 3, 3)
             g_base = np.einsum("nab,a->nb", R, self.world_gravity)    # R_i^T g
@@ -327,27 +292,6 @@ class ArmBatch:
                 by_id[id(arm.model)] = g
             members[g].append(i)
         return [(mdl, np.asarray(ix, dtype=np.intp)) for mdl, ix in zip(models, members)]
-
-    def _world_gravity(self, world_gravity: Any) -> np.ndarray:
-        if self.gravity_mode != "physical":
-            return np.zeros(3)
-        if world_gravity is not None:
-            try:
-                g = np.asarray(world_gravity, dtype=float)
-            except (TypeError, ValueError):
-                g = np.zeros(0)
-            if g.shape != (3,) or not np.all(np.isfinite(g)):
-                raise ParameterError(f"{_OWNER}.world_gravity must be 3 finite numbers, "
-                                     f"got {world_gravity!r}")
-            return g.copy()
-        g0 = self.arms[0].default_gravity
-        for k, arm in enumerate(self.arms):
-            if not np.allclose(arm.default_gravity, g0, atol=1e-12):
-                raise ParameterError(
-                    f"{_OWNER}.gravity='physical' needs one world gravity, but arm 1 "
-                    f"{self.arms[0].name!r} has default_gravity {g0.tolist()} and arm {k + 1} "
-                    f"{arm.name!r} {arm.default_gravity.tolist()}; pass world_gravity=...")
-        return np.array(g0, dtype=float)
 
     def _alloc_step(self) -> None:
         """Step buffers: one block of m (N + 1) rows per group (see :meth:`_Group.bind`).
@@ -383,11 +327,7 @@ class ArmBatch:
 
     # ------------------------------------------------------------------ helpers
     def _arr(self, x: Any, name: str) -> np.ndarray:
-        a = np.asarray(x, dtype=float)
-        if a.shape != self._shape:
-            raise ParameterError(f"{_OWNER}: {name} must have shape {self._shape}, "
-                                 f"got {a.shape}")
-        return a
+        return as_state(_OWNER, name, x, self._shape)
 
     def _per_group(self, fn, *arrays: np.ndarray, tail: tuple[int, ...] = ()) -> np.ndarray:
         """Apply ``fn(group, *rows)`` per group and scatter into an (n, N, *tail) result."""
