@@ -77,6 +77,8 @@ def test_every_method_matches_the_combined_model(pair, seed):
     q, dq, tau, x = states(B, seed)
     assert rel(B.mass_matrix(q), F.mass_matrix(q)) < TOL
     assert rel(B.inverse_mass(q), F.inverse_mass(q)) < TOL
+    for part, oracle in zip(B.split_inverse_mass(q), F.split_inverse_mass(q)):
+        assert rel(part, oracle) < TOL
     assert rel(B.gravity(q), F.gravity(q)) < TOL
     assert rel(B.nonlinear_effects(q, dq), F.nonlinear_effects(q, dq)) < TOL
     assert rel(B.forward_dynamics(q, dq, tau), F.forward_dynamics(q, dq, tau)) < TOL

@@ -47,6 +47,7 @@ import pinocchio as pin
 
 from .. import _checks
 from ..errors import ParameterError
+from .formation import split_inverse_mass
 from .formation_inputs import as_state, check_formation_inputs
 from .robot import ArmModel
 
@@ -354,6 +355,13 @@ class ArmBatch:
         """H_i = M_i^-1 (n, N, N) by ABA columns (eq. 2), or as ``minv_method`` says."""
         return self._per_group(lambda g, Q: g.minv(Q, self.minv_method), self._arr(q, "q"),
                                tail=(self.dof,))
+
+    def split_inverse_mass(self, q: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(Ht (n, N), HT (n, N, N)): diagonal and off-diagonal parts of M^-1 (eq. 3)."""
+        return split_inverse_mass(self.inverse_mass(q))
+
+    #: the eq. 3 split of an H already computed (e.g. by :meth:`aba_minv`)
+    split = staticmethod(split_inverse_mass)
 
     def gravity(self, q: Any) -> np.ndarray:
         """G_i(q_i) (n, N): the paper's constant, the model's gravity torque, or zeros."""
