@@ -201,3 +201,24 @@ def test_bad_input_is_one_line_parameter_error():
     _one_line_error(lambda: B.forward_dynamics(z, z, z, np.zeros(3)), "tau_ext")
     _one_line_error(lambda: B.aba_minv(np.zeros(4), np.zeros(4), np.zeros(3)),
                     "aba_minv", "4", "3")
+
+
+def _held_bytes(B) -> int:
+    """Bytes of every numpy array an ArmBatch and its groups hold (views counted once)."""
+    seen, total = set(), 0
+    for obj in [B, *B.groups]:
+        for v in vars(obj).values():
+            if isinstance(v, np.ndarray):
+                base = v if v.base is None else v.base
+                if id(base) not in seen:
+                    seen.add(id(base))
+                    total += base.nbytes
+    return total
+
+
+def test_memory_is_linear_in_arms():
+    """No (nN x nN) array: the held buffers double, not quadruple, when n doubles."""
+    kinds = [load_arm(a) for a in TABLE2]
+    sizes = [_held_bytes(ArmBatch([kinds[i % 7] for i in range(n)])) for n in (140, 280)]
+    assert 1.9 < sizes[1] / sizes[0] < 2.1
+    assert sizes[1] < 280 * 2 * 8 * 200           # a few hundred floats per arm
