@@ -57,7 +57,8 @@ __all__ = ["ArmBatch", "MINV_METHODS", "MIN_PARALLEL_BATCH"]
 MINV_METHODS = ("aba", "rnea_inv", "rnea")
 
 #: a parallel call uses more than one thread only with at least this many columns per
-#: thread (below, the OpenMP fork/join costs more than it saves; benchmarks/README.md)
+#: thread: tiny batches gain little (1.3x at 10 columns on an idle machine) and lose
+#: the most when the other core is busy (benchmarks/README.md, "Batched dynamics")
 MIN_PARALLEL_BATCH = 16
 
 _OWNER = "ArmBatch"
