@@ -44,13 +44,10 @@ def tiled_scenario(base: Scenario, arms: int, graph: str = "chain") -> Scenario:
         raise ParameterError(f"--arms must be a whole number >= 1, got {arms!r}")
     specs = [f"R-{1 + (i % 7)}" for i in range(int(arms))]
     edges, pinned = graph_edges(int(arms), graph)
-    over = {"name": f"{base.name}-x{arms}-{graph}",
-            "formation": {"arms": specs, "base_poses": None},
-            "graph": {"edges": edges, "pinned": pinned}}
-    raw = dict(base.raw)
-    raw.get("formation", {}).pop("base_poses", None)
-    over["formation"].pop("base_poses")
-    return base.with_overrides(over)
+    import dataclasses
+    over = {"formation": {"arms": specs}, "graph": {"edges": edges, "pinned": pinned}}
+    scen = base.with_overrides(over)
+    return dataclasses.replace(scen, name=f"{base.name}-x{arms}-{graph}")
 
 
 def floor_loop(system: System, steps: int) -> tuple[float, float]:

@@ -45,6 +45,7 @@ from ..control.qppc import QPPC
 from ..control.surfaces import make_surface
 from ..errors import DomainError, MmctlError, ParameterError, SimulationError
 from ..models import Formation, load_arm
+from ..models.batch import ArmBatch
 from ..multiagent.leader import SinusoidLeader
 from ..multiagent.observer import DistributedObserver
 from . import kernels as sk
@@ -62,6 +63,10 @@ __all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", 
 LOG_ALL_ARMS_UP_TO = 64
 #: the number of arms logged by default beyond LOG_ALL_ARMS_UP_TO
 LOG_SUBSET_SIZE = 16
+#: ``[simulation] dynamics = "auto"`` uses the batched per-arm backend (ArmBatch) from
+#: this many arms on (its per-step cost is linear in arms; the combined model's grows
+#: with its dense M⁻¹: the crossover measured in benchmarks/README.md)
+BATCHED_FROM_ARMS = 100
 
 
 class System:
@@ -81,9 +86,19 @@ class System:
         kw = {}
         if s.formation.paper_gravity is not None:
             kw["paper_gravity"] = s.formation.paper_gravity
-        self.formation = Formation(arms, poses, gravity=s.formation.gravity, **kw)
-        self.dynamics = self.formation
-        self.n, self.N = self.formation.n, self.formation.dof
+        backend = s.simulation.dynamics
+        if backend == "auto":
+            backend = "batched" if len(arms) >= BATCHED_FROM_ARMS else "combined"
+        if backend == "combined":
+            #: the combined Pinocchio model (also what the 3-D views draw); None when
+            #: the batched backend runs the dynamics
+            self.formation = Formation(arms, poses, gravity=s.formation.gravity, **kw)
+            self.dynamics = self.formation
+        else:
+            self.formation = None
+            self.dynamics = ArmBatch(arms, poses, gravity=s.formation.gravity,
+                                     threads=s.simulation.threads, **kw)
+        self.n, self.N = self.dynamics.n, self.dynamics.dof
         n, N = self.n, self.N
         self.graph = s.comm_graph()
         self.observer = DistributedObserver(s.observer, self.graph)
@@ -179,7 +194,7 @@ def _compiled(plan: Plan):
     skips the dispatcher's per-call type resolution)."""
     t0 = _time.perf_counter()
     nv = plan.m
-    Minv0 = np.zeros((nv, plan.N if plan.sysm.dynamics is not plan.sysm.formation else nv))
+    Minv0 = np.zeros((nv, nv) if plan.sysm.formation is not None else (nv, plan.N))
     args = plan.args(0, np.zeros(nv), Minv0)
     sig = tuple(typeof(a) for a in args)
     sk.formation_step.compile(sig)
@@ -278,7 +293,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     qf, dqf, tauf = X[sk.X_Q], X[sk.X_DQ], S[sk.S_TAUF]
     ffrow = S[sk.S_FF]
     ff, ff_dyn = sysm.feedforward, plan.ff_dynamic
-    aba_minv = dyn.aba_minv
+    aba_minv = _stacked(dyn)
     P, IP, XD, W, TH = plan.P, plan.IP, plan.XD, plan.W, plan.TH
     ring, wd, ist, fst, LOG = plan.ring, plan.wd, plan.ist, plan.fst, plan.LOG
     log_every = plan.log_every
@@ -330,6 +345,24 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                  "peak_abs_tau_after_Ta": v(S[sk.S_PEAKTA]).copy()}
     return SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
                             status=status, wall_time_s=wall, error=err)
+
+
+def _stacked(dyn):
+    """``dyn.aba_minv`` with M⁻¹ as the fused step reads it: the dense (nv, nv) matrix
+    of the combined model, or the per-arm blocks stacked (nv, N) (a view of the batched
+    backend's buffer, made once)."""
+    if isinstance(dyn, Formation):
+        return dyn.aba_minv
+    nv = dyn.n * dyn.dof
+    views = {}
+
+    def aba_minv(q, dq, tau):
+        ddq, Minv = dyn.aba_minv(q, dq, tau)
+        v = views.get(id(Minv))
+        if v is None:
+            v = views[id(Minv)] = Minv.reshape(nv, dyn.dof)
+        return ddq, v
+    return aba_minv
 
 
 def _rk4_plant(plan: Plan, t: float, dt: float) -> None:
@@ -407,8 +440,9 @@ def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: 
     return {
         "scenario": s.name, "source": s.source, "status": status, "partial": status != "ok",
         "t_end": t_end, "arms": list(s.formation.arms),
-        "arm_names": [a.name for a in sysm.formation.arms],
-        "base_poses": [_pose_list(p) for p in sysm.formation.base_poses],
+        "arm_names": [a.name for a in sysm.dynamics.arms],
+        "base_poses": [_pose_list(p) for p in sysm.dynamics.base_poses],
+        "dynamics": type(sysm.dynamics).__name__,
         "gravity": s.formation.gravity, "dof": sysm.N, "n": sysm.n,
         "locked_joints": list(s.formation.locked_joints),
         "dt": s.simulation.dt, "log_dt": s.simulation.log_every * s.simulation.dt,

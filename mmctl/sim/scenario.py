@@ -38,19 +38,40 @@ BUILTIN = ("paper", "paper-literal", "ur5-formation")
 
 FEEDFORWARD_KINDS = ("none", "gravity", "nonlinear")
 INTEGRATORS = ("semi-implicit-euler", "rk4")
+DYNAMICS_BACKENDS = ("auto", "combined", "batched")
 GRAVITY_MODES = ("paper", "physical", "none")
 
 
 # --------------------------------------------------------------------------- sections
 @dataclass(frozen=True)
 class SimulationConfig:
-    """[simulation]: fixed step ``dt`` (s), logging period ``log_dt`` (s), horizon."""
+    """[simulation]: fixed step ``dt`` (s), logging period ``log_dt`` (s), horizon;
+    ``log_arms``: the arms written to trajectory.npz ("default": all up to 64 arms, else
+    16 spread from the first to the last; "all"; or a list of 1-based arms; metrics
+    always cover every arm); ``dynamics``: the rigid-body backend ("auto": the combined
+    Pinocchio model below 100 arms, the batched per-arm one from 100 on; "combined";
+    "batched"); ``threads``: threads of the batched backend's Pinocchio calls."""
     duration: float = 350.0
     dt: float = 1e-3
     log_dt: float = 0.01
     integrator: str = "semi-implicit-euler"
+    log_arms: str | tuple[int, ...] = "default"
+    dynamics: str = "auto"
+    threads: int = 1
 
     def __post_init__(self):
+        la = self.log_arms
+        if not (la in ("default", "all") or (isinstance(la, tuple) and la and all(
+                isinstance(a, int) and not isinstance(a, bool) and a >= 1 for a in la))):
+            raise ScenarioError(f"[simulation] log_arms = {la!r}: must be \"default\", \"all\" "
+                                f"or a non-empty list of 1-based arm numbers")
+        if self.dynamics not in DYNAMICS_BACKENDS:
+            raise ScenarioError(f"[simulation] dynamics = {self.dynamics!r}: must be one of "
+                                f"{', '.join(DYNAMICS_BACKENDS)}")
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or \
+                not 1 <= self.threads <= 256:
+            raise ScenarioError(f"[simulation] threads = {self.threads!r}: must be a whole "
+                                f"number from 1 to 256")
         for name in ("duration", "dt", "log_dt"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0:
