@@ -164,3 +164,13 @@ def _has_log_arms() -> bool:
     import dataclasses
     from mmctl.sim.scenario import SimulationConfig
     return "log_arms" in {f.name for f in dataclasses.fields(SimulationConfig)}
+
+
+def test_batched_and_combined_dynamics_give_the_same_run():
+    scen = _scenario(FAULT_ONE_ARM)
+    a = simulate(scen, duration=1.0, progress=False)
+    b = simulate(scen.with_overrides({"simulation": {"dynamics": "batched"}}), duration=1.0,
+                 progress=False)
+    assert a.meta["dynamics"] == "Formation" and b.meta["dynamics"] == "ArmBatch"
+    for k in KEYS:
+        _assert_close(b.traj[k], a.traj[k], f"batched vs combined: {k}")

@@ -30,6 +30,9 @@ EXEMPT = {
     ("formation", "locked_joints"): "the Table-2 arms have no joint to lock (ArmModel tests)",
     ("formation", "base_poses"): "checked under physical gravity below (paper gravity is a "
                                  "constant torque)",
+    ("simulation", "dynamics"): "the rigid-body backend (combined or batched): the same "
+                                "dynamics to rounding (tests/test_engine.py)",
+    ("simulation", "threads"): "threads of the batched backend: the same numbers",
     ("observer", "h_law"): "two forms of the same law (eq. 8 resolved or solved); "
                            "test_multiagent checks they agree",
 }
@@ -172,6 +175,8 @@ def _value_for(sec, kind, name, value):
         return None                                  # the run's horizon: see below
     if sec == "simulation" and name == "log_dt":
         return 0.02
+    if sec == "simulation" and name == "log_arms":
+        return [1, 2]
     return _perturb(value, name, CHOICES.get(name))
 
 

@@ -77,8 +77,12 @@ class System:
     def __init__(self, scenario: Scenario):
         s = scenario
         self.scenario = s
-        arms = [load_arm(spec, locked_joints=s.formation.locked_joints) if s.formation.locked_joints
-                else load_arm(spec) for spec in s.formation.arms]
+        loaded: dict[str, object] = {}          # one model per distinct arm (build linear in arms)
+        for spec in s.formation.arms:
+            if spec not in loaded:
+                loaded[spec] = (load_arm(spec, locked_joints=s.formation.locked_joints)
+                                if s.formation.locked_joints else load_arm(spec))
+        arms = [loaded[spec] for spec in s.formation.arms]
         if s.formation.base_poses is not None:
             poses = [_se3(p) for p in s.formation.base_poses]
         else:
