@@ -596,3 +596,26 @@ def _run_inputs(d: Path):
     meta = json.loads((d / "meta.json").read_text())
     with np.load(d / "trajectory.npz") as z:
         return meta["arms"], meta["base_poses"], z["q"], z["t"], z["q_L"]
+
+
+def test_a_large_formation_view_stays_one_small_file(tmp_path):
+    """Issue 10: the view of 1000 arms x 10 s stays one offline file under 50 MB: a run
+    that logged every arm is thinned to MAX_VIEW_ARMS drawn arms."""
+    import json as _json
+    from mmctl._io import atomic_save_npz
+    from mmctl.viz import meshcat_html as mh
+    n, T = 1000, 1001
+    t = np.linspace(0.0, 10.0, T)
+    q = np.zeros((T, n, 2)) + 0.3 * np.sin(t)[:, None, None]
+    meta = {"scenario": "big", "status": "ok", "arms": [f"R-{1 + i % 7}" for i in range(n)],
+            "n": n, "dof": 2, "base_poses": [[2.5 * i, 0, 0, 0, 0, 0] for i in range(n)]}
+    d = tmp_path / "big"
+    d.mkdir()
+    atomic_save_npz(d / "trajectory.npz", {"t": t, "q": q, "q_L": np.zeros((T, 2))})
+    (d / "meta.json").write_text(_json.dumps(meta))
+    out = mh.render_run_html(d, fps=20)
+    size = out.stat().st_size
+    assert size < 50e6, size
+    html = out.read_text()
+    assert f"{mh.MAX_VIEW_ARMS} of {n} logged arms drawn" in html
+    assert mh.html_remote_urls(html) == []

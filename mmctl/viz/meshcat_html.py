@@ -783,9 +783,14 @@ def default_output(result_dir, snapshot_time: float | None = None) -> Path:
     return d / f"formation_t{float(snapshot_time):g}s.html"
 
 
+#: the most arms one view draws: a larger logged set is thinned to this many, spread
+#: from the first logged arm to the last (the file stays small and the page fluid)
+MAX_VIEW_ARMS = 64
+
+
 def render_run_html(result_dir, out=None, fps: float = 20, snapshot_time: float | None = None,
                     *, ghost: str = "first", max_frames: int | None = None,
-                    compress: bool = True) -> Path:
+                    compress: bool = True, max_arms: int = MAX_VIEW_ARMS) -> Path:
     """Write the Meshcat view of a saved run as one self-contained HTML file.
 
     Reads ``meta.json`` (``arms``, ``base_poses``) and ``trajectory.npz`` (``t``, ``q``,
@@ -799,10 +804,16 @@ def render_run_html(result_dir, out=None, fps: float = 20, snapshot_time: float 
     fps = _check_fps(fps)
     res = _viewer_run(result_dir)
     meta, traj = res.meta, res.traj
-    arms_drawn = res.logged_arms                       # 0-based; all arms unless log_arms
+    arms_drawn = list(res.logged_arms)                 # 0-based; all arms unless log_arms
+    cols = np.arange(len(arms_drawn))                  # their columns in the logged arrays
+    thinned = ""
+    if len(arms_drawn) > max_arms:
+        cols = np.unique(np.round(np.linspace(0, len(arms_drawn) - 1, max_arms)).astype(int))
+        thinned = f" ({cols.size} of {len(arms_drawn)} logged arms drawn)"
+        arms_drawn = [arms_drawn[c] for c in cols]
     arm_specs = [meta["arms"][i] for i in arms_drawn]
     base_poses = [meta["base_poses"][i] for i in arms_drawn]
-    t, q, qL = traj["t"].astype(float), traj["q"].astype(float), traj.get("q_L")
+    t, q, qL = traj["t"].astype(float), traj["q"].astype(float)[:, cols], traj.get("q_L")
     # a run that stopped on a non-finite state logs NaN/inf at its end: show the rest
     finite = np.isfinite(t) & np.isfinite(q).all(axis=(1, 2))
     if qL is not None:
@@ -833,7 +844,7 @@ def render_run_html(result_dir, out=None, fps: float = 20, snapshot_time: float 
     partial = " (partial run: %s)" % status if meta.get("partial") or status != "ok" else ""
     if dropped:
         partial += f" ({dropped} non-finite samples left out)"
-    title = f"mmctl: {scenario}{partial}"
+    title = f"mmctl: {scenario}{partial}{thinned}"
     html = formation_scene_html(
         arm_specs, base_poses, q[idx], t[idx],
         None if qL is None else qL[idx], mode=mode, ghost=ghost,
