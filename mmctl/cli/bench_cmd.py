@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
-import math
 
 from ..errors import ParameterError
+from . import finite_number
 
 #: the keys of ``--json`` (issue 10), then the extra ones
 JSON_KEYS = ("arms", "steps", "build_s", "engine_wall_s", "floor_wall_s", "ratio",
@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
                                    "the cost per arm-step and the peak memory. --arms N tiles "
                                    "the Table-2 arms R-1..R-7 over N arms on a --graph.")
     p.add_argument("scenario", nargs="?", default="paper")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
+    p.add_argument("--duration", type=finite_number, metavar="S", help="simulated seconds")
     p.add_argument("--arms", type=int, metavar="N", help="tile the Table-2 arms over N arms")
     p.add_argument("--graph", default="chain", choices=GRAPHS,
                    help="graph of the tiled formation (default chain; leader pinned to arm 1)")
@@ -36,10 +36,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from ..sim.bench import bench, tiled_scenario
-    from ..sim.scenario import load_scenario
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise ParameterError(f"--duration must be a finite number of seconds > 0, "
-                             f"got {args.duration}")
+    from ..sim.scenario import horizon_steps, load_scenario
     if args.arms is not None and args.arms < 1:
         raise ParameterError(f"--arms must be a whole number >= 1, got {args.arms}")
     if args.threads < 1:
@@ -49,6 +46,8 @@ def run(args) -> int:
         scen = tiled_scenario(scen, args.arms, args.graph)
     if args.threads != 1:
         scen = scen.with_overrides({"simulation": {"threads": args.threads}})
+    if args.duration is not None:
+        horizon_steps(scen, args.duration)       # > 0, >= dt, within the size limits
     r = bench(scen, duration=args.duration)
     if args.json:
         print(json.dumps({k: r[k] for k in JSON_KEYS + EXTRA_KEYS}))

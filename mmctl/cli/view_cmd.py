@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from .._io import MARKER, check_out_file
 from ..errors import ParameterError
 
 
@@ -35,7 +36,7 @@ def add_parser(sub) -> None:
 
 
 def _number(text: str) -> float:
-    """argparse type: a float, with the message the CLI prints on a bad value."""
+    """argparse type: a float (range checks, with their own messages, come later)."""
     try:
         return float(text)
     except ValueError:
@@ -53,9 +54,15 @@ def run(args) -> int:
     if args.out is not None and Path(args.out).is_dir():
         raise ParameterError(f"--out {args.out} is a folder; give a file name such as "
                              f"{Path(args.out) / 'formation.html'}")
+    if args.out is not None:
+        check_out_file(args.out)
     t0 = time.perf_counter()
     out = render_run_html(args.result_dir, out=args.out, fps=fps,
                           snapshot_time=args.snapshot, ghost=args.ghost)
+    folder = Path(args.result_dir)
+    if not (folder / MARKER).is_file():
+        print(f"mmctl view: warning: {folder} has no {MARKER} marker: the run was not saved "
+              f"completely (interrupted, or not written by mmctl run)", file=sys.stderr)
     if not args.quiet:
         kind = "snapshot" if args.snapshot is not None else "animation"
         size = out.stat().st_size / 1e6
