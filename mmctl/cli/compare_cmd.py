@@ -1,6 +1,6 @@
 """``mmctl compare [SCENARIO] [--out DIR] [--duration S] [--strategies a,b,...]
 [--workers N] [--no-literal] [--quiet]``: the comparative study of Section 4.3
-(Table 5, the headline claims, Figures 10-19). See :mod:`mmctl.analysis.compare`."""
+(Table 5, the headline claims, Figures 10-19). See :mod:`mmctl.study.compare`."""
 from __future__ import annotations
 
 import os
@@ -16,7 +16,7 @@ STUDY_FILES = RUN_FILES + ("runs", "table5*.csv", "table5*.md", "claims*.json", 
 
 
 def add_parser(sub) -> None:
-    from ..analysis.compare import LITERAL_SCENARIO, STRATEGIES
+    from ..study.strategies import LITERAL_SCENARIO, STRATEGIES
     p = sub.add_parser(
         "compare", help="the comparative study of Section 4.3 (Table 5, claims, Figures 10-19)",
         description="Run the four sliding surfaces (AGITSMC, Case 1-3, learner CNNODP) and the "
@@ -45,7 +45,8 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from .._io import check_out_dir
-    from ..analysis.compare import STRATEGY_LABELS, parse_strategies, run_comparison
+    from ..study.compare import run_comparison
+    from ..study.strategies import STRATEGY_LABELS, parse_strategies
     from ..sim.scenario import horizon_steps, load_scenario
     scen = load_scenario(args.scenario)               # fail on a bad file before any run
     if args.duration is not None:

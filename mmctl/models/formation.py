@@ -11,7 +11,7 @@ seven per-arm calls (see docs/notes/models.md).
 Per-arm results are returned vectorised: joint quantities ``(n, N)``, matrices
 ``(n, N, N)`` (N joints per arm, the same for every arm).
 
-Gravity modes (assumption A-2 of EQUATIONS.md):
+Gravity modes (assumption A-2 of docs/equations.md):
 
 * ``"paper"``: the model's gravity is off and G is the constant vector of Table 3
   (``paper_gravity``, default ``(9.8, 9.8)``), added as a joint torque;
@@ -99,11 +99,14 @@ class Formation:
                 raise ParameterError(f"Formation.arms[{k}] must be an ArmModel, "
                                      f"got {type(arm).__name__}")
         N = arms[0].nv
-        for k, arm in enumerate(arms):
-            if arm.nv != N:
-                raise ParameterError(
-                    f"Formation.arms: every arm needs the same number of joints; arms[0] "
-                    f"{arms[0].name!r} has {N}, arms[{k}] {arm.name!r} has {arm.nv}")
+        if any(arm.nv != N for arm in arms):
+            counts: dict[str, int] = {}
+            for arm in arms:
+                counts.setdefault(arm.name, arm.nv)
+            listed = ", ".join(f"{name!r} {nv}" for name, nv in counts.items())
+            raise ParameterError(
+                f"a formation needs the same number of joints on every arm, got {listed} "
+                f"joints (lock joints with locked_joints to match them)")
         _checks.choice("Formation", "gravity", gravity, GRAVITY_MODES)
         n = len(arms)
         if base_poses is None:
@@ -226,6 +229,16 @@ class Formation:
     @property
     def collision_model(self) -> pin.GeometryModel:
         return self._geometry_model(pin.GeometryType.COLLISION)
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """(n, N) per-joint effort bounds, ``ArmModel.effort_limit`` of each arm."""
+        return np.stack([arm.effort_limit for arm in self.arms])
+
+    @property
+    def effort_limit_defaulted(self) -> np.ndarray:
+        """(n, N) bool: True where the URDF gave no effort (mmctl's default is used)."""
+        return np.stack([arm.effort_limit_defaulted for arm in self.arms])
 
     @property
     def joint_names(self) -> list[list[str]]:

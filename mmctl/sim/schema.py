@@ -367,19 +367,38 @@ _NONNEG = Number(lo=0.0)
 _VEC = Vector(scalar=False)
 _VEC_OR_SCALAR = Vector(scalar=True)
 
+class LogArms(Selection):
+    """``"default"``, ``"all"`` or a non-empty list of 1-based arm numbers."""
+
+    def describe(self) -> str:
+        return '"default", "all" or a list of 1-based arm numbers'
+
+    def __call__(self, v: Any):
+        if v == "default":
+            return "default"
+        out = super().__call__(v)
+        return out if out == "all" else tuple(out)
+
+
+#: the largest formation a scenario may describe (issue 10 runs 2000 arms)
+MAX_ARMS = 100_000
+
 #: section -> key -> checker. The plain sections list every key; the component
 #: sections only refine (the rest comes from the parameter dataclass's fields).
 SECTION_KEYS: dict[str, dict[str, Callable]] = {
     "simulation": {
         "duration": _POS, "dt": _POS, "log_dt": _POS,
         "integrator": Choice(("semi-implicit-euler", "rk4")),
+        "log_arms": LogArms(),
+        "dynamics": Choice(("auto", "combined", "batched")),
+        "threads": Integer(lo=1, hi=256),
     },
     "formation": {
-        "arms": ListOf(Text(nonempty=True), min_len=1, max_len=1000, noun="arms",
+        "arms": ListOf(Text(nonempty=True), min_len=1, max_len=MAX_ARMS, noun="arms",
                        desc="a list of arm names (Table-2 names, URDF paths, robot names)"),
         "base_poses": ListOf(ListOf(Number(), length=6, noun="numbers",
                                     desc="[x, y, z, roll, pitch, yaw] (6 numbers)"),
-                             min_len=1, max_len=1000, noun="poses",
+                             min_len=1, max_len=MAX_ARMS, noun="poses",
                              desc="a list of [x, y, z, roll, pitch, yaw] poses"),
         "gravity": None,            # Choice(GRAVITY_MODES), set by scenario.py
         "paper_gravity": _VEC,
