@@ -414,15 +414,27 @@ def test_progress_eta_from_the_rate_after_start():
     import io
     p = Progress(100, enabled=True, stream=io.StringIO())
     assert p.eta(0) is None and "ETA     --" in p.line(0)       # no rate yet: never nan
-    t0 = p._t0 + 100.0                     # a long warm-up since construction ...
-    p.start()                              # ... is not counted once the loop starts
-    p._t0 = t0
+    p.start()                              # after a warm-up: the reference is now
+    t0 = p._t0
     # oracle: 50 steps in 5 s = 10 steps/s, 50 steps left -> 5 s
     assert p.eta(50, now=t0 + 5.0) == pytest.approx(5.0)
     assert "5.0s elapsed" in p.line(50, now=t0 + 5.0)
     p.start(k=20)                          # restarted at step 20
     assert p.eta(60, now=p._t0 + 4.0) == pytest.approx(4.0)    # 40 left at 10/s
     assert "nan" not in p.line(100, now=p._t0)
+
+
+def test_progress_without_start_does_not_count_the_warm_up():
+    """A loop that draws after its first step (which compiled the JIT) gets an ETA
+    from the rate after that step, without calling start()."""
+    import io
+    p = Progress(100, enabled=True, stream=io.StringIO())
+    p._t_origin = p._t0 = p._t0 - 100.0            # 100 s of warm-up before the loop
+    p.update(0)                                      # the first draw: the reference
+    ref = p._t0
+    assert ref > p._t_origin + 99.0
+    assert p.eta(50, now=ref + 5.0) == pytest.approx(5.0)          # not 105 s of history
+    assert "105.0s elapsed" in p.line(50, now=ref + 5.0)           # wall time since the start
 
 
 def test_a_registered_key_checker_refines_the_check(monkeypatch):
