@@ -1,0 +1,385 @@
+"""Identifier-actor-critic learner: the "[25, 26]" baseline of Section 4.2 (A-12).
+
+The actor-critic-identifier (ACI) architecture of Bhasin, Kamalapurkar, Johnson,
+Vamvoudakis, Lewis and Dixon, "A novel actor-critic-identifier architecture for
+approximate optimal control of uncertain nonlinear systems", Automatica 49(1):82-92,
+2013, adapted to this code's per-joint sliding variable the way
+:class:`mmctl.control.learners.ActorCritic` adapts Vamvoudakis & Lewis (2010):
+
+* the plant of the learner is the sliding dynamics ``σ̇ = F τ + f`` of each joint
+  (F the surface's input gain, known; f the drift, unknown: everything in σ̇ the
+  learner's effort τ does not explain: plant drift, the rest of the command,
+  disturbances and faults);
+* the cost is the paper's ``∫ e^{−w t}(Qσ² + Rτ²) dt`` (eq. 22) with the split
+  ``Ĉ = λσ² + Ŵcᵀφ`` (eq. 28) and the same policy form as eq. 32 in the actor
+  weights: ``τh = −(1/R)(λ F σ + ½ F ∇φᵀ Ŵa)``;
+* **identifier** (ACI §3, a robust dynamic neural network with a RISE feedback):
+  ``σ̂̇ = ŵfᵀψ(σ̂) + F τ + μ``, ``μ = k(σ̃ − σ̃(0)) + ν``,
+  ``ν̇ = (kα + γ)σ̃ + β1 sgn σ̃``, ``ŵ̇f = ηf ψ(σ̂) σ̃``, σ̃ = σ − σ̂, with the
+  fixed features ``ψ_k = (σ̂/s)^{p_k}`` (default ``[1, σ̂]``); the drift estimate is
+  ``f̂ = ŵfᵀψ(σ̂) + μ`` and σ̂̇ = Fτ + f̂ the identifier's estimate of σ̇;
+* **critic** (ACI §4): the continuous-time Bellman error with the identifier's
+  σ̂̇ in place of the unknown σ̇,
+  ``δ = Qσ² + Rτ² + (2λσ + Ŵcᵀ∇φ) σ̂̇ − w Ĉ``, regressor ``ω = ∇φ σ̂̇ − w φ``,
+  normalised least squares with bounded forgetting:
+  ``Ŵ̇c = −ηc Γω δ/(1 + ν ωᵀΓω)``,
+  ``Γ̇ = ηc(β Γ − Γωωᵀ Γ/(1 + ν ωᵀΓω))`` (β switched off while tr Γ > K Γmax),
+  Γ(0) = γ0 I;
+* **actor** (ACI §4): gradient descent on δ²/2 through the policy plus the pull toward
+  the critic, ``Ŵ̇a = −ηa1 (F²/(2R)) ∇φ∇φᵀ(Ŵa − Ŵc) δ/√(1 + ωᵀω) − ηa2 (Ŵa − Ŵc)``.
+
+Departures from the published design (all recorded in ``docs/notes/iac.md``): the
+identifier's NN has a fixed inner layer (linear in ŵf) and the plain gradient law
+ŵ̇f = ηf ψ σ̃ (the published law ``Γ σ̂' V̂ᵀ x̂̇ x̃ᵀ`` follows the two-layer net's
+RISE analysis; with a fixed inner layer and a bias feature it never adapts the bias);
+no projection operators; the discount w (the paper's cost has one, the ACI's has
+not) enters the Bellman error as −wĈ. The fixed point is that of CNNODP and the
+actor-critic: Ŵa = Ŵc and δ = 0, the discounted HJB of eq. 27 along the trajectory.
+
+All time-varying state is in θ̂ (layout :func:`mmctl.control.iac_kernels.theta_offsets`,
+integrated by the engine: θ̂ ← θ̂ + dt θ̂̇), except the identifier's reference σ̃(0),
+captured by the kernel in an owned array at the first call of a run (a call at an
+earlier time than the previous one starts a new run; :meth:`reset_window` re-arms it).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._checks import nonnegative, positive, positive_int
+from .._jit import flat
+from ..errors import ParameterError
+from . import iac_kernels as _ik
+from . import kernels as _k
+from .basis import PaperBasis
+
+__all__ = ["IdentifierActorCriticParams", "IdentifierActorCritic", "iac_flops"]
+
+
+@dataclass(frozen=True)
+class IdentifierActorCriticParams:
+    """Identifier-actor-critic parameters (A-12, see :class:`IdentifierActorCritic`).
+
+    Shared with :class:`~mmctl.control.learners.CNNODPParams`: ``lam`` λ ≥ 0,
+    ``p0`` > 0 the critic rate ηc, ``w`` ≥ 0 discount, ``Q`` ≥ 0, ``R`` > 0; ``Tw``
+    and ``L`` are accepted and ignored (no IRL window, no replay) so that a CNNODP
+    table switches to ``kind = 'identifier_actor_critic'`` unchanged.
+
+    Critic: ``gamma0`` > 0 Γ(0) = γ0 I, ``beta`` ≥ 0 forgetting factor, ``gamma_max``
+    > 0 the forgetting stops while tr Γ > K·gamma_max, ``nu`` ≥ 0 normalisation.
+    Actor: ``pa`` > 0 the pull ηa2 toward the critic, ``pa_grad`` ≥ 0 the Bellman
+    gradient rate ηa1. Identifier: ``k_id`` > 0, ``alpha_id`` > 0, ``gamma_id`` ≥ 0,
+    ``beta1_id`` ≥ 0 (RISE gains k, α, γ, β1), ``eta_f`` ≥ 0 weight rate, features
+    ``(σ̂/id_scale)^p`` for ``p`` in ``id_powers`` (distinct integers ≥ 0).
+    """
+
+    lam: float = 10.0
+    p0: float = 1.0
+    pa: float = 1.0
+    pa_grad: float = 1.0
+    w: float = 0.1
+    Q: float = 1.0
+    R: float = 1.0
+    gamma0: float = 1.0
+    beta: float = 0.5
+    gamma_max: float = 10.0
+    nu: float = 1.0
+    k_id: float = 50.0
+    alpha_id: float = 10.0
+    gamma_id: float = 0.0
+    beta1_id: float = 0.1
+    eta_f: float = 10.0
+    id_powers: tuple[int, ...] = (0, 1)
+    id_scale: float = 1.0
+    Tw: float = 0.05
+    L: int = 10
+
+    def __post_init__(self) -> None:
+        o = "IdentifierActorCriticParams"
+        for name in ("p0", "pa", "R", "gamma0", "gamma_max", "k_id", "alpha_id", "id_scale",
+                     "Tw"):
+            positive(o, name, getattr(self, name))
+        for name in ("lam", "pa_grad", "w", "Q", "beta", "nu", "gamma_id", "beta1_id", "eta_f"):
+            nonnegative(o, name, getattr(self, name))
+        positive_int(o, "L", self.L)
+        pw = self.id_powers
+        if isinstance(pw, (int, np.integer)) or not isinstance(pw, (tuple, list)) or not pw:
+            raise ParameterError(f"{o}.id_powers must be a non-empty list of integers >= 0, "
+                                 f"got {pw!r}")
+        object.__setattr__(self, "id_powers", tuple(pw))
+        for p in self.id_powers:
+            positive_int(o, "id_powers", p, minimum=0)
+        if len(set(self.id_powers)) != len(self.id_powers):
+            raise ParameterError(f"{o}.id_powers must be distinct, got {self.id_powers!r}")
+
+    @classmethod
+    def from_cnnodp(cls, p, **kw) -> "IdentifierActorCriticParams":
+        """Same λ, critic rate, w, Q, R (and the ignored Tw, L) as a CNNODP parameter
+        set; the actor pull ``pa`` defaults to p0."""
+        base = dict(lam=p.lam, p0=p.p0, pa=p.p0, w=p.w, Tw=p.Tw, Q=p.Q, R=p.R, L=p.L)
+        base.update(kw)
+        return cls(**base)
+
+    def vector(self, dt: float) -> np.ndarray:
+        """The kernel's parameter vector (layout ``iac_kernels.P_*``)."""
+        v = np.zeros(_ik.P_SIZE)
+        v[_ik.P_LAM], v[_ik.P_Q], v[_ik.P_R], v[_ik.P_W] = self.lam, self.Q, self.R, self.w
+        v[_ik.P_ETA_C], v[_ik.P_NU], v[_ik.P_BETA] = self.p0, self.nu, self.beta
+        v[_ik.P_GMAX], v[_ik.P_GAMMA0] = self.gamma_max, self.gamma0
+        v[_ik.P_ETA_A1], v[_ik.P_ETA_A2] = self.pa_grad, self.pa
+        v[_ik.P_K_ID], v[_ik.P_ALPHA_ID], v[_ik.P_GAMMA_ID] = self.k_id, self.alpha_id, self.gamma_id
+        v[_ik.P_BETA1_ID], v[_ik.P_ETA_F], v[_ik.P_ID_SCALE] = self.beta1_id, self.eta_f, self.id_scale
+        v[_ik.P_TOL] = 1e-6 * dt
+        return v
+
+
+class IdentifierActorCritic:
+    """Identifier-actor-critic learner (module docstring; A-12).
+
+    ``IdentifierActorCritic(params, shape=(n, N), dt, basis=None)``; ``basis`` a basis
+    object (only its K is used), an integer K, or None (Table-3 :class:`PaperBasis`).
+
+    Interface of the other learners (``mmctl.control.learners``)::
+
+        K, n_weights (= 2K + K² + Kf + 2), initial_theta() (zeros: Γ = γ0 I, σ̂ = 0),
+        control(sigma, F, grad_phi, theta) -> τh (n, N)       (actor weights)
+        theta_dot(t, sigma, tau_h, phi, theta, F=None, grad_phi=None) -> (n, N, nw)
+        residual (δ of the last call), replay_rank() (zeros), critic_weights(theta),
+        reset(), reset_window(), ready, window_data (None)
+
+    ``theta_dot`` needs F and ∇φ (the identifier and the Bellman error use them); when
+    not given it takes those of the last :meth:`control` call (the controller calls
+    control then theta_dot with the same step's values). :meth:`kernel_spec` documents
+    the one kernel call per step the fused engine must make.
+    """
+
+    name = "identifier_actor_critic"
+
+    def __init__(self, params: IdentifierActorCriticParams | None, shape, dt: float,
+                 basis=None):
+        from .learners import CNNODPParams
+        if params is None:
+            params = IdentifierActorCriticParams()
+        elif isinstance(params, CNNODPParams):
+            params = IdentifierActorCriticParams.from_cnnodp(params)
+        if not isinstance(params, IdentifierActorCriticParams):
+            raise ParameterError("IdentifierActorCritic.params must be "
+                                 f"IdentifierActorCriticParams, got {params!r}")
+        self.params = params
+        if len(tuple(shape)) != 2:
+            raise ParameterError(f"IdentifierActorCritic.shape must be (n, N), got {shape!r}")
+        self.shape = tuple(int(k) for k in shape)
+        positive("IdentifierActorCritic", "dt", dt)
+        self.dt = float(dt)
+        if basis is None:
+            basis = PaperBasis()
+        K = basis if isinstance(basis, (int, np.integer)) else basis.K
+        positive_int("IdentifierActorCritic", "K", K)
+        self.basis = None if isinstance(basis, (int, np.integer)) else basis
+        self.K = int(K)
+        self.Kf = len(params.id_powers)
+        self.m = self.shape[0] * self.shape[1]
+        self.offsets = _ik.theta_offsets(self.K, self.Kf)
+        (self._prm, self._powers, self._ist, self._fst, self._ref,
+         self._diag) = _ik.new_iac_state(self.m, self.K, self.Kf, params.vector(dt),
+                                         np.array(params.id_powers, dtype=float))
+        self._last_F = None
+        self._last_grad = None
+        self.residual = np.zeros(self.shape)
+
+    # ------------------------------------------------------------------ shapes
+    @property
+    def n_weights(self) -> int:
+        return _ik.n_weights(self.K, self.Kf)
+
+    @property
+    def theta_shape(self) -> tuple[int, int, int]:
+        return self.shape + (self.n_weights,)
+
+    def initial_theta(self) -> np.ndarray:
+        """θ̂(0) = 0 (n, N, n_weights): Ŵc = Ŵa = ŵf = 0, Γ = γ0 I, σ̂ = ν = 0."""
+        return np.zeros(self.theta_shape)
+
+    def split(self, theta) -> dict:
+        """Views of the θ̂ blocks: Wc, Wa (n, N, K), Gamma (n, N, K, K) (a copy, γ0 I
+        added), wf (n, N, Kf), sigma_hat (σ̂ = σ_ref + θ̂ block, a copy), nu (n, N)."""
+        theta = np.asarray(theta, dtype=float)
+        o, K, Kf = self.offsets, self.K, self.Kf
+        G = theta[..., o["G"]:o["G"] + K * K].reshape(theta.shape[:-1] + (K, K))
+        return {"Wc": theta[..., :K], "Wa": theta[..., K:2 * K],
+                "Gamma": G + self.params.gamma0 * np.eye(K),
+                "wf": theta[..., o["wf"]:o["wf"] + Kf],
+                "sigma_hat": theta[..., o["sigma_hat"]] + self._ref.reshape(self.shape),
+                "nu": theta[..., o["nu"]]}
+
+    def critic_weights(self, theta) -> np.ndarray:
+        return np.asarray(theta, dtype=float)[..., :self.K]
+
+    def actor_weights(self, theta) -> np.ndarray:
+        return np.asarray(theta, dtype=float)[..., self.K:2 * self.K]
+
+    # ------------------------------------------------------------------ laws
+    def control(self, sigma, F, grad_phi, theta) -> np.ndarray:
+        """τh = −(1/R)(λFσ + ½F∇φᵀŴa) (eq. 32 in the actor weights), shape (n, N)."""
+        p = self.params
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape[-1] != self.n_weights:
+            raise ParameterError(f"IdentifierActorCritic.control: theta has {theta.shape[-1]} "
+                                 f"weights, expected {self.n_weights}")
+        sigma = np.asarray(sigma, dtype=float)
+        F = np.asarray(F, dtype=float)
+        grad_phi = np.asarray(grad_phi, dtype=float)
+        K = self.K
+        if grad_phi.shape[-1] != K:
+            raise ParameterError(f"IdentifierActorCritic.control: grad_phi has "
+                                 f"{grad_phi.shape[-1]} features, the weights {K}")
+        shape = np.broadcast_shapes(sigma.shape, F.shape, grad_phi.shape[:-1], theta.shape[:-1])
+        m = int(np.prod(shape))
+        out = np.empty(m)
+        _k.learner_law(_k.LAW_CRITIC, float(p.lam), float(p.R), flat(sigma, shape),
+                       flat(F, shape), flat(grad_phi, shape + (K,)).reshape(m, K),
+                       flat(theta, shape + (self.n_weights,)).reshape(m, self.n_weights),
+                       K, K, out)
+        if shape == self.shape:
+            self._last_F, self._last_grad = F, grad_phi
+        return out.reshape(shape)
+
+    def theta_dot(self, t, sigma, tau_h, phi, theta, F=None, grad_phi=None) -> np.ndarray:
+        """θ̂̇ (n, N, n_weights) of the identifier, critic and actor at time t
+        (kernel :func:`mmctl.control.iac_kernels.iac_update`). ``F`` and ``grad_phi``
+        default to those of the last :meth:`control` call."""
+        if F is None:
+            F = self._last_F
+        if grad_phi is None:
+            grad_phi = self._last_grad
+        if F is None or grad_phi is None:
+            raise ParameterError("IdentifierActorCritic.theta_dot needs F and grad_phi "
+                                 "(give them, or call control first)")
+        theta = np.asarray(theta, dtype=float)
+        phi = np.asarray(phi, dtype=float)
+        kk = self.shape + (self.K,)
+        for nm, a, want in (("phi", phi, kk), ("grad_phi", np.asarray(grad_phi), kk),
+                            ("theta", theta, self.theta_shape)):
+            if np.shape(a) != want:
+                raise ParameterError(f"IdentifierActorCritic: {nm} must have shape {want}, "
+                                     f"got {np.shape(a)}")
+        m, K, nw = self.m, self.K, self.n_weights
+        out = np.empty((m, nw))
+        _ik.iac_update(float(t), flat(sigma, self.shape), flat(tau_h, self.shape),
+                       flat(F, self.shape), flat(phi, kk).reshape(m, K),
+                       flat(grad_phi, kk).reshape(m, K), flat(theta, theta.shape).reshape(m, nw),
+                       self._prm, self._powers, self._ist, self._fst, self._ref, self._diag, out)
+        self.residual = self._diag[:, _ik.D_DELTA].reshape(self.shape).copy()
+        return out.reshape(self.theta_shape)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _d(self, col: int) -> np.ndarray:
+        return self._diag[:, col].reshape(self.shape).copy()
+
+    @property
+    def drift_estimate(self) -> np.ndarray:
+        """f̂ = ŵfᵀψ(σ̂) + μ of the last call (n, N): the identifier's estimate of σ̇ − Fτ."""
+        return self._d(_ik.D_FHAT)
+
+    @property
+    def drift_nn(self) -> np.ndarray:
+        """The NN part ŵfᵀψ(σ̂) of the drift estimate (n, N)."""
+        return self._d(_ik.D_FNN)
+
+    @property
+    def sigma_dot_estimate(self) -> np.ndarray:
+        """σ̂̇ = Fτ + f̂ of the last call (n, N)."""
+        return self._d(_ik.D_SIGDOT)
+
+    @property
+    def identifier_reference(self) -> np.ndarray:
+        """σ_ref (n, N): σ̂ = σ_ref + θ̂[..., offsets['sigma_hat']]."""
+        return self._ref.reshape(self.shape).copy()
+
+    @property
+    def ready(self) -> bool:
+        """True once the identifier has started (the first call of a run)."""
+        return bool(self._ist[_ik.IS_CALLS] > 0)
+
+    window_data = None
+
+    def replay_rank(self, rtol: float | None = None) -> np.ndarray:
+        """No replay stack: zeros (n, N)."""
+        return np.zeros(self.shape, dtype=int)
+
+    def reset_window(self) -> None:
+        """Re-arm the identifier: the next call sets σ̂ := σ (a run restarted from a new
+        state; the critic, actor and identifier weights are kept)."""
+        _ik.iac_reset(self._ist, self._fst)
+
+    def reset(self) -> None:
+        """Forget everything the learner holds outside θ̂."""
+        _ik.iac_reset(self._ist, self._fst)
+        self._ref[:] = 0.0
+        self._diag[:] = 0.0
+        self._last_F = self._last_grad = None
+        self.residual = np.zeros(self.shape)
+
+    # ------------------------------------------------------------------ engine wiring
+    def kernel_spec(self) -> dict:
+        """What the fused engine must call per control step for this learner.
+
+        Returns a dict: ``control`` and ``update`` (the kernel calls as text),
+        ``arrays`` (the owned arrays to preallocate / pass, by name: this learner's
+        own, which the kernel updates in place), ``theta`` (n_weights and the block
+        offsets) and ``integrate`` (how θ̂ advances).
+        """
+        m, K, nw = self.m, self.K, self.n_weights
+        return {
+            "control": ("mmctl.control.kernels.learner_law(LAW_CRITIC, lam, R, sigma, G, "
+                        f"grad, theta, off={K}, K={K}, out=tau_or_effort)  # G = F "
+                        "(effort = torque) or dsigma_dqdot (effort = acceleration)"),
+            "update": ("mmctl.control.iac_kernels.iac_update(t, sigma, effort, G, phi, grad, "
+                       "theta, prm, powers, ist, fst, ref, diag, theta_dot)  # after the "
+                       "control, same sigma, G, grad, theta; effort = what learner_law "
+                       "returned"),
+            "shapes": {"sigma": (m,), "effort": (m,), "G": (m,), "phi": (m, K),
+                       "grad": (m, K), "theta": (m, nw), "theta_dot": (m, nw)},
+            "arrays": {"prm": self._prm, "powers": self._powers, "ist": self._ist,
+                       "fst": self._fst, "ref": self._ref, "diag": self._diag},
+            "theta": {"n_weights": nw, "offsets": dict(self.offsets), "initial": 0.0},
+            "integrate": "theta <- theta + dt * theta_dot (explicit Euler, all n_weights)",
+            "once_per_step": ("one call per control step; a call at an earlier t than the "
+                              "previous one re-captures the identifier reference (new run)"),
+        }
+
+
+def iac_flops(K: int = 7, Kf: int = 2) -> dict:
+    """Floating-point operations per joint and control step of the identifier-actor-
+    critic as implemented (counted by hand from :func:`iac_kernels.iac_update` and
+    ``learner_law``, plus the Euler update of θ̂), with the conventions of
+    :func:`mmctl.analysis.compare.learner_flops`: every written +, −, ×, ÷, unary minus,
+    ``**``, sqrt counts 1; copies, comparisons, sign tests count 0; per-step scalars
+    shared by all joints (kα + γ, 1/s, K·Γmax, ηc β) are not counted.
+
+    * ``control`` (eq. 32 with Ŵa): 2K + 7 (as CNNODP);
+    * ``identifier``: σ̂/s (1), σ̃ (1), ŵfᵀψ with ψ_k = x^p_k (3Kf), μ = k(σ̃ − σ̃0) + ν
+      (3), f̂ (1), σ̂̇ = Fτ + f̂ (2), ν̇ (3), ηf σ̃ (1) and ŵ̇f (2Kf): 5Kf + 12;
+    * ``bellman``: Ŵcᵀφ and Ŵcᵀ∇φ (4K), λσ² (2), 2λσ (2), δ = Qσ² + Rτ² + ∂Ĉ σ̂̇ − wĈ
+      (9), ω = ∇φ σ̂̇ − wφ (3K): 7K + 13;
+    * ``critic`` (least squares): g = Γω with Γ = γ0 I + G (2K² + K), tr G (K), the
+      forgetting test K·γ0 + tr (2), ωᵀg (2K), 1 + ν ωᵀg (2), ηc/den (1), Ġ: c2 g_a (K)
+      and c1 Γ_ab − (c2 g_a) g_b (3K², + K for the diagonal's γ0), Ŵ̇c = (−c2 δ) g (1 + K):
+      5K² + 7K + 6;
+    * ``actor``: ωᵀω (2K), ∇φᵀ(Ŵa − Ŵc) (3K), the coefficient −ηa1 F²/(2R) · dd · δ/√(1 + ωᵀω)
+      (10), Ŵ̇a = ca ∇φ − ηa2 (Ŵa − Ŵc) (4K): 9K + 10;
+    * ``integrate``: θ̂ ← θ̂ + dt θ̂̇, 2 per weight: 2(2K + K² + Kf + 2).
+    """
+    positive_int("iac_flops", "K", K)
+    positive_int("iac_flops", "Kf", Kf)
+    terms = {
+        "control": 2 * K + 7,
+        "identifier": 5 * Kf + 12,
+        "bellman": 7 * K + 13,
+        "critic": 5 * K * K + 7 * K + 6,
+        "actor": 9 * K + 10,
+        "integrate": 2 * _ik.n_weights(K, Kf),
+    }
+    return {"kind": "identifier_actor_critic", "K": K, "Kf": Kf, "terms": terms,
+            "total": int(sum(terms.values()))}
