@@ -99,7 +99,7 @@ def test_feedback_split_converges_to_P_minus_lambda():
 
 # --------------------------------------------------------------- (b) identifier
 def _identify(f, T=6.0, dt=1e-3, **kw):
-    """Open-loop τ = sin(2t + i) on σ̇ = f(σ, t) + Fτ (RK4 sub-steps under the held τ);
+    """Open-loop τ = sin(2t + i) on σ̇ = f(σ, t) + Fτ (two RK4 sub-steps under the held τ);
     returns (times, |f̂ − f| per step (steps, 3), |f| per step, learner, θ)."""
     F = np.array([[0.5, 1.0, 2.0]])
     lr = IdentifierActorCritic(IdentifierActorCriticParams(**kw), F.shape, dt, 1)
@@ -108,7 +108,7 @@ def _identify(f, T=6.0, dt=1e-3, **kw):
     zero = np.zeros(F.shape + (1,))
     n = int(round(T / dt))
     err, mag = np.empty((n, 3)), np.empty((n, 3))
-    h = dt / 10
+    h = dt / 2
     for k in range(n):
         t = k * dt
         tau = np.sin(2 * t + np.arange(3))[None]
@@ -117,7 +117,7 @@ def _identify(f, T=6.0, dt=1e-3, **kw):
         mag[k] = np.abs(f(s, t))[0]
         np.testing.assert_allclose(lr.sigma_dot_estimate, F * tau + lr.drift_estimate, rtol=1e-12)
         th = th + dt * d
-        for i in range(10):
+        for i in range(2):
             r = t + i * h
             g = lambda x, r: f(x, r) + F * tau                   # noqa: E731
             k1 = g(s, r)
@@ -382,3 +382,22 @@ def test_flop_count_structure():
     r = iac_flops(7, 2)
     assert r["total"] == sum(r["terms"].values())
     assert r["terms"]["integrate"] == 2 * ik.n_weights(7, 2)
+
+
+def test_closed_loop_on_the_paper_scenario_python_path():
+    """The learner swapped into the paper scenario's controller (the engine's reference
+    path calls control then theta_dot and integrates θ̂ by Euler): 0.3 s run ok, θ̂
+    finite, the identifier's σ̂̇ = Fτ + f̂ consistent, Γ still positive definite."""
+    from mmctl.sim.engine import System, simulate
+    from mmctl.sim.scenario import load_scenario
+    scen = load_scenario("paper")
+    sysm = System(scen)
+    lr = IdentifierActorCritic(scen.learner.params, (sysm.n, sysm.N), scen.simulation.dt,
+                               sysm.controller.basis)
+    sysm.controller.learner = lr
+    res = simulate(scen, duration=0.3, progress=False, system=sysm, fast=False)
+    assert res.ok, res.status
+    th = res.traj["theta"][-1]
+    assert th.shape == (sysm.n, sysm.N, lr.n_weights) and np.all(np.isfinite(th))
+    assert np.all(np.linalg.eigvalsh(lr.split(th)["Gamma"]) > 0)
+    assert np.all(np.isfinite(lr.residual)) and np.all(np.isfinite(lr.drift_estimate))

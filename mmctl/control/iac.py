@@ -359,14 +359,15 @@ def iac_flops(K: int = 7, Kf: int = 2) -> dict:
     shared by all joints (kα + γ, 1/s, K·Γmax, ηc β) are not counted.
 
     * ``control`` (eq. 32 with Ŵa): 2K + 7 (as CNNODP);
-    * ``identifier``: σ̂/s (1), σ̃ (1), ŵfᵀψ with ψ_k = x^p_k (3Kf), μ = k(σ̃ − σ̃0) + ν
-      (3), f̂ (1), σ̂̇ = Fτ + f̂ (2), ν̇ (3), ηf σ̃ (1) and ŵ̇f (2Kf): 5Kf + 12;
-    * ``bellman``: Ŵcᵀφ and Ŵcᵀ∇φ (4K), λσ² (2), 2λσ (2), δ = Qσ² + Rτ² + ∂Ĉ σ̂̇ − wĈ
-      (9), ω = ∇φ σ̂̇ − wφ (3K): 7K + 13;
+    * ``identifier``: σ̂ = σ_ref + θ̂ (1), x = σ̂/s (1), σ̃ (1), ŵfᵀψ with ψ_k = x^p_k
+      (3Kf), μ = kσ̃ + ν (2), f̂ (1), σ̂̇ = Fτ + f̂ (2), ν̇ (3), ηf σ̃ (1) and ŵ̇f (2Kf):
+      5Kf + 12;
+    * ``bellman``: Ŵcᵀφ and Ŵcᵀ∇φ (4K), + λσ² (3), + 2λσ (3), δ = Qσ² + Rτ² + ∂Ĉ σ̂̇ − wĈ
+      (9), ω = ∇φ σ̂̇ − wφ (3K): 7K + 15;
     * ``critic`` (least squares): g = Γω with Γ = γ0 I + G (2K² + K), tr G (K), the
       forgetting test K·γ0 + tr (2), ωᵀg (2K), 1 + ν ωᵀg (2), ηc/den (1), Ġ: c2 g_a (K)
-      and c1 Γ_ab − (c2 g_a) g_b (3K², + K for the diagonal's γ0), Ŵ̇c = (−c2 δ) g (1 + K):
-      5K² + 7K + 6;
+      and c1 Γ_ab − (c2 g_a) g_b (3K², + K for the diagonal's γ0), Ŵ̇c = (−c2 δ) g (2 + K):
+      5K² + 7K + 7;
     * ``actor``: ωᵀω (2K), ∇φᵀ(Ŵa − Ŵc) (3K), the coefficient −ηa1 F²/(2R) · dd · δ/√(1 + ωᵀω)
       (10), Ŵ̇a = ca ∇φ − ηa2 (Ŵa − Ŵc) (4K): 9K + 10;
     * ``integrate``: θ̂ ← θ̂ + dt θ̂̇, 2 per weight: 2(2K + K² + Kf + 2).
@@ -376,8 +377,8 @@ def iac_flops(K: int = 7, Kf: int = 2) -> dict:
     terms = {
         "control": 2 * K + 7,
         "identifier": 5 * Kf + 12,
-        "bellman": 7 * K + 13,
-        "critic": 5 * K * K + 7 * K + 6,
+        "bellman": 7 * K + 15,
+        "critic": 5 * K * K + 7 * K + 7,
         "actor": 9 * K + 10,
         "integrate": 2 * _ik.n_weights(K, Kf),
     }
