@@ -13,33 +13,35 @@ approximate optimal control of uncertain nonlinear systems", Automatica 49(1):82
 * the cost is the paper's ``∫ e^{−w t}(Qσ² + Rτ²) dt`` (eq. 22) with the split
   ``Ĉ = λσ² + Ŵcᵀφ`` (eq. 28) and the same policy form as eq. 32 in the actor
   weights: ``τh = −(1/R)(λ F σ + ½ F ∇φᵀ Ŵa)``;
-* **identifier** (ACI §3, a robust dynamic neural network with a RISE feedback):
-  ``σ̂̇ = ŵfᵀψ(σ̂) + F τ + μ``, ``μ = k(σ̃ − σ̃(0)) + ν``,
+* **identifier** (ACI: a robust dynamic neural network with a RISE feedback):
+  ``σ̂̇ = ŵfᵀψ(σ̂) + F τ + μ``, ``μ = kσ̃ + ν`` (σ̂(0) = σ(0), so the published
+  offset −kσ̃(0) is 0),
   ``ν̇ = (kα + γ)σ̃ + β1 sgn σ̃``, ``ŵ̇f = ηf ψ(σ̂) σ̃``, σ̃ = σ − σ̂, with the
   fixed features ``ψ_k = (σ̂/s)^{p_k}`` (default ``[1, σ̂]``); the drift estimate is
   ``f̂ = ŵfᵀψ(σ̂) + μ`` and σ̂̇ = Fτ + f̂ the identifier's estimate of σ̇;
-* **critic** (ACI §4): the continuous-time Bellman error with the identifier's
+* **critic** (ACI): the continuous-time Bellman error with the identifier's
   σ̂̇ in place of the unknown σ̇,
   ``δ = Qσ² + Rτ² + (2λσ + Ŵcᵀ∇φ) σ̂̇ − w Ĉ``, regressor ``ω = ∇φ σ̂̇ − w φ``,
   normalised least squares with bounded forgetting:
   ``Ŵ̇c = −ηc Γω δ/(1 + ν ωᵀΓω)``,
   ``Γ̇ = ηc(β Γ − Γωωᵀ Γ/(1 + ν ωᵀΓω))`` (β switched off while tr Γ > K Γmax),
   Γ(0) = γ0 I;
-* **actor** (ACI §4): gradient descent on δ²/2 through the policy plus the pull toward
+* **actor** (ACI): gradient descent on δ²/2 through the policy plus the pull toward
   the critic, ``Ŵ̇a = −ηa1 (F²/(2R)) ∇φ∇φᵀ(Ŵa − Ŵc) δ/√(1 + ωᵀω) − ηa2 (Ŵa − Ŵc)``.
 
 Departures from the published design (all recorded in ``docs/notes/iac.md``): the
 identifier's NN has a fixed inner layer (linear in ŵf) and the plain gradient law
 ŵ̇f = ηf ψ σ̃ (the published law ``Γ σ̂' V̂ᵀ x̂̇ x̃ᵀ`` follows the two-layer net's
 RISE analysis; with a fixed inner layer and a bias feature it never adapts the bias);
-no projection operators; the discount w (the paper's cost has one, the ACI's has
+σ̂(0) = σ(0); no projection operators; the discount w (the paper's cost has one, the ACI's has
 not) enters the Bellman error as −wĈ. The fixed point is that of CNNODP and the
 actor-critic: Ŵa = Ŵc and δ = 0, the discounted HJB of eq. 27 along the trajectory.
 
 All time-varying state is in θ̂ (layout :func:`mmctl.control.iac_kernels.theta_offsets`,
-integrated by the engine: θ̂ ← θ̂ + dt θ̂̇), except the identifier's reference σ̃(0),
-captured by the kernel in an owned array at the first call of a run (a call at an
-earlier time than the previous one starts a new run; :meth:`reset_window` re-arms it).
+integrated by the engine: θ̂ ← θ̂ + dt θ̂̇). σ̂ is stored there as its offset from a
+reference σ_ref that the kernel sets, in an array the class owns, at the first call of
+a run so that σ̂ = σ then (a call at an earlier time than the previous one starts a
+new run; :meth:`reset_window` re-arms it); θ̂(0) = 0 thus means Γ = γ0 I, σ̂ = σ(0).
 """
 from __future__ import annotations
 
@@ -242,7 +244,7 @@ class IdentifierActorCritic:
                        flat(theta, shape + (self.n_weights,)).reshape(m, self.n_weights),
                        K, K, out)
         if shape == self.shape:
-            self._last_F, self._last_grad = F, grad_phi
+            self._last_F, self._last_grad = F.copy(), grad_phi.copy()
         return out.reshape(shape)
 
     def theta_dot(self, t, sigma, tau_h, phi, theta, F=None, grad_phi=None) -> np.ndarray:

@@ -76,7 +76,7 @@ def iac_update(t, sigma, tau, F, phi, grad, theta, prm, powers, ist, fst, ref, d
     ``diag``. ``tau`` is the effort the learner's cost weighs (τh, or u_h = Ht τh) and
     ``F`` the matching input gain (F, or ∂σ/∂q̇), exactly as given to ``learner_law``.
 
-    Identifier (RISE-type dynamic NN, Bhasin et al. 2013 §3, per joint, ψ_k = (σ̂/s)^p_k)::
+    Identifier (RISE-type dynamic NN of Bhasin et al. 2013, per joint, ψ_k = (σ̂/s)^p_k)::
 
         σ̂ = σ_ref + θ̂[OS],   σ̃ = σ − σ̂,   μ = k σ̃ + ν
         f̂ = ŵfᵀψ(σ̂) + μ,   σ̂̇ = F τ + f̂
