@@ -365,6 +365,11 @@ def test_params_rejected_naming_field(field, value):
         IdentifierActorCriticParams(**{field: value})
 
 
+def test_bad_power_named_with_its_1_based_index():
+    with pytest.raises(ParameterError, match=r"id_powers\[3\] must be an integer >= 0, got -2"):
+        IdentifierActorCriticParams(id_powers=[0, 1, -2])
+
+
 def test_params_frozen_and_mapped_from_cnnodp():
     p = IdentifierActorCriticParams.from_cnnodp(CNNODPParams(lam=3.0, p0=2.0, w=0.2, R=4.0))
     assert (p.lam, p.p0, p.pa, p.w, p.R) == (3.0, 2.0, 2.0, 0.2, 4.0)

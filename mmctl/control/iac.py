@@ -110,8 +110,8 @@ class IdentifierActorCriticParams:
             raise ParameterError(f"{o}.id_powers must be a non-empty list of integers >= 0, "
                                  f"got {pw!r}")
         object.__setattr__(self, "id_powers", tuple(pw))
-        for p in self.id_powers:
-            positive_int(o, "id_powers", p, minimum=0)
+        for i, p in enumerate(self.id_powers, start=1):
+            positive_int(o, f"id_powers[{i}]", p, minimum=0)
         if len(set(self.id_powers)) != len(self.id_powers):
             raise ParameterError(f"{o}.id_powers must be distinct, got {self.id_powers!r}")
 
