@@ -406,3 +406,17 @@ def test_closed_loop_on_the_paper_scenario_python_path():
     assert th.shape == (sysm.n, sysm.N, lr.n_weights) and np.all(np.isfinite(th))
     assert np.all(np.linalg.eigvalsh(lr.split(th)["Gamma"]) > 0)
     assert np.all(np.isfinite(lr.residual)) and np.all(np.isfinite(lr.drift_estimate))
+
+
+def test_cost_measurement_runs_on_recorded_inputs():
+    """measure_iac_cost end to end on a short recording (structure only: speed is a
+    benchmark, benchmarks/bench_iac_cost.py): every learner timed and finite, the
+    counted ratios those of the two counts."""
+    from mmctl.analysis.compare import learner_flops
+    from mmctl.analysis.iac_cost import IAC_COST_KINDS, measure_iac_cost
+    r = measure_iac_cost("paper", record_s=0.06, warmup_steps=60, repeats=2, number=2, scale=2)
+    assert set(r["median_s"]) == set(IAC_COST_KINDS) and all(v > 0 for v in r["median_s"].values())
+    assert all(r["theta_finite"].values())
+    cn = learner_flops("cnnodp", 7, r["M"], r["L"])["total"]
+    assert r["ratio_flops_cnnodp_iac"] == pytest.approx(cn / iac_flops(7, 2)["total"])
+    assert r["scaled"]["shape"] == [14, 2]
