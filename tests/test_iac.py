@@ -142,12 +142,13 @@ def test_identifier_recovers_known_drift():
 
 
 def test_identifier_gain_reduces_tracking_error():
-    """The tracking lag of the RISE loop ë + kė + (kα + γ)e = ḟ̃ − β1 sgn e falls with k."""
+    """The tracking lag of the RISE loop ë + kė + (kα + γ)e = ḟ̃ − β1 sgn e: for a slow
+    drift the error f − f̂ = ė ≈ f̈/(kα), so 4× k cuts it about 4× (measured 0.25-0.27)."""
     f = lambda s, t: A * s + 0.5 * math.sin(3 * t)                  # noqa: E731
     _, e_lo, _, _, _ = _identify(f, T=4.0, k_id=20.0, beta1_id=0.0)
     t, e_hi, _, _, _ = _identify(f, T=4.0, k_id=80.0, beta1_id=0.0)
     late = t >= 2.0
-    assert np.all(e_hi[late].max(axis=0) < 0.5 * e_lo[late].max(axis=0))
+    assert np.all(e_hi[late].max(axis=0) < 0.35 * e_lo[late].max(axis=0))
 
 
 def test_identifier_drift_on_the_riccati_run():
