@@ -30,6 +30,7 @@ CASES = {
     **{f"{kind}-{err}": {"surface": {"kind": kind, kind: {"error": err}}}
        for kind in ("case1", "case2", "case3") for err in ("qppc", "raw")},
     "actor_critic": {"learner": {"kind": "actor_critic"}},
+    "identifier_actor_critic": {"learner": {"kind": "identifier_actor_critic"}},
     "none": {"learner": {"kind": "none"}},
     "compensation-off": {"compensation": {"enabled": False}},
     "fault-one-arm": FAULT_ONE_ARM,

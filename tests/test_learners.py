@@ -386,7 +386,7 @@ def test_defaults_factory_and_shapes():
     p = CNNODPParams()
     assert (p.lam, p.p0, p.w, p.Tw, p.L, p.replay, p.Q, p.R) == (10.0, 1.0, 0.1, 0.05, 10, True, 1.0, 1.0)
     assert p.sample_period == 0.05
-    assert set(LEARNER_PARAMS) == {"cnnodp", "actor_critic", "none"}
+    assert set(LEARNER_PARAMS) == {"cnnodp", "actor_critic", "none", "identifier_actor_critic"}
     lr = make_learner("cnnodp", {"L": 5}, (7, 2), 1e-3, PaperBasis())
     assert lr.K == 7 and lr.initial_theta().shape == (7, 2, 7) and lr.params.L == 5
     ac = make_learner("actor_critic", CNNODPParams(p0=3.0), (7, 2), 1e-3, PaperBasis())

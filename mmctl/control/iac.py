@@ -160,11 +160,11 @@ class IdentifierActorCritic:
 
     def __init__(self, params: IdentifierActorCriticParams | None, shape, dt: float,
                  basis=None):
-        from .learners import CNNODPParams
         if params is None:
             params = IdentifierActorCriticParams()
-        elif isinstance(params, CNNODPParams):
-            params = IdentifierActorCriticParams.from_cnnodp(params)
+        elif not isinstance(params, IdentifierActorCriticParams) and all(
+                hasattr(params, a) for a in ("lam", "p0", "w", "Tw", "L", "Q", "R")):
+            params = IdentifierActorCriticParams.from_cnnodp(params)   # a CNNODP table
         if not isinstance(params, IdentifierActorCriticParams):
             raise ParameterError("IdentifierActorCritic.params must be "
                                  f"IdentifierActorCriticParams, got {params!r}")
@@ -183,9 +183,13 @@ class IdentifierActorCritic:
         self.Kf = len(params.id_powers)
         self.m = self.shape[0] * self.shape[1]
         self.offsets = _ik.theta_offsets(self.K, self.Kf)
-        (self._prm, self._powers, self._ist, self._fst, self._ref,
+        (self._prm, self._powers, self._ist, fst, ref,
          self._diag) = _ik.new_iac_state(self.m, self.K, self.Kf, params.vector(dt),
                                          np.array(params.id_powers, dtype=float))
+        # fst and ref in one buffer (the engine's learner memory has one float array)
+        self._memf = np.concatenate([fst, ref])
+        self._fst = self._memf[:_ik.FS_SIZE]
+        self._ref = self._memf[_ik.FS_SIZE:]
         self._last_F = None
         self._last_grad = None
         self.residual = np.zeros(self.shape)
@@ -324,6 +328,30 @@ class IdentifierActorCritic:
         self.residual = np.zeros(self.shape)
 
     # ------------------------------------------------------------------ engine wiring
+    #: θ̂ columns the engine logs: the critic and actor weights (the least-squares gain,
+    #: the identifier weights and states stay in the learner, 263 MB over a 350 s log)
+    @property
+    def logged_weights(self) -> int:
+        return 2 * self.K
+
+    def kernel_data(self, n: int | None = None, N: int | None = None,
+                    dt: float | None = None):
+        """Kernel data: float ``[lam, R, 0, 0, kernel vector (P_SIZE), powers (Kf)]``,
+        int ``[LAW_CRITIC, LEARN_IAC, K (the actor's offset), K, n_weights]`` (slots
+        ``LR_*``/``ILR_*`` of :mod:`mmctl.control.kernels`); memory ``(diag (1, m, D),
+        unused, ist, [fst | ref])``, the arrays this class owns, updated in place."""
+        from .._kdata import KernelData, ipack, pack
+        p = self.params
+        return KernelData(prm=pack(p.lam, p.R, 0.0, 0.0, self._prm, self._powers),
+                          iprm=ipack(_k.LAW_CRITIC, _k.LEARN_IAC, self.K, self.K,
+                                     self.n_weights),
+                          memory=(self._diag.reshape(1, self.m, _ik.D_SIZE),
+                                  np.zeros((1, 1, 1)), self._ist, self._memf))
+
+    def sync_from_kernel(self) -> None:
+        """Refresh the residual view after the compiled step ran."""
+        self.residual = self._diag[:, _ik.D_DELTA].reshape(self.shape).copy()
+
     def kernel_spec(self) -> dict:
         """What the fused engine must call per control step for this learner.
 

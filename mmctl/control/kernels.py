@@ -25,7 +25,13 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .. import _jit
+from . import iac_kernels as _iac
+
+# controller_calc calls the identifier-actor-critic's kernel: recompile when it changes
+_jit.cache_depends_on(__file__, _iac.__file__)
+
+from .._jit import njit  # noqa: E402  (after the dependency registration)
 
 __all__ = [
     "qppc_beta", "qppc_transform", "surface_eval", "basis_eval", "learner_law",
@@ -52,8 +58,8 @@ BASIS_PAPER, BASIS_SIGMA = 0, 1
 BASIS_FEATURES, BASIS_GRAD_SIGMA, BASIS_GRAD_DQ = 1, 2, 4
 # control laws
 LAW_CRITIC, LAW_FEEDBACK = 0, 1
-# learners with an IRL window
-LEARN_CNNODP, LEARN_ACTOR_CRITIC = 0, 1
+# learners with an IRL window, and the identifier-actor-critic (mmctl.control.iac)
+LEARN_CNNODP, LEARN_ACTOR_CRITIC, LEARN_IAC = 0, 1, 2
 # compensation modes
 COMP_ROBUST, COMP_COMMAND, COMP_DERIVATIVES, COMP_PROJECT = 0, 1, 2, 3
 
@@ -616,6 +622,9 @@ IBS_KIND, IBS_K = range(2)
 #                                            int [law, learner kind (-1: none), weight
 #                                            offset of the policy, K, n_weights]
 LR_LAM, LR_R, LR_P0, LR_PA = range(4)
+#: the identifier-actor-critic appends its kernel vector (iac_kernels.P_*) and its Kf
+#: identifier powers; its memory is (diag (1, m, D_SIZE), unused, ist, [fst | ref (m)])
+LR_IAC = 4
 ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = range(5)
 # compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor], int [enabled]
 CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR = range(5)
@@ -726,7 +735,13 @@ def controller_calc(t, qp, sfs, sfi, bss, bsi, lrs, lri, cps, cpi, cti, q, dq, q
             W[CW_ALPHA, j] = tau_h[j]
             XD[CX_G1, j] = 0.0
             XD[CX_G2, j] = 0.0
-    if learn >= 0:                                             # eqs. 34-35 (records)
+    if learn == LEARN_IAC:                                     # identifier, critic, actor
+        gain = F if cti[ICT_EFFORT] == 0 else dsdq
+        pe = LR_IAC + _iac.P_SIZE
+        _iac.iac_update(t, sigma, eff, gain, phi[:, :K], grad[:, :K], theta, lrs[LR_IAC:pe],
+                        lrs[pe:], ist, fst[0:_iac.FS_SIZE], fst[_iac.FS_SIZE:_iac.FS_SIZE + m],
+                        ring[0], TH[TH_THETA_DOT])
+    elif learn >= 0:                                           # eqs. 34-35 (records)
         learner_update(learn, t, sigma, eff, phi, theta, ring, wd, ist, fst,
                        lrs[LR_P0], lrs[LR_PA], TH[TH_THETA_DOT])
     return CTRL_OK, -1, beta, env

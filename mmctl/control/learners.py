@@ -53,6 +53,7 @@ from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
 from . import kernels as _k
 from .basis import PaperBasis
+from .iac import IdentifierActorCritic, IdentifierActorCriticParams
 
 __all__ = [
     "CNNODPParams", "ActorCriticParams", "CNNODP", "ActorCritic", "NoLearner",
@@ -587,6 +588,11 @@ LEARNER_PARAMS: dict[str, type] = {
 LEARNER_CLASSES: dict[str, type] = {
     "cnnodp": CNNODP, "actor_critic": ActorCritic, "none": NoLearner,
 }
+
+
+# the identifier-actor-critic baseline (mmctl.control.iac, A-12)
+LEARNER_PARAMS["identifier_actor_critic"] = IdentifierActorCriticParams
+LEARNER_CLASSES["identifier_actor_critic"] = IdentifierActorCritic
 
 
 def make_learner(kind: str, params=None, shape=(1, 1), dt: float = 1e-3, basis=None):

@@ -65,12 +65,7 @@ __all__ = ["ArmModel", "load_arm", "EXAMPLE_ROBOTS", "example_robot_data_dir",
            "DEFAULT_EFFORT_ACCELERATION", "MMCTL_ELEMENT", "sampling_range"]
 
 #: magnitude used by the physical gravity mode (Pinocchio's default), m/s^2
-STANDARD_GRAVITY = 9.81
-#: world gravity of a URDF arm (REP-103: z up)
-URDF_GRAVITY = (0.0, 0.0, -STANDARD_GRAVITY)
-#: world gravity of a Table-2 arm: its joints are about z, so it moves in the x-y
-#: plane, which is taken as vertical with y up
-TABLE2_GRAVITY = (0.0, -STANDARD_GRAVITY, 0.0)
+from .table2 import STANDARD_GRAVITY, TABLE2_GRAVITY, URDF_GRAVITY  # noqa: E402,F401
 
 #: example-robot-data fixed-base arms: name -> path under ``robots/``
 EXAMPLE_ROBOTS: dict[str, str] = {

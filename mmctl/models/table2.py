@@ -95,3 +95,12 @@ def get_params(name: str) -> ArmParams:
     except (KeyError, TypeError):
         raise ModelError(
             f"unknown Table-2 arm {name!r}; known: {', '.join(TABLE2_NAMES)}") from None
+
+
+# ---- gravity conventions (the arm models' default world gravity)
+STANDARD_GRAVITY = 9.81
+#: world gravity of a URDF arm (REP-103: z up)
+URDF_GRAVITY = (0.0, 0.0, -STANDARD_GRAVITY)
+#: world gravity of a Table-2 arm: its joints are about z, so it moves in the x-y
+#: plane, which is taken as vertical with y up
+TABLE2_GRAVITY = (0.0, -STANDARD_GRAVITY, 0.0)

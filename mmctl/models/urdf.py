@@ -158,7 +158,7 @@ def table2_urdf_string(params: ArmParams | str) -> str:
         f"r1={p.r1} r2={p.r2} ra1={p.ra1} ra2={p.ra2} ")
     root.insert(0, comment)
     # the world gravity this arm is meant for, in the file itself (one file, one model)
-    from .robot import TABLE2_GRAVITY
+    from .table2 import TABLE2_GRAVITY
     root.insert(1, etree.Element(MMCTL_ELEMENT,
                                  gravity=" ".join(f"{_num(g):g}" for g in TABLE2_GRAVITY)))
     text = etree.tostring(root, pretty_print=True, encoding="unicode")

@@ -34,11 +34,12 @@ from __future__ import annotations
 import math
 
 from .. import _jit
+from ..control import iac_kernels as _iac
 from ..control import kernels as _ck
 from ..multiagent import kernels as _mk
 
 # this module's cached machine code embeds the kernels below: recompile when they change
-_jit.cache_depends_on(__file__, _ck.__file__, _mk.__file__)
+_jit.cache_depends_on(__file__, _ck.__file__, _mk.__file__, _iac.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
 from ..control.kernels import controller_calc, controller_integrate, faults_calc  # noqa: E402
@@ -49,8 +50,9 @@ from ..multiagent.kernels import leader_calc, observer_calc  # noqa: E402
  C_DIST, C_FF) = range(11)
 N_COMPONENTS = 11
 # ---- IP header
-(H_N, H_NJ, H_STEPS, H_LOG_EVERY, H_LI, H_BAD, H_PLANT_EULER, H_ML, H_KW, H_LOGIDX) = range(10)
-H_TABLE = 10
+(H_N, H_NJ, H_STEPS, H_LOG_EVERY, H_LI, H_BAD, H_PLANT_EULER, H_ML, H_KW, H_LOGIDX,
+ H_KWLOG) = range(11)
+H_TABLE = 11
 H_SIZE = H_TABLE + 4 * N_COMPONENTS          # then the logged joints' flat indices
 # ---- P header
 P_DT = 0
@@ -225,10 +227,11 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
             for p in range(ml):
                 row[base + c * ml + p] = src[idx[p]]
         base += N_LOGGED * ml
+        KL = IP[H_KWLOG]                                        # the logged θ̂ columns
         for p in range(ml):
             j = idx[p]
-            for c in range(KW):
-                row[base + p * KW + c] = theta[j, c]
+            for c in range(KL):
+                row[base + p * KL + c] = theta[j, c]
         IP[H_LI] = li + 1
     if k == IP[H_STEPS]:
         return OK

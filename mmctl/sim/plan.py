@@ -72,6 +72,8 @@ class Plan:
         IP[sk.H_ML] = ml
         self.KW = int(ctrl_kd.n_weights)
         IP[sk.H_KW] = self.KW
+        self.KWLOG = int(getattr(sysm.controller.learner, "logged_weights", self.KW))
+        IP[sk.H_KWLOG] = self.KWLOG
         IP[sk.H_LOGIDX] = sk.H_SIZE
         self.IP = ints.array()          # the header part is IP, filled above
         self.P = P.array()
@@ -99,7 +101,7 @@ class Plan:
         self.W = np.zeros((ck.CW_ROWS, m))
         self.W[ck.CW_ONES] = 1.0
         self.TH, self.ring, self.wd, self.ist, self.fst = ctrl_kd.memory
-        self.LW = 3 + 3 * N + sk.N_LOGGED * ml + ml * self.KW
+        self.LW = 3 + 3 * N + sk.N_LOGGED * ml + ml * self.KWLOG
         self.LOG = np.empty((steps // self.log_every + 1, self.LW))
 
     def args(self, k: int, ddq0, Minv) -> tuple:
@@ -115,7 +117,7 @@ class Plan:
     def traj(self, li: int) -> dict:
         """The logged arrays in the results layout (docs/architecture.md); the arm axis
         holds the logged arms."""
-        N, KW = self.N, self.KW
+        N, KW = self.N, self.KWLOG
         na = self.log_arms.size
         ml = na * N
         L = self.LOG[:li]
