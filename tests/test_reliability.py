@@ -55,7 +55,7 @@ CASES = [
     ({"initial": {"q": [math.nan, 2.0]}}, "[initial] q[1] = nan: must be a finite number"),
     ({"initial": {"v": [0.0, -math.inf]}}, "[initial] v[2] = -inf"),
     ({"formation": {"base_poses": [[0, 0, 0, 0, 0, math.inf]] * 7}},
-     "[formation] base_poses[1] = [0, 0, 0, 0, 0, inf]"),
+     "[formation] base_poses[1] = [0, 0, 0, 0, 0, inf]: entry 6: must be a finite number"),
     ({"formation": {"spacing": math.nan}}, "[formation] spacing = nan"),
     ({"feedforward": {"scale": math.inf}}, "[feedforward] scale = inf"),
     ({"leader": {"amplitude": "abc"}},

@@ -230,7 +230,7 @@ class ListOf:
                 out.append(self.elem(x))
             except Bad as exc:
                 if exc.index is not None:       # nested: keep the innermost index
-                    raise Bad(f"entry {k}: {exc.problem}" if n > 1 else exc.problem,
+                    raise Bad(f"entry {exc.index}: {exc.problem}",
                               index=k, value=x) from None
                 raise Bad(exc.problem, index=k, value=x) from None
         return tuple(out)
