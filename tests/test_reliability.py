@@ -138,6 +138,10 @@ CASES = [
     ({"faults": [{"Phi": 1.5}]}, "[[faults]] #1 Phi = 1.5: must be in (0, 1]"),
     ({"observer": {"g9": 1.0}}, "[observer]: unknown key 'g9'"),
     ({"description": 3}, "description = 3: must be a string"),
+    ({"simulation": {"log_arms": [9]}}, "[simulation] log_arms[1] = 9: arm 9 outside 1..7"),
+    ({"formation": {"arms": ["R-1"] * 2_000_000}},
+     '[formation] arms = ["R-1", "R-1", "R-1", "R-1", "R-1", "R-1", ... (2000000 entries)]'),
+    ({"name": "x" * 500}, 'name = "' + "x" * 60 + '..." (500 characters)'),
     ({"surface": {"agitsmc": {"a2": 1e300}}}, "[surface.agitsmc] a2 = 1e+300: must be a number "
                                               "of magnitude at most 1e+09"),
 ]

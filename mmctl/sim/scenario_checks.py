@@ -117,6 +117,9 @@ def check_cross(s: Scenario, N: int | None) -> None:
                             f"for {n} arms")
     if s.disturbance.arms != "all":
         in_range("[disturbance]", "arms", s.disturbance.arms, n, "arm")
+    log_arms = getattr(sim, "log_arms", "all")
+    if isinstance(log_arms, tuple):
+        in_range("[simulation]", "log_arms", log_arms, n, "arm")
     seen = {}
     for k, (a, b) in enumerate(s.graph.edges, start=1):
         for x in (a, b):

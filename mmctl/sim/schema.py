@@ -47,8 +47,19 @@ class Bad(Exception):
         self.problem, self.index, self.value = problem, index, value
 
 
+#: a message shows at most this many entries of a list (and this many characters of a
+#: string), so that a huge value still gives a readable line
+_SHOW_ENTRIES, _SHOW_CHARS = 8, 60
+
+
 def toml_repr(v: Any) -> str:
-    """A value written as in a TOML file (strings quoted, true/false, nan/inf)."""
+    """A value written as in a TOML file (strings quoted, true/false, nan/inf); long
+    lists and strings are shortened (``[1, 2, ... (200000 entries)]``)."""
+    if isinstance(v, str) and len(v) > _SHOW_CHARS:
+        return toml_repr(v[:_SHOW_CHARS])[:-1] + f'..." ({len(v)} characters)'
+    if isinstance(v, (list, tuple)) and len(v) > _SHOW_ENTRIES:
+        head = ", ".join(toml_repr(x) for x in v[:_SHOW_ENTRIES - 2])
+        return f"[{head}, ... ({len(v)} entries)]"
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
