@@ -63,7 +63,13 @@ _weird = st.one_of(
 @st.composite
 def mutations(draw):
     name, path, value = draw(st.sampled_from(LEAVES))
-    how = draw(st.sampled_from(["weird", "scale", "nonfinite_entry", "resize", "negate"]))
+    how = draw(st.sampled_from(["weird", "scale", "nonfinite_entry", "resize", "negate",
+                                "delete", "section"]))
+    if how == "delete":
+        return name, path, value, _DELETE
+    if how == "section" and len(path) > 1:          # the whole table (or [[faults]] list)
+        top = path[:1]
+        return name, top, RAW[name][top[0]], draw(_weird)
     if how == "weird" or not isinstance(value, (int, float, list)) or isinstance(value, bool):
         new = draw(_weird)
     elif how == "scale" and isinstance(value, (int, float)):
@@ -80,12 +86,18 @@ def mutations(draw):
     return name, path, value, new
 
 
+_DELETE = object()      # the mutation "remove this key" (its default applies)
+
+
 def _set(raw, path, value):
     raw = copy.deepcopy(raw)
     node = raw
     for k in path[:-1]:
         node = node[k]
-    node[path[-1]] = value
+    if value is _DELETE:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
     return raw
 
 
@@ -157,10 +169,14 @@ def test_mutated_scenario_is_a_clean_error_or_a_valid_load(m):
         msg = str(exc)
         assert "\n" not in msg, msg
         assert msg.startswith(f"{name}.toml: "), msg
-        assert key in msg, (path, new, msg)
+        if new is _DELETE:      # a default fills in: the message names what it clashes with
+            assert re.search(r"\[[\w.]+\]|name =", msg), (path, msg)
+        else:
+            assert key in msg, (path, new, msg)
         assert not INTERNAL.search(msg), msg
         return
-    assert not _must_fail(key, old, new), f"accepted {path} = {new!r}"
+    if new is not _DELETE:
+        assert not _must_fail(key, old, new), f"accepted {path} = {new!r}"
     _all_values_finite_and_typed(scen)
 
 
