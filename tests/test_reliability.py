@@ -217,7 +217,12 @@ def test_cli_bad_arguments_exit_2_with_one_line(argv, expected, capsys, tmp_path
     assert not (tmp_path / "results").exists()     # nothing was written
 
 
-def test_cli_out_paths_checked_before_the_run(tmp_path, capsys):
+def test_cli_out_paths_checked_before_the_run(tmp_path, capsys, monkeypatch):
+    import mmctl.analysis.pipeline as pipeline
+
+    def no_run(*a, **k):
+        raise AssertionError("simulate() was called before --out was checked")
+    monkeypatch.setattr(pipeline, "simulate", no_run)
     afile = tmp_path / "afile"
     afile.write_text("x")
     (tmp_path / "mine").mkdir()
@@ -226,9 +231,7 @@ def test_cli_out_paths_checked_before_the_run(tmp_path, capsys):
                           (afile / "sub", "is a file, not a folder"),
                           (tmp_path / ("x" * 250), "the name is too long"),
                           (tmp_path / "mine", "holds files mmctl did not write")):
-        t0 = time.perf_counter()
         assert main(["run", "--out", str(out), "--quiet"]) == 2
-        assert time.perf_counter() - t0 < 5.0          # refused before simulating
         assert expected in capsys.readouterr().err
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
     assert main(["run", str(tmp_path), "--quiet"]) == 2
