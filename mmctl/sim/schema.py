@@ -13,7 +13,7 @@ Adding a key
    :mod:`mmctl.sim.scenario` (or to the component's parameter dataclass);
 2. add one line to the section's table in :data:`SECTION_KEYS`, e.g.::
 
-       SECTION_KEYS["simulation"]["log_arms"] = Selection()     # "all" or [1, 3]
+       SECTION_KEYS["plant"]["friction"] = Vector(scalar=True)  # a number or one per joint
 
    (or call :func:`add_key` from your own module). Component sections
    (``[surface.<kind>]``, ``[learner]``, ``[observer]``, ``[qppc]``,
