@@ -5,7 +5,7 @@ Section 4.2's "critic-only needs about one third of identifier-actor-critic").
     python benchmarks/bench_iac_cost.py --json     # everything, machine readable
 
 Times ``control`` + ``theta_dot`` + the Euler update of θ on inputs recorded from 1 s
-of the paper scenario (:func:`mmctl.analysis.iac_cost.measure_iac_cost`) and prints the
+of the paper scenario (:func:`mmctl.study.iac_cost.measure_iac_cost`) and prints the
 hand counts beside them. One run; the ratios are from that run.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from mmctl.analysis.iac_cost import IAC_COST_KINDS, measure_iac_cost
+    from mmctl.study.iac_cost import IAC_COST_KINDS, measure_iac_cost
     from mmctl.analysis.metrics import to_jsonable
     r = measure_iac_cost(args.scenario)
     if args.json:

@@ -293,7 +293,7 @@ def test_table5_is_exactly_the_papers():
         "Case 3": (4.5843, 3.1525, 133.4075, 114.3752, 49.8185, 53.9525),
         "AGITSMC": (3.6090, 2.7152, 96.6866, 95.7613, 41.5689, 46.5755),
     }
-    if EQUATIONS.is_file():  # parse the table in docs/equations.md itself
+    if True:  # parse the table in docs/equations.md itself (part of the repository)
         rows = re.findall(r"^\| (Case \d|AGITSMC) \|(.*)\|$", EQUATIONS.read_text(), flags=re.M)
         parsed = {name: tuple(float(x) for x in rest.split("|")) for name, rest in rows}
         assert not rows or parsed == expected

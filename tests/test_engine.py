@@ -80,7 +80,10 @@ def test_engine_matches_the_component_by_component_oracle(name):
     assert re.ok, re.status
     assert re.traj["t"].shape == traj["t"].shape
     for k in KEYS + ("q_L", "v_0", "h_0", "beta", "envelope"):
-        _assert_close(re.traj[k], traj[k], f"{name}: {k}")
+        ref = traj[k]
+        if k == "theta":                    # the engine logs the learner's logged_weights
+            ref = ref[..., :re.traj[k].shape[-1]]
+        _assert_close(re.traj[k], ref, f"{name}: {k}")
     for k in integrals:
         _assert_close(re.integrals[k], integrals[k], f"{name}: integral {k}")
     # the learner's memory (the engine updates the learner's own arrays)

@@ -401,9 +401,12 @@ def test_closed_loop_on_the_paper_scenario_python_path():
     lr = IdentifierActorCritic(scen.learner.params, (sysm.n, sysm.N), scen.simulation.dt,
                                sysm.controller.basis)
     sysm.controller.learner = lr
-    res = simulate(scen, duration=0.3, progress=False, system=sysm, fast=False)
+    last = {}
+    res = simulate(scen, duration=0.3, progress=False, system=sysm,
+                   monitor=lambda k, t, view: last.__setitem__("theta", view.theta))
     assert res.ok, res.status
-    th = res.traj["theta"][-1]
+    assert res.traj["theta"].shape[-1] == lr.logged_weights == 2 * lr.K   # Wc, Wa logged
+    th = last["theta"]
     assert th.shape == (sysm.n, sysm.N, lr.n_weights) and np.all(np.isfinite(th))
     assert np.all(np.linalg.eigvalsh(lr.split(th)["Gamma"]) > 0)
     assert np.all(np.isfinite(lr.residual)) and np.all(np.isfinite(lr.drift_estimate))
@@ -413,8 +416,8 @@ def test_cost_measurement_runs_on_recorded_inputs():
     """measure_iac_cost end to end on a short recording (structure only: speed is a
     benchmark, benchmarks/bench_iac_cost.py): every learner timed and finite, the
     counted ratios those of the two counts."""
-    from mmctl.analysis.compare import learner_flops
-    from mmctl.analysis.iac_cost import IAC_COST_KINDS, measure_iac_cost
+    from mmctl.study.learner_cost import learner_flops
+    from mmctl.study.iac_cost import IAC_COST_KINDS, measure_iac_cost
     r = measure_iac_cost("paper", record_s=0.06, warmup_steps=60, repeats=2, number=2, scale=2)
     assert set(r["median_s"]) == set(IAC_COST_KINDS) and all(v > 0 for v in r["median_s"].values())
     assert all(r["theta_finite"].values())

@@ -39,7 +39,7 @@ def _beta(t):
 
 
 def _qppc(E, Edot, t):
-    """EQUATIONS.md section 4, written independently of mmctl.control.qppc."""
+    """docs/equations.md §4, written independently of mmctl.control.qppc."""
     b, bd = _beta(t)
     a = np.arctan(E)
     Z = np.tan(a / b)

@@ -1,6 +1,6 @@
 """Adaptive fault compensation (paper eqs. 37-42, Section 3.4).
 
-EQUATIONS.md section 7, per arm i and joint s::
+docs/equations.md §7, per arm i and joint s::
 
     τh  = −λ F σ − ½ F ∇φᵀ θ̂                                (37, from the learner)
     α   = τh − γ̂2 σ / ρ,     ρ = sqrt(σ² + k22² e^(−2t) + floor²)   (38)
@@ -19,7 +19,7 @@ docs/notes/multiagent_qppc_faults.md): with V = ½σ² + (γ1/(2 k12)) γ̃1² +
 γ̃1 = γ̂1 − 1/γ1, γ̃2 = γ̂2 − γ2, the −k12 F σ α of (41) cancels the unknown-sign part
 γ1 F σ γ̂1 α of V̇s, leaving (1 + γ1) F σ α; the −γ̂2 σ/ρ of (38) and the +F σ²/ρ of (42)
 then cancel the γ̂2 cross term and leave −γ2 F σ²/ρ, which dominates F |σ| γ2 up to
-F γ2 k22 e^(−t) (Lemma 2). All three signs of EQUATIONS.md are the ones this needs.
+F γ2 k22 e^(−t) (Lemma 2). All three signs of docs/equations.md §7 are the ones this needs.
 
 Non-negativity: (42) keeps γ̂2 ≥ 0 (at γ̂2 = 0, γ̂̇2 = F σ²/ρ ≥ 0). (41) keeps γ̂1 ≥ 0
 only while σ α ≤ 0, i.e. while τh opposes σ (true for τh = −λ F σ, not guaranteed

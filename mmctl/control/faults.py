@@ -1,6 +1,6 @@
 """Actuator fault model (paper eq. 4).
 
-The torque that reaches joint (i, s) is (EQUATIONS.md section 1)::
+The torque that reaches joint (i, s) is (docs/equations.md §1)::
 
     τ_{i,s} = Φ_{i,s} τh_{i,s} + δ_{i,s}                                   (4)
 

@@ -1,6 +1,6 @@
 """Quantised prescribed performance control, QPPC (paper eqs. 13-19).
 
-EQUATIONS.md section 4::
+docs/equations.md §4::
 
     E  = q − q̂,   Ė = q̇ − q̂̇                                           (10)
     Et = (2/π) arctan(E)                                                  (12)

@@ -1,6 +1,6 @@
 """Leader-follower communication digraph (paper Section 2.2).
 
-Conventions (EQUATIONS.md section 2):
+Conventions (docs/equations.md §2):
 
 * ``adjacency[i, j] = a_ij = 1`` means follower ``i`` *receives* from follower ``j``
   (information flows along the directed edge ``j -> i``).

@@ -1,6 +1,6 @@
 """Dynamic distributed observer (paper eqs. 6-8, Lemma 3).
 
-Per follower i and joint s (EQUATIONS.md section 3)::
+Per follower i and joint s (docs/equations.md §3)::
 
     q̂̇_i = v_i − g1 [Σ_j a_ij (q̂_i − q̂_j) + b_i (q̂_i − q_L)]                         (6)
     v̇_i = h_i − g2 [Σ_j a_ij (q̂_i − q̂_j) + b_i (q̂_i − q_L)]

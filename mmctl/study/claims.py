@@ -445,9 +445,32 @@ def build_claims(metrics: Mapping[str, Mapping], costs: dict | None = None,
     out.append(claim_cnnodp_faster(cn, ac))
     out.append(claim_cnnodp_smaller_error(cn, ac))
     out += cost_claims(costs, cost_error)
-    h = HEADLINE["identifier_actor_critic_cost_ratio"]
-    out.append(make_claim("identifier_actor_critic_third_cost", h["text"],
-                          {"value": h["value"], "where": h["where"]}, None, False,
-                          "not evaluable: the identifier-actor-critic baseline [25,26] is not "
-                          "implemented."))
+    out.append(claim_iac_third_cost(costs))
     return out
+
+
+def claim_iac_third_cost(costs: dict | None, band: tuple[float, float] = (0.25, 0.42)) -> dict:
+    """Critic-only costs about one third of the identifier-actor-critic (Section 4.2):
+    the ratio of the counted operations per joint and step (CNNODP's from
+    :func:`~mmctl.study.learner_cost.learner_flops`, the IAC's from
+    :func:`mmctl.control.iac.iac_flops`, A-12) lies within ``band``. Counted, not timed:
+    the count is deterministic; the timed ratios are in ``benchmarks/bench_iac_cost.py``."""
+    from ..control.iac import iac_flops
+    h = HEADLINE["identifier_actor_critic_cost_ratio"]
+    paper = {"value": h["value"], "where": h["where"], "text": "about one-third"}
+    if costs is None or "flops_per_joint_step" not in costs:
+        return make_claim("identifier_actor_critic_third_cost", h["text"], paper, None, False,
+                          "not evaluable: the learner cost was not measured")
+    fc = costs["flops_per_joint_step"]["cnnodp"]
+    fi = iac_flops(int(costs.get("K", 7)))
+    ratio = fc["total"] / fi["total"]
+    holds = band[0] <= ratio <= band[1]
+    measured = {"cnnodp": fc["total"], "identifier_actor_critic": fi["total"], "ratio": ratio,
+                "unit": "flops per joint and step", "band": list(band),
+                "terms": {"CNNODP": fc["terms"], "identifier-actor-critic": fi["terms"]}}
+    note = (f"counted: CNNODP {fc['total']} vs identifier-actor-critic {fi['total']} flops per "
+            f"joint and step (K = {costs.get('K', 7)}, A-12 in docs/reproduction.md): ratio "
+            f"{ratio:.3g}; holds if within [{band[0]:g}, {band[1]:g}]. The IAC's cost grows "
+            f"with K² (its least-squares critic), CNNODP's with K and the replay length.")
+    return make_claim("identifier_actor_critic_third_cost", h["text"], paper, measured, holds,
+                      note)

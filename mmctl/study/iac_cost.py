@@ -4,9 +4,9 @@ The study claims "critic-only (CNNODP) needs about one third of the computation 
 identifier-actor-critic". :func:`measure_iac_cost` times one learner step
 (``control`` + ``theta_dot`` + θ ← θ + dt θ̇) of CNNODP, the actor-critic and the
 identifier-actor-critic on identical recorded inputs, the way
-:func:`mmctl.analysis.compare.measure_learner_costs` times the first two (same
+:func:`mmctl.study.learner_cost.measure_learner_costs` times the first two (same
 recording, same interleaving, same medians), and puts the operation counts of
-:func:`mmctl.analysis.compare.learner_flops` and :func:`mmctl.control.iac.iac_flops`
+:func:`mmctl.study.learner_cost.learner_flops` and :func:`mmctl.control.iac.iac_flops`
 beside them. The IAC is fed the recorded F and ∇φ explicitly (its ``theta_dot`` needs
 them; the other learners do not).
 """
@@ -16,8 +16,8 @@ import statistics
 
 import numpy as np
 
-from . import claims as C
-from . import compare as _cmp
+from . import learner_cost as _lc
+from .strategies import scenario_spec
 
 __all__ = ["measure_iac_cost", "IAC_COST_KINDS"]
 
@@ -63,15 +63,15 @@ def _time(data, cp, dt, basis, warmup_steps, repeats, number):
         samples = {k: [] for k in steppers}
         for _ in range(repeats):
             for kind, (step, _) in steppers.items():
-                samples[kind] += C.measure_step_cost(step, repeats=1, number=number)
+                samples[kind] += _lc.measure_step_cost(step, repeats=1, number=number)
     finite = {k: bool(np.isfinite(st["theta"]).all()) for k, (_, st) in steppers.items()}
     return samples, finite
 
 
-def measure_iac_cost(scenario="paper", *, record_s: float = _cmp.COST_RECORD_S,
-                     warmup_steps: int = _cmp.COST_WARMUP_STEPS,
-                     repeats: int = _cmp.COST_REPEATS, number: int = _cmp.COST_NUMBER,
-                     scale: int = _cmp.COST_SCALE) -> dict:
+def measure_iac_cost(scenario="paper", *, record_s: float = _lc.COST_RECORD_S,
+                     warmup_steps: int = _lc.COST_WARMUP_STEPS,
+                     repeats: int = _lc.COST_REPEATS, number: int = _lc.COST_NUMBER,
+                     scale: int = _lc.COST_SCALE) -> dict:
     """Timed and counted cost per step of CNNODP, actor-critic and IAC (see the module
     docstring). Returns per-step samples (s), medians, the ratios CNNODP/IAC (timed on
     the scenario's (n, N) and, with ``scale`` > 1, per joint on the inputs tiled
@@ -79,8 +79,8 @@ def measure_iac_cost(scenario="paper", *, record_s: float = _cmp.COST_RECORD_S,
     from ..control.basis import make_basis
     from ..control.iac import IdentifierActorCriticParams, iac_flops
     from ..control.learners import CNNODPParams
-    spec = scenario if isinstance(scenario, tuple) else _cmp._scenario_spec(scenario)[0]
-    data, scen = _cmp._record_learner_inputs(spec, record_s)
+    spec = scenario if isinstance(scenario, tuple) else scenario_spec(scenario)[0]
+    data, scen = _lc._record_learner_inputs(spec, record_s)
     dt = scen.simulation.dt
     nrec, n, N = data["sigma"].shape
     basis = make_basis("paper")
@@ -101,8 +101,8 @@ def measure_iac_cost(scenario="paper", *, record_s: float = _cmp.COST_RECORD_S,
     M = max(1, int(round(cp.Tw / dt)))
     L = cp.L if cp.replay else 0
     Kf = len(IdentifierActorCriticParams().id_powers)
-    flops = {"cnnodp": _cmp.learner_flops("cnnodp", basis.K, M, L),
-             "actor_critic": _cmp.learner_flops("actor_critic", basis.K, M, L),
+    flops = {"cnnodp": _lc.learner_flops("cnnodp", basis.K, M, L),
+             "actor_critic": _lc.learner_flops("actor_critic", basis.K, M, L),
              "identifier_actor_critic": iac_flops(basis.K, Kf)}
     fi = flops["identifier_actor_critic"]["total"]
     fc = flops["cnnodp"]
