@@ -221,3 +221,17 @@ def test_cli_rejects_an_unknown_strategy(capsys, tmp_path):
     assert "'bogus'" in err and "actor_critic" in err
     assert not (tmp_path / "x").exists()
     assert main(["compare", "--duration", "-1", "--out", str(tmp_path / "y")]) == 2
+
+
+def test_a_rerun_with_fewer_strategies_leaves_no_old_run_folder(tmp_path):
+    """Issue 12 R1 for compare: the study folder is one study, staged and swapped in."""
+    from mmctl.study.compare import run_comparison
+    out = tmp_path / "cmp"
+    kw = dict(duration=0.2, out_dir=out, workers=1, literal=False, progress=False,
+              figures=False, measure_cost=False)
+    run_comparison("paper", strategies="agitsmc,case2", **kw)
+    assert (out / "runs" / "paper" / "case2").is_dir()
+    run_comparison("paper", strategies="agitsmc", **kw)
+    assert (out / "COMPLETE").is_file()
+    assert sorted(p.name for p in (out / "runs" / "paper").iterdir()) == ["agitsmc"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no staging left

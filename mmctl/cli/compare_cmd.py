@@ -5,15 +5,8 @@ from __future__ import annotations
 
 import os
 
-from .._io import RUN_FILES
 from ..errors import ParameterError
 from . import finite_number
-
-#: what a study folder of ``mmctl compare`` holds (a folder holding only these, or
-#: COMPLETE, may be replaced)
-STUDY_FILES = RUN_FILES + ("runs", "table5*.csv", "table5*.md", "claims*.json", "report.md",
-                           "summary.json", "fig1[0-9]*.png", "fig1[0-9]*.html")
-
 
 def add_parser(sub) -> None:
     from ..study.strategies import LITERAL_SCENARIO, STRATEGIES
@@ -51,13 +44,14 @@ def run(args) -> int:
     scen = load_scenario(args.scenario)               # fail on a bad file before any run
     if args.duration is not None:
         horizon_steps(scen, args.duration)
+    from ..study.compare import STUDY_FILES
     check_out_dir(args.out, force=args.force, ours=STUDY_FILES)
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers must be >= 1, got {args.workers}")
     strategies = parse_strategies(args.strategies)      # fail before any run starts
     res = run_comparison(args.scenario, strategies=strategies, duration=args.duration,
                          out_dir=args.out, workers=args.workers, literal=not args.no_literal,
-                         progress=False if args.quiet else None)
+                         progress=False if args.quiet else None, force=args.force)
     if not args.quiet:
         _summary(res, STRATEGY_LABELS)
     return 0

@@ -34,7 +34,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from .._io import read_json
+from .._io import RUN_FILES, staged_dir, read_json
 from ..errors import MmctlError, ParameterError
 from ..sim import results as rio
 from .claims import build_claims
@@ -50,10 +50,17 @@ from .table5 import table5_rows, write_table5_csv
 __all__ = ["run_comparison"]
 
 
+#: what a study folder of ``mmctl compare`` holds (a folder holding only these, or
+#: COMPLETE, may be replaced without --force)
+STUDY_FILES = RUN_FILES + ("runs", "table5*.csv", "table5*.md", "claims*.json", "report.md",
+                           "summary.json", "fig1[0-9]*.png", "fig1[0-9]*.html")
+
+
 def run_comparison(scenario="paper", strategies=None, duration: float | None = None,
                    out_dir: str | os.PathLike = "results/compare", workers: int | None = None,
                    literal: bool = True, progress: bool | None = None, *,
-                   figures: bool = True, measure_cost: bool = True) -> dict:
+                   figures: bool = True, measure_cost: bool = True,
+                   force: bool = False) -> dict:
     """Run the comparative study and write its files into ``out_dir`` (module docstring).
 
     ``scenario``: built-in name, TOML path or a :class:`~mmctl.sim.scenario.Scenario`
@@ -63,7 +70,9 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
     ``os.cpu_count()``, at most one per run; 1 runs in-process). ``literal``: also run
     :data:`~mmctl.study.strategies.LITERAL_SCENARIO`. ``progress``: one line per
     finished run on stderr (None: only if stderr is a terminal). ``figures`` and
-    ``measure_cost`` can be switched off for quick tests.
+    ``measure_cost`` can be switched off for quick tests. The folder is written as one
+    unit (:func:`mmctl._io.staged_dir`: staged beside ``out_dir``, swapped in at the end;
+    ``force`` replaces a folder holding files mmctl did not write).
 
     Returns ``{"out_dir", "scenario", "duration", "strategies", "readings":
     {reading: {"scenario", "runs": {strategy: summary}, "table": rows, "claims"}},
@@ -94,110 +103,91 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
     main_scen = build_scenario(main_spec)
     T = float(duration) if duration is not None else float(main_scen.simulation.duration)
 
-    out = rio.begin(Path(out_dir))
-    tasks: list[RunTask] = []
-    for reading, spec in readings:
-        for s in strategies:
-            folder = out / "runs" / reading / s
-            tasks.append(RunTask(spec=spec, overrides=strategy_overrides(s), duration=T,
-                                 folder=str(folder), reading=reading, strategy=s))
-    emit(f"mmctl compare: {len(tasks)} runs ({', '.join(strategies)} on "
-         f"{', '.join(r for r, _ in readings)}), {T:g} s each, "
-         f"{min(workers, len(tasks))} worker(s)")
-    results = run_tasks(tasks, workers=min(workers, len(tasks)), progress=emit)
-    by_reading: dict[str, dict[str, dict]] = {r: {} for r, _ in readings}
-    for r in results:
-        by_reading[r["reading"]][r["strategy"]] = r
-    for reading in by_reading:   # keep the strategy order
-        by_reading[reading] = {s: by_reading[reading][s] for s in strategies
-                               if s in by_reading[reading]}
+    final = Path(out_dir)
+    with staged_dir(final, force=force, ours=STUDY_FILES) as out:
+        tasks: list[RunTask] = []
+        for reading, spec in readings:
+            for s in strategies:
+                folder = out / "runs" / reading / s
+                tasks.append(RunTask(spec=spec, overrides=strategy_overrides(s), duration=T,
+                                     folder=str(folder), reading=reading, strategy=s))
+        emit(f"mmctl compare: {len(tasks)} runs ({', '.join(strategies)} on "
+             f"{', '.join(r for r, _ in readings)}), {T:g} s each, "
+             f"{min(workers, len(tasks))} worker(s)")
+        results = run_tasks(tasks, workers=min(workers, len(tasks)), progress=emit)
+        by_reading: dict[str, dict[str, dict]] = {r: {} for r, _ in readings}
+        for r in results:
+            by_reading[r["reading"]][r["strategy"]] = r
+        for reading in by_reading:   # keep the strategy order
+            by_reading[reading] = {s: by_reading[reading][s] for s in strategies
+                                   if s in by_reading[reading]}
 
-    costs, cost_error = None, None
-    if measure_cost:
-        emit("mmctl compare: timing the learner updates (CNNODP vs actor-critic)")
-        try:
-            costs = measure_learner_costs(main_spec)
-        except MmctlError as exc:
-            cost_error = f"the learner cost measurement failed ({exc})"
+        costs, cost_error = None, None
+        if measure_cost:
+            emit("mmctl compare: timing the learner updates (CNNODP vs actor-critic)")
+            try:
+                costs = measure_learner_costs(main_spec)
+            except MmctlError as exc:
+                cost_error = f"the learner cost measurement failed ({exc})"
 
-    files: list[Path] = []
-    summary_readings = {}
-    for idx, (reading, _) in enumerate(readings):
-        runs = by_reading[reading]
-        rows = table5_rows(runs)
-        claims = build_claims({s: r["metrics"] for s, r in runs.items()},
-                              costs if idx == 0 else None,
-                              (cost_error or ("the learner cost was not measured" if costs is None
-                                              else None)) if idx == 0 else
-                              f"not measured on this reading (the cost of a learner step does not "
-                              f"depend on it): see the claims of {main_name}")
-        summary_readings[reading] = {"scenario": reading, "runs": runs, "table": rows,
-                                     "claims": claims}
-        suffix = "" if idx == 0 else f"_{reading}"
-        if rows:
-            files.append(write_table5_csv(rows, out / f"table5{suffix}.csv"))
-        files.append(write_claims_json(claims, out / f"claims{suffix}.json"))
+        files: list[Path] = []
+        summary_readings = {}
+        for idx, (reading, _) in enumerate(readings):
+            runs = by_reading[reading]
+            rows = table5_rows(runs)
+            claims = build_claims({s: r["metrics"] for s, r in runs.items()},
+                                  costs if idx == 0 else None,
+                                  (cost_error or ("the learner cost was not measured" if costs is None
+                                                  else None)) if idx == 0 else
+                                  f"not measured on this reading (the cost of a learner step does not "
+                                  f"depend on it): see the claims of {main_name}")
+            summary_readings[reading] = {"scenario": reading, "runs": runs, "table": rows,
+                                         "claims": claims}
+            suffix = "" if idx == 0 else f"_{reading}"
+            if rows:
+                files.append(write_table5_csv(rows, out / f"table5{suffix}.csv"))
+            files.append(write_claims_json(claims, out / f"claims{suffix}.json"))
 
-    main = summary_readings[main_name]
-    loaded = {s: rio.load_result(r["folder"], require=("t", "E", "tau_cmd"))
-              for s, r in main["runs"].items()}
-    analysis = {"integrals_split": integral_split(loaded, main_scen.qppc.Ta),
-                "common_horizon": common_horizon(loaded, main_scen.qppc.Ta),
-                "learner_difference": learner_difference(loaded)}
-    fig_files: list[Path] = []
-    if figures:
-        fig_files = _write_figures(loaded, out, T, main_scen.qppc.Ta)
-        files += fig_files
-    del loaded
-    files.append(write_study_table5_md(out / "table5.md", summary_readings, readings, T))
-    files.append(write_study_report(out / "report.md", summary_readings, readings, T, costs,
-                                    cost_error, fig_files, analysis,
-                                    workers=min(workers, len(tasks)),
-                                    wall=time.perf_counter() - t_start))
-    wall = time.perf_counter() - t_start
-    summary = {
-        "scenario": main_name, "readings": [r for r, _ in readings], "duration": T,
-        "strategies": list(strategies), "workers": min(workers, len(tasks)),
-        "wall_time_s": wall,
-        "runs": {reading: {s: {k: v for k, v in r.items() if k != "metrics"}
-                           for s, r in summary_readings[reading]["runs"].items()}
-                 for reading, _ in readings},
-        "scenario_sha256": {r: spec_digest(sp) for r, sp in readings},
-        "provenance": provenance(),
-        "costs": costs, "cost_error": cost_error, "analysis": analysis,
-        "files": [str(p.relative_to(out)) for p in files] + ["summary.json"],
-    }
-    stale = _previous_files(out)
-    files.append(rio.atomic_write_json(out / "summary.json", summary))
-    _remove_stale(out, stale, summary["files"])
-    rio.finish(out)
+        main = summary_readings[main_name]
+        loaded = {s: rio.load_result(r["folder"], require=("t", "E", "tau_cmd"))
+                  for s, r in main["runs"].items()}
+        analysis = {"integrals_split": integral_split(loaded, main_scen.qppc.Ta),
+                    "common_horizon": common_horizon(loaded, main_scen.qppc.Ta),
+                    "learner_difference": learner_difference(loaded)}
+        fig_files: list[Path] = []
+        if figures:
+            fig_files = _write_figures(loaded, out, T, main_scen.qppc.Ta)
+            files += fig_files
+        del loaded
+        files.append(write_study_table5_md(out / "table5.md", summary_readings, readings, T))
+        files.append(write_study_report(out / "report.md", summary_readings, readings, T, costs,
+                                        cost_error, fig_files, analysis,
+                                        workers=min(workers, len(tasks)),
+                                        wall=time.perf_counter() - t_start))
+        wall = time.perf_counter() - t_start
+        summary = {
+            "scenario": main_name, "readings": [r for r, _ in readings], "duration": T,
+            "strategies": list(strategies), "workers": min(workers, len(tasks)),
+            "wall_time_s": wall,
+            "runs": {reading: {s: {k: v for k, v in r.items() if k != "metrics"}
+                               for s, r in summary_readings[reading]["runs"].items()}
+                     for reading, _ in readings},
+            "scenario_sha256": {r: spec_digest(sp) for r, sp in readings},
+            "provenance": provenance(),
+            "costs": costs, "cost_error": cost_error, "analysis": analysis,
+            "files": [str(p.relative_to(out)) for p in files] + ["summary.json"],
+        }
+        files.append(rio.atomic_write_json(out / "summary.json", summary))
+        for reading in summary_readings.values():       # run folders relative to the study
+            for r in reading["runs"].values():
+                r["folder"] = str(final / Path(r["folder"]).relative_to(out))
+        files = [final / Path(p).relative_to(out) for p in files]
+    out = final
     emit(f"mmctl compare: done in {wall:.1f} s wall; results in {out}")
     return {"out_dir": str(out), "scenario": main_name, "duration": T,
             "strategies": list(strategies), "readings": summary_readings,
             "table": main["table"], "claims": main["claims"], "costs": costs,
             "analysis": analysis, "files": [str(p) for p in files], "wall_time_s": wall}
-
-
-def _previous_files(out: Path) -> list[str]:
-    """The files a previous study in ``out`` wrote (from its summary.json)."""
-    try:
-        prev = read_json(out / "summary.json")
-        return [str(f) for f in prev.get("files", []) if isinstance(f, str)]
-    except (OSError, ValueError, AttributeError):
-        return []
-
-
-def _remove_stale(out: Path, previous: Sequence[str], current: Sequence[str]) -> None:
-    """Remove the top-level files of a previous study that this one did not rewrite
-    (e.g. ``table5_paper-literal.csv`` after ``--no-literal``), so that ``out`` only
-    holds one study. Only plain file names directly in ``out`` are touched."""
-    keep = set(current)
-    for name in previous:
-        if name in keep or "/" in name or "\\" in name or name.startswith("."):
-            continue
-        p = out / name
-        if p.is_file():
-            p.unlink()
 
 
 def _write_figures(loaded: Mapping[str, rio.SimulationResult], out: Path, T: float,
