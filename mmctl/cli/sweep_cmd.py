@@ -1,0 +1,68 @@
+"""``mmctl sweep CAMPAIGN.toml``: a parameter sweep / Monte-Carlo / fault campaign on Dask."""
+from __future__ import annotations
+
+import sys
+
+from ..errors import ParameterError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="run a campaign (grid, random and fault axes) on Dask distributed",
+        description="Expand CAMPAIGN.toml (a base scenario plus axes, docs/campaigns.md), "
+                    "validate every run, run them on an embedded Dask LocalCluster (or an "
+                    "existing scheduler) and write runs.parquet, runs.csv, campaign.json, "
+                    "runs/<id>/metrics.json, plots and report.md into DIR. Rerunning into "
+                    "the same DIR skips the runs already complete.")
+    p.add_argument("campaign", metavar="CAMPAIGN.toml", help="the campaign file")
+    p.add_argument("--out", metavar="DIR", help="result folder (default results/campaigns/<name>/)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="submit to an existing Dask scheduler, e.g. tcp://HOST:8786 "
+                        "(default: start an embedded LocalCluster)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the embedded cluster (default: one per core; "
+                        "0: run in this process)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated seconds per run (default: the campaign's, else the scenario's)")
+    p.add_argument("--keep-trajectories", action="store_true",
+                   help="also save each run's trajectory.npz")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    if args.duration is not None and not args.duration > 0:
+        raise ParameterError(f"--duration must be > 0, got {args.duration}")
+    if args.workers is not None and args.workers < 0:
+        raise ParameterError(f"--workers must be >= 0, got {args.workers}")
+    if args.workers is not None and args.scheduler:
+        raise ParameterError("--workers sizes the embedded cluster; with --scheduler the "
+                             "cluster's own workers run the campaign")
+    from ..campaign import Campaign
+    camp = Campaign.load(args.campaign, duration=args.duration)
+    if not args.quiet:
+        print(f"campaign {camp.name}: {len(camp)} runs of {camp.spec.duration:g} s "
+              f"({' x '.join(str(len(a.points)) for a in camp.spec.axes) or '1'}), on "
+              f"{args.scheduler or 'an embedded LocalCluster'}", file=sys.stderr)
+    df = camp.run(out_dir=args.out, workers=args.workers, scheduler=args.scheduler,
+                  keep_trajectories=args.keep_trajectories,
+                  progress=False if args.quiet else None, plots=not args.no_plots)
+    s = camp.last_summary
+    if not args.quiet:
+        print(f"campaign {camp.name}: {s['runs']} runs: {s['ok']} ok, {s['stopped']} stopped, "
+              f"{s['failed']} failed ({s['skipped']} already complete, {s['ran']} run now) in "
+              f"{s['wall_time_s']:.1f} s wall")
+        ok = df[df["ok"]]
+        iae = [c for c in df.columns if c.startswith("IAE_j")]
+        if len(ok) and iae:
+            best = ok.loc[ok[iae].sum(axis=1).idxmin()]
+            shown = ", ".join(f"{c} = {best[c]}" for c in camp.spec.columns)
+            print(f"  lowest IAE (Σ joints {ok[iae].sum(axis=1).min():.4g}): run {best['run_id']}"
+                  + (f" ({shown})" if shown else ""))
+        print(f"  results: {s['out_dir']} (runs.parquet, runs.csv, report.md)")
+    if s["failed"]:
+        print(f"mmctl sweep: {s['failed']} run(s) FAILED (no result; rerun the same command "
+              f"to retry them): see runs.csv", file=sys.stderr)
+        return 1
+    return 0
