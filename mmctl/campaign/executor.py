@@ -346,15 +346,26 @@ def _run_on_dask(items, todo, fn, finish, *, client, workers, scheduler, retries
         try:
             for fut in as_completed(list(futures)):
                 i = futures[fut]
-                try:
-                    r = fut.result()
-                except Exception as exc:  # the task raised on every retry, or its workers died
-                    r = _failed(items[i], exc)
-                finish(i, r)
+                finish(i, _result_of(fut, items[i]))
                 fut.release()
         except BaseException:
             c.cancel(list(futures), force=True)
             raise
+
+
+def _result_of(fut, task, attempts: int = 4) -> dict:
+    """The result of a finished future. An error of the task itself (it raised on
+    every retry, or the workers running it kept dying: ``KilledWorker``) gives a
+    ``failed`` result; an error fetching a result that exists (its worker died just
+    after it finished: the scheduler recomputes it) is retried."""
+    for attempt in range(attempts):
+        try:
+            return fut.result()
+        except Exception as exc:
+            if fut.status == "error" or attempt == attempts - 1:
+                return _failed(task, exc)
+            time.sleep(0.5 * (attempt + 1))
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _failed(task, exc: BaseException) -> dict:
