@@ -26,7 +26,8 @@ comparative study can use it with its own worker function)::
   rescheduled on another worker by the scheduler itself (``distributed.scheduler.
   allowed-failures``, 3 by default), so at most the runs in flight are redone.
 
-Returns one dict per task, in task order (see :func:`run_task`): ``run_id``,
+Returns one result per task, in task order: with the default ``fn``, a dict
+(:func:`run_task`): ``run_id``,
 ``status`` (``"ok"``, the engine's reason for a stop, or ``"failed: ..."`` when no
 result came back), ``ok``, ``complete`` (a result to keep), ``metrics``
 (``compute_metrics``), ``meta``, ``labels`` (the task's), ``wall_time_s`` (the task on
@@ -242,6 +243,10 @@ def load_run_folder(folder: Path, *, need_trajectory: bool = False) -> dict | No
 
 
 # --------------------------------------------------------------------------- clusters
+#: embedded workers: no statistical profiler sampling the running simulation every 10 ms
+_WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+
+
 @contextlib.contextmanager
 def cluster_client(client=None, *, workers: int | None = None, scheduler: str | None = None):
     """A ``distributed.Client``: ``client`` itself if given (left open), one connected
@@ -253,6 +258,7 @@ def cluster_client(client=None, *, workers: int | None = None, scheduler: str | 
         return
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
     if scheduler is not None:
         try:
@@ -267,8 +273,11 @@ def cluster_client(client=None, *, workers: int | None = None, scheduler: str | 
     n = workers if workers is not None else (os.cpu_count() or 1)
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    with warnings.catch_warnings(), dask.config.set(_WORKER_CONFIG):
+        # "port 8787 in use": the scheduler's HTTP server moves to a free port, harmless
+        warnings.filterwarnings("ignore", message="Port .* is already in use")
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
     try:
         c = Client(cluster)
         try:
@@ -311,8 +320,10 @@ def run_tasks(tasks: Sequence, *, client=None, workers: int | None = None,
     def finish(i: int, r: dict) -> None:
         if out is not None and r.get("complete"):
             write_run_folder(out / RUNS_DIR / items[i].run_id, r, items[i])
-        r = dict(r)
-        r.pop("traj", None) if out is not None else None
+        if isinstance(r, Mapping):
+            r = dict(r)
+            if out is not None:
+                r.pop("traj", None)          # saved; do not keep every trajectory in memory
         results[i] = r
         report.done(r)
 
@@ -391,6 +402,8 @@ class _Reporter:
 
     def done(self, r: Mapping) -> None:
         self.k += 1
+        if not isinstance(r, Mapping):       # a custom worker function's result
+            r = {"ok": True}
         kind = "ok" if r.get("ok") else ("stopped" if r.get("complete") else "failed")
         self.counts[kind] += 1
         if self.callback is not None:
