@@ -9,7 +9,7 @@ cell ids, one source line per JSON line). ``tests/test_notebooks.py`` executes t
 on short horizons and checks that they match this script.
 
 Parameters the tests shorten: ``MMCTL_NB_DURATION`` (simulated seconds) overrides the
-``DURATION`` variable at the top of 02 and 03.
+``DURATION`` variable at the top of 02, 03 and 04.
 """
 from __future__ import annotations
 
@@ -441,10 +441,126 @@ print(f"peak |tau_cmd| {metrics['peak_abs_tau']['overall']:.4g} N m, "
 """),
 ]
 
+# ------------------------------------------------------------------------------ 04
+NB04 = [
+    md("title", """
+# 04 · A campaign: a parameter sweep and a fault campaign on Dask
+
+One run answers one question; a control study asks many: how IAE depends on the
+learner's λ and the compensation gain k12, how robust that is to the initial state,
+which arm and joint suffer most from a fault. A **campaign file** is a base scenario plus
+axes (`docs/campaigns.md`); `mmctl sweep` (here: `Campaign.run`) expands the product,
+validates every run before the first starts, runs them on Dask distributed and writes
+`runs.parquet`, `runs.csv`, per-run metrics, plots and `report.md`.
+
+This notebook starts one local Dask cluster (two worker processes) and runs, on a short
+horizon, a 3 × 2 grid × 2 random initial states (12 runs), then a small single-fault
+campaign. **Set `DURATION = 30.0`** (or more) for meaningful after-Ta measures.
+"""),
+    code("parameters", """
+import os
+
+DURATION = 10.0     # simulated seconds per run
+DURATION = float(os.environ.get("MMCTL_NB_DURATION", DURATION))   # the tests shorten it
+WORKERS = 2
+"""),
+    code("imports", """
+from pathlib import Path
+
+from distributed import Client, LocalCluster
+
+from mmctl.campaign import Campaign, plots
+
+""" + SHOW),
+    md("file-md", """
+## The campaign file
+
+Dotted keys name scenario values (`learner.lam`, `compensation.k12`, `initial.q`); a
+random axis joins the product as `samples` rows, drawn from the campaign's `seed`.
+"""),
+    code("campaign", """
+CAMPAIGN = [
+    'name = "gains"',
+    'scenario = "paper"',
+    f"duration = {DURATION}",
+    "seed = 1",
+    "[[axis]]",
+    'kind = "grid"',
+    'key = "learner.lam"',
+    "values = [5.0, 10.0, 20.0]",
+    "[[axis]]",
+    'kind = "grid"',
+    'key = "compensation.k12"',
+    "values = [25.0, 50.0]",
+    "[[axis]]",
+    'kind = "random"',
+    'key = "initial.q"',
+    'distribution = "uniform"',
+    "low = [1.5, 1.5]",
+    "high = [2.5, 2.5]",
+    "samples = 2",
+]
+Path("gains.toml").write_text("\\n".join(CAMPAIGN) + "\\n")
+camp = Campaign.load("gains.toml")
+print(f"{len(camp)} runs of {camp.spec.duration:g} s: "
+      + " x ".join(f"{len(a.points)} ({a.key})" for a in camp.spec.axes))
+"""),
+    code("cluster", """
+cluster = LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
+                       dashboard_address=None)
+client = Client(cluster)
+print(f"Dask cluster: {len(client.scheduler_info()['workers'])} workers")
+"""),
+    code("run", """
+df = camp.run(client, out_dir="results/nb04_gains", progress=False)
+s = camp.last_summary
+print(f"{s['runs']} runs: {s['ok']} ok, {s['stopped']} stopped, {s['failed']} failed "
+      f"in {s['wall_time_s']:.1f} s wall")
+df[["run_id", "learner.lam", "compensation.k12", "initial.q[0]", "initial.q[1]", "status",
+    "IAE_j1", "IAE_j2", "ISV_j1", "peak_abs_tau"]]
+"""),
+    md("plots-md", """
+## The sweep's plots
+
+A heat map over the two grid axes (each cell: the mean over the random draws) and the
+ECDFs of each measure over all runs. The same PNGs are in `results/nb04_gains/`.
+"""),
+    code("heatmap", """
+show(plots.heatmap_figure(df, "learner.lam", "compensation.k12"))
+"""),
+    code("ecdf", """
+show(plots.ecdf_figure(df))
+"""),
+    md("faults-md", """
+## A single-fault campaign
+
+One fault (Φ = 0.5, from mid-run) on one arm and one joint per run: arms 1, 4 and 7 ×
+both joints. The matrix shows, per faulty arm and joint, the worst tracking error after
+Ta and the mean IAE.
+"""),
+    code("faults", """
+faults = Campaign.from_dict({
+    "name": "faults", "scenario": "paper", "duration": DURATION,
+    "axis": [{"kind": "faults", "arms": [1, 4, 7], "joints": "all",
+              "onsets": [DURATION / 2], "Phi": [0.5]}]})
+fdf = faults.run(client, out_dir="results/nb04_faults", progress=False)
+print(f"{len(fdf)} runs: {int(fdf['ok'].sum())} ok")
+show(plots.fault_matrix_figure(fdf, n_arms=7, dof=2))
+"""),
+    code("report", """
+print(Path("results/nb04_gains/report.md").read_text()[:1200])
+"""),
+    code("close", """
+client.close()
+cluster.close()
+"""),
+]
+
 NOTEBOOKS = {
     "01_model_validation.ipynb": NB01,
     "02_paper_reproduction.ipynb": NB02,
     "03_swap_an_arm.ipynb": NB03,
+    "04_campaign.ipynb": NB04,
 }
 
 

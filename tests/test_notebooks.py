@@ -4,8 +4,9 @@ Each notebook is executed with nbclient in a fresh kernel, in a temporary workin
 directory (the result folders go there), on a short horizon set through the
 ``MMCTL_NB_DURATION`` environment variable the notebooks read. The outputs are then
 checked: the validation error is below 1e-9, the paper run draws Figures 5-9 and
-reports ``status: ok`` metrics (and embeds the Meshcat view), and the UR5 formation's
-tracking error ends finite and below its initial value.
+reports ``status: ok`` metrics (and embeds the Meshcat view), the UR5 formation's
+tracking error ends finite and below its initial value, and the campaign notebook runs
+its sweep and fault campaign on Dask with every run ok, its plots and files.
 
 The committed notebooks must be exactly what ``notebooks/make_notebooks.py`` writes
 (so: no outputs).
@@ -43,6 +44,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # from ~3.8 s on (0.07 rad at 5 s), so "final < initial" needs a horizon of 4-5 s.
 DURATION_02 = 2.0
 DURATION_03 = 5.0
+DURATION_04 = 1.0
 
 
 # --------------------------------------------------------------------------- kernel
@@ -193,3 +195,32 @@ def test_03_swap_an_arm(tmp_path, kernel_name, monkeypatch):
     assert t_end == pytest.approx(DURATION_03)
     assert len(pngs(cell(nb, "fig06"))) == 1
     assert "envelope violations 0" in stdout(cell(nb, "fig06"))
+
+
+def test_04_campaign(tmp_path, kernel_name, monkeypatch):
+    pytest.importorskip("distributed")
+    import pandas as pd
+    monkeypatch.setenv("MMCTL_NB_DURATION", str(DURATION_04))
+    nb = run_notebook("04_campaign.ipynb", tmp_path, kernel_name)
+    assert f"12 runs of {DURATION_04:g} s: 3 (learner.lam) x 2 (compensation.k12) x 2 " \
+           f"(initial.q)" in stdout(cell(nb, "campaign"))
+    assert "Dask cluster: 2 workers" in stdout(cell(nb, "cluster"))
+    assert re.search(r"^12 runs: 12 ok, 0 stopped, 0 failed", stdout(cell(nb, "run")), re.M)
+    assert len(data_outputs(cell(nb, "run"), "text/html")) == 1         # the table
+    assert len(pngs(cell(nb, "heatmap"))) == 1
+    assert len(pngs(cell(nb, "ecdf"))) == 1
+    assert "6 runs: 6 ok" in stdout(cell(nb, "faults"))
+    assert len(pngs(cell(nb, "faults"))) == 1
+    assert "# Campaign `gains`" in stdout(cell(nb, "report"))
+
+    out = tmp_path / "results" / "nb04_gains"
+    df = pd.read_parquet(out / "runs.parquet")
+    assert len(df) == 12 and bool(df["ok"].all()) and (df["t_end"] == DURATION_04).all()
+    assert sorted(set(df["learner.lam"])) == [5.0, 10.0, 20.0]
+    for f in ("heatmap_learner_lam_x_compensation_k12.png", "montecarlo_ecdf.png",
+              "report.md", "campaign.json", "COMPLETE"):
+        assert (out / f).is_file(), f
+    faults = pd.read_csv(tmp_path / "results" / "nb04_faults" / "runs.csv")
+    assert sorted(zip(faults["fault.arm"], faults["fault.joint"])) == \
+        [(a, j) for a in (1, 4, 7) for j in (1, 2)]
+    assert (tmp_path / "results" / "nb04_faults" / "faults_arms_x_joints.png").is_file()
