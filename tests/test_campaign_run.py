@@ -111,6 +111,12 @@ def test_sweep_rows_equal_direct_runs(tmp_path, client):
         assert_same_integrals(saved, o["m"])
         assert (out / "runs" / plan.run_id / "COMPLETE").is_file()
         assert not (out / "runs" / plan.run_id / "trajectory.npz").exists()
+        # the numba kernels were loaded once per worker (the WarmUp plugin), not per task:
+        # no task paid a warm-up, and the engine found its kernels ready (a load from the
+        # disk cache takes ~0.2 s, a compile ~10 s; a warm call well under 0.1 s)
+        info = json.loads((out / "runs" / plan.run_id / "run.json").read_text())
+        meta = json.loads((out / "runs" / plan.run_id / "meta.json").read_text())
+        assert info["warm_up_s"] == 0.0 and meta["jit_load_s"] < 0.1, (info, meta["jit_load_s"])
     # files: both tables agree with the returned frame, campaign.json has seeds and versions
     pq = pd.read_parquet(out / "runs.parquet")
     pd.testing.assert_frame_equal(pq, df, check_dtype=False)

@@ -132,38 +132,41 @@ def sweep_figure(df: pd.DataFrame, x: str, title: str = "") -> Figure:
     return fig
 
 
-def ecdf_figure(df: pd.DataFrame, title: str = "") -> Figure:
-    """Empirical CDF of each measure over the ok runs."""
-    d = measures(df)
-    ok = d[d["ok"].astype(bool)]
-    fig = Figure(figsize=(4.0 * 3, 3.2 * 2), layout="constrained")
-    for ax, (col, label) in zip(fig.subplots(2, 3).ravel(), MEASURES):
-        v = np.sort(ok[col].dropna().to_numpy(float))
-        if v.size:
-            ax.step(v, np.arange(1, v.size + 1) / v.size, where="post")
-        ax.set_xlabel(label, fontsize=8)
-        ax.set_ylabel("fraction of runs")
-        ax.set_ylim(0, 1.02)
-        ax.grid(alpha=0.3)
-    fig.suptitle(title or f"ECDFs over {len(ok)} ok runs ({_not_ok(d)} stopped/failed)",
-                 fontsize=10)
-    return fig
-
-
-def histogram_figure(df: pd.DataFrame, title: str = "") -> Figure:
-    """Histogram of each measure over the ok runs."""
+def _panels_per_measure(df: pd.DataFrame, draw, ylabel: str, title: str) -> Figure:
+    """One panel per measure of :data:`MEASURES`; ``draw(ax, values)`` gets the
+    measure's finite values over the ok runs."""
     d = measures(df)
     ok = d[d["ok"].astype(bool)]
     fig = Figure(figsize=(4.0 * 3, 3.2 * 2), layout="constrained")
     for ax, (col, label) in zip(fig.subplots(2, 3).ravel(), MEASURES):
         v = ok[col].dropna().to_numpy(float)
         if v.size:
-            ax.hist(v, bins=min(30, max(5, int(np.sqrt(v.size)) + 1)), color="C1", alpha=0.8)
+            draw(ax, v)
+        else:
+            ax.text(0.5, 0.5, "not measured in these runs\n(e.g. no sample after Ta)",
+                    transform=ax.transAxes, ha="center", va="center", fontsize=8, color="0.4")
         ax.set_xlabel(label, fontsize=8)
-        ax.set_ylabel("runs")
+        ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-    fig.suptitle(title or f"histograms over {len(ok)} ok runs", fontsize=10)
+    fig.suptitle(title.format(ok=len(ok), bad=_not_ok(d)), fontsize=10)
     return fig
+
+
+def ecdf_figure(df: pd.DataFrame, title: str = "") -> Figure:
+    """Empirical CDF of each measure over the ok runs."""
+    def draw(ax, v):
+        v = np.sort(v)
+        ax.step(v, np.arange(1, v.size + 1) / v.size, where="post")
+        ax.set_ylim(0, 1.02)
+    return _panels_per_measure(df, draw, "fraction of runs",
+                               title or "ECDFs over {ok} ok runs ({bad} stopped/failed)")
+
+
+def histogram_figure(df: pd.DataFrame, title: str = "") -> Figure:
+    """Histogram of each measure over the ok runs."""
+    def draw(ax, v):
+        ax.hist(v, bins=min(30, max(5, int(np.sqrt(v.size)) + 1)), color="C1", alpha=0.8)
+    return _panels_per_measure(df, draw, "runs", title or "histograms over {ok} ok runs")
 
 
 def fault_matrix_figure(df: pd.DataFrame, n_arms: int, dof: int, title: str = "") -> Figure:
