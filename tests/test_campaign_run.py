@@ -68,9 +68,14 @@ def write(tmp_path: Path, text: str, name: str = "camp.toml") -> Path:
 
 @pytest.fixture(scope="module")
 def client():
+    import warnings
+
     from distributed import Client, LocalCluster
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as c:
+    with warnings.catch_warnings():   # "port 8787 in use": its HTTP server moves, harmless
+        warnings.filterwarnings("ignore", message="Port .* is already in use")
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    with cluster, Client(cluster) as c:
         yield c
 
 

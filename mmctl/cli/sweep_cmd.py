@@ -1,6 +1,7 @@
 """``mmctl sweep CAMPAIGN.toml``: a parameter sweep / Monte-Carlo / fault campaign on Dask."""
 from __future__ import annotations
 
+import os
 import sys
 
 from ..errors import ParameterError
@@ -41,10 +42,12 @@ def run(args) -> int:
                              "cluster's own workers run the campaign")
     from ..campaign import Campaign
     camp = Campaign.load(args.campaign, duration=args.duration)
+    where = (args.scheduler if args.scheduler else "one process (no Dask)" if args.workers == 0 else
+             f"an embedded LocalCluster ({args.workers or os.cpu_count()} workers)")
     if not args.quiet:
         print(f"campaign {camp.name}: {len(camp)} runs of {camp.spec.duration:g} s "
               f"({' x '.join(str(len(a.points)) for a in camp.spec.axes) or '1'}), on "
-              f"{args.scheduler or 'an embedded LocalCluster'}", file=sys.stderr)
+              f"{where}", file=sys.stderr)
     df = camp.run(out_dir=args.out, workers=args.workers, scheduler=args.scheduler,
                   keep_trajectories=args.keep_trajectories,
                   progress=False if args.quiet else None, plots=not args.no_plots)
