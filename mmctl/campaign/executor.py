@@ -364,7 +364,7 @@ def _run_on_dask(items, todo, fn, finish, *, client, workers, scheduler, retries
             raise
 
 
-def _result_of(fut, task, attempts: int = 4) -> dict:
+def _result_of(fut, task, attempts: int = 6) -> dict:
     """The result of a finished future. An error of the task itself (it raised on
     every retry, or the workers running it kept dying: ``KilledWorker``) gives a
     ``failed`` result; an error fetching a result that exists (its worker died just
