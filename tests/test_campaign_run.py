@@ -202,7 +202,9 @@ def _dask_cli() -> list[str]:
 
 @pytest.fixture(scope="module")
 def external(tmp_path_factory):
-    """A scheduler and two workers, each a real `dask` process on 127.0.0.1."""
+    """A scheduler and two workers, each a real `dask` process on 127.0.0.1, stopped in
+    the finally; should the test process itself be killed, the scheduler ends itself
+    after 5 idle minutes and the workers 30 s after losing it."""
     from distributed import Client
     d = tmp_path_factory.mktemp("dask")
     sched_file = d / "scheduler.json"
@@ -211,7 +213,7 @@ def external(tmp_path_factory):
     try:
         procs.append(subprocess.Popen(
             _dask_cli() + ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                           "--scheduler-file", str(sched_file)],
+                           "--scheduler-file", str(sched_file), "--idle-timeout", "300s"],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env))
         deadline = time.time() + 60
         while not sched_file.is_file() and time.time() < deadline:
@@ -221,7 +223,7 @@ def external(tmp_path_factory):
         for _ in range(2):
             w = subprocess.Popen(
                 _dask_cli() + ["worker", address, "--nthreads", "1", "--no-nanny",
-                               "--no-dashboard", "--host", "127.0.0.1"],
+                               "--no-dashboard", "--host", "127.0.0.1", "--death-timeout", "30"],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
             procs.append(w)
             workers.append(w)
