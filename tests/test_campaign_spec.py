@@ -84,13 +84,21 @@ def test_resolved_runs_are_the_scenario_with_the_values(example):
 
 
 def test_random_axis_is_reproducible_and_seeded(tmp_path, example):
-    again = load_campaign(write(tmp_path, ISSUE_EXAMPLE))
+    # the random axis alone, as axis 3 of its file (its stream is SeedSequence([seed, 3])):
+    # the same draws as inside the full example, again and again; another seed, others
+    grids = ISSUE_EXAMPLE[:ISSUE_EXAMPLE.index('kind = "random"')]
+    rand = ISSUE_EXAMPLE[ISSUE_EXAMPLE.index('kind = "random"'):ISSUE_EXAMPLE.index("samples = 10")]
+    alone = grids.replace("[5.0, 10.0, 20.0]", "[5.0]").replace("[25.0, 50.0]", "[25.0]") \
+        + rand + "samples = 10\n"
     draws = [p.columns for p in example.axes[2].points]
-    assert draws == [p.columns for p in again.axes[2].points]
+    for name in ("a.toml", "b.toml"):
+        again = load_campaign(write(tmp_path, alone, name))
+        assert [p.columns for p in again.axes[2].points] == draws
     q = np.array([[d["initial.q[0]"], d["initial.q[1]"]] for d in draws])
     assert q.shape == (10, 2) and np.all(q >= 1.5) and np.all(q <= 2.5)
     assert len(np.unique(q[:, 0])) == 10
-    other = load_campaign(write(tmp_path, ISSUE_EXAMPLE.replace("seed = 1", "seed = 2"), "b.toml"))
+    assert [d["initial.q#draw"] for d in draws] == list(range(1, 11))
+    other = load_campaign(write(tmp_path, alone.replace("seed = 1", "seed = 2"), "c.toml"))
     q2 = np.array([[p.columns["initial.q[0]"], p.columns["initial.q[1]"]]
                    for p in other.axes[2].points])
     assert not np.allclose(q, q2)
