@@ -14,6 +14,9 @@ Measures, in one process, on an embedded LocalCluster of ``--workers`` processes
   alone on the same tasks and a running cluster;
 * ``ratio`` = campaign_wall / (runs x single_run / workers) (target <= 1.15) and the
   same for the executor alone;
+* ``process_pool_wall_s``: the same tasks on a warm ``ProcessPoolExecutor`` of as many
+  processes (no Dask): the machine's own cost of concurrent simulations, and
+  ``run_tasks_vs_pool`` = executor wall / pool wall;
 * scheduler overhead per task: ``idle_gap_ms`` — mean time a worker sits idle between
   the end of one task and the start of its next (dispatch, result transfer);
   ``overhead_per_task_ms`` — (executor wall x workers − Σ task walls) / runs, which
@@ -85,6 +88,18 @@ def main(argv=None) -> int:
             client.close()
             cluster.close()
 
+    # the same tasks on a plain process pool (no Dask), warmed the same way: what two
+    # concurrent simulations cost on this machine, whatever runs them
+    import concurrent.futures as cf
+    import multiprocessing
+    with cf.ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn"),
+                                initializer=warm_up) as pool:
+        list(pool.map(run_task, tasks[:args.workers]))
+        t0 = time.perf_counter()
+        pool_res = list(pool.map(run_task, tasks))
+        pool_wall = time.perf_counter() - t0
+    assert all(r["ok"] for r in pool_res)
+
     by_worker: dict[str, list] = {}
     for r in res:
         by_worker.setdefault(r["worker"], []).append((r["started"], r["finished"]))
@@ -101,6 +116,9 @@ def main(argv=None) -> int:
         "campaign_wall_s": campaign_wall, "ratio": campaign_wall / ideal,
         "run_tasks_wall_s": exec_wall, "run_tasks_ratio": exec_wall / ideal,
         "mean_task_wall_s": task_sum / len(res),
+        "process_pool_wall_s": pool_wall, "process_pool_ratio": pool_wall / ideal,
+        "run_tasks_vs_pool": exec_wall / pool_wall,
+        "mean_task_wall_pool_s": sum(r["wall_time_s"] for r in pool_res) / len(pool_res),
         "idle_gap_ms": 1e3 * statistics.mean(gaps) if gaps else None,
         "overhead_per_task_ms": 1e3 * (exec_wall * args.workers - task_sum) / len(res),
         "noop_task_ms": 1e3 * noop_wall * args.workers / args.noop,
