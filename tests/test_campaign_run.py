@@ -181,6 +181,18 @@ def test_run_tasks_api_tuples_in_process():
     assert res[1]["metrics"]["t_end"] == pytest.approx(0.2)
 
 
+def test_run_tasks_custom_function_keeps_order(client):
+    """Another worker function (as the comparative study would pass): tasks go to it as
+    they are, results come back in task order whatever the completion order."""
+    words = ["a" * n for n in (5, 1, 4, 2, 3)]
+    seen = []
+    out = run_tasks(words, client=client, fn=len, progress=lambda k, n, r: seen.append(r))
+    assert out == [5, 1, 4, 2, 3] and sorted(seen) == [1, 2, 3, 4, 5]
+    from mmctl.errors import ParameterError
+    with pytest.raises(ParameterError, match="out_dir"):
+        run_tasks(words, client=client, fn=len, out_dir="x")
+
+
 def test_cli_sweep_in_process(tmp_path, capsys):
     p = write(tmp_path, DIVERGING.replace("0.5", "0.3"))
     out = tmp_path / "cli"

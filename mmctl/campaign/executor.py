@@ -400,11 +400,10 @@ class _Reporter:
         if self.callback is None and total:
             self.bar = Progress(total, enabled=progress, label=label)
 
-    def done(self, r: Mapping) -> None:
+    def done(self, r) -> None:
         self.k += 1
-        if not isinstance(r, Mapping):       # a custom worker function's result
-            r = {"ok": True}
-        kind = "ok" if r.get("ok") else ("stopped" if r.get("complete") else "failed")
+        info = r if isinstance(r, Mapping) else {"ok": True}   # a custom fn's result: ok
+        kind = "ok" if info.get("ok") else ("stopped" if info.get("complete", True) else "failed")
         self.counts[kind] += 1
         if self.callback is not None:
             self.callback(self.k, self.total, r)
