@@ -26,7 +26,7 @@ from mmctl.campaign import Campaign, Task, run_tasks  # noqa: E402
 from mmctl.campaign.table import metric_columns  # noqa: E402
 from mmctl.cli import main  # noqa: E402
 from mmctl.sim.engine import simulate  # noqa: E402
-from mmctl.sim.scenario import scenario_from_dict  # noqa: E402
+from mmctl.sim.scenario import load_scenario, scenario_from_dict  # noqa: E402
 
 SWEEP = """
 scenario = "paper"
@@ -168,6 +168,34 @@ def test_diverged_run_is_a_row(tmp_path, client):
     with np.load(folder / "trajectory.npz") as z:
         assert z["q"].shape[1:] == (7, 2)
     assert "Runs that did not finish (1)" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_fault_campaign_rows_equal_hand_built_faults(tmp_path):
+    """A faults axis against scenarios whose single fault is written by hand."""
+    camp = Campaign.load(write(tmp_path, """
+        scenario = "paper"
+        duration = 0.6
+        [[axis]]
+        kind = "faults"
+        arms = [3]
+        joints = "all"
+        onsets = [0.1]
+        Phi = [0.2]
+    """))
+    df = camp.run(out_dir=tmp_path / "out", workers=0, progress=False)
+    assert list(zip(df["fault.arm"], df["fault.joint"])) == [(3, 1), (3, 2)]
+    base = load_scenario("paper")
+    for _, row in df.iterrows():
+        fault = dict(base.raw["faults"][0], Phi=0.2, onset=0.1, arms=[3],
+                     joints=[int(row["fault.joint"])])
+        scen = base.with_overrides({"faults": [fault]})
+        res = simulate(scen, duration=0.6, progress=False)
+        m = compute_metrics(res.traj, res.meta, Ta=scen.qppc.Ta, integrals=res.integrals)
+        j = int(row["fault.joint"]) - 1
+        assert row["IAE_faulty"] == pytest.approx(m["per_arm"]["IAE"][2][j], rel=1e-12)
+        assert row["ISV_faulty"] == pytest.approx(m["per_arm"]["ISV"][2][j], rel=1e-12)
+        assert row["IAE_j1"] == pytest.approx(m["per_joint"]["IAE"][0], rel=1e-12)
+    assert (tmp_path / "out" / "faults_arms_x_joints.png").is_file()
 
 
 def test_run_tasks_api_tuples_in_process():

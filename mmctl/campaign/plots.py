@@ -5,8 +5,8 @@
 * one scalar grid axis: a **line with bands** (median over the other axes' runs, the
   10-90 % band and the min-max band);
 * a random axis: **ECDFs** and **histograms** of each measure (Monte-Carlo);
-* a faults axis: an **arms x joints matrix** (worst max |q − q_L| after Ta, mean IAE
-  over the faults of that arm and joint).
+* a faults axis: an **arms x joints matrix** (the faulty joint's worst max |q − q_L|
+  after Ta and mean IAE over the faults of that arm and joint).
 
 Only the runs with status ``ok`` enter a statistic; a cell or point with stopped or
 failed runs says how many. The measures: IAE, ITAE, ISV summed over the joints (mean
@@ -170,11 +170,13 @@ def histogram_figure(df: pd.DataFrame, title: str = "") -> Figure:
 
 
 def fault_matrix_figure(df: pd.DataFrame, n_arms: int, dof: int, title: str = "") -> Figure:
-    """Arms x joints: the worst max |q − q_L| after Ta and the mean IAE over the runs
-    with a fault on that arm and joint (stopped runs counted in the cell)."""
+    """Arms x joints: over the runs with a fault on that arm and joint, the worst max
+    |q − q_L| after Ta and the mean IAE *of that arm and joint* (stopped runs counted in
+    the cell)."""
     d = measures(df)
-    panels = (("max_abs_tracking_error_after_Ta", "max", "worst max |q − q_L| after Ta (rad)"),
-              ("IAE", "mean", "mean IAE (Σ joints)"))
+    panels = (("max_abs_tracking_error_faulty", "max",
+               "faulty joint: worst max |q − q_L| after Ta (rad)"),
+              ("IAE_faulty", "mean", "faulty joint: mean IAE"))
     fig = Figure(figsize=(2 * (2.4 + 1.1 * dof), 1.6 + 0.42 * n_arms), layout="constrained")
     for ax, (col, how, label) in zip(fig.subplots(1, 2), panels):
         grid = np.full((n_arms, dof), np.nan)

@@ -9,7 +9,9 @@ from the engine's full-rate integrals); ``max_abs_tracking_error_after_Ta`` (max
 arms and joints of |q − q_L| after Ta), ``max_abs_E_after_Ta``, ``settling_time_s``
 (``convergence.settling_time_s``), ``peak_abs_tau`` (max |τ_cmd|), ``tau_reversals_per_s``
 (full-rate direction reversals of τ_cmd per second after Ta), ``envelope_violations``;
-``wall_time_s`` (the task on its worker), ``sim_wall_time_s`` (the engine's loop) and
+with a faults axis, ``IAE_faulty``, ``ISV_faulty`` and ``max_abs_tracking_error_faulty``
+(the faulty arm at the faulty joint, from ``per_arm``); ``wall_time_s`` (the task on its
+worker), ``sim_wall_time_s`` (the engine's loop) and
 ``worker``. Every metric is defined in :mod:`mmctl.analysis.metrics`. A stopped run
 keeps the measures of its finite prefix (its ``status`` says it stopped); a failed run
 has no measures (NaN).
@@ -32,6 +34,9 @@ METRIC_COLUMNS = ("max_abs_tracking_error_after_Ta", "max_abs_E_after_Ta", "sett
                   "peak_abs_tau", "tau_reversals_per_s", "envelope_violations")
 INTEGRALS = ("IAE", "ITAE", "ISV")
 RUN_COLUMNS = ("wall_time_s", "sim_wall_time_s", "worker")
+#: with a faults axis: the faulty arm's own IAE / ISV at the faulty joint, and its max
+#: |q − q_L| after Ta at that joint
+FAULTY_COLUMNS = ("IAE_faulty", "ISV_faulty", "max_abs_tracking_error_faulty")
 
 
 def _num(v) -> float:
@@ -66,10 +71,30 @@ def row_of(result: Mapping, columns: Sequence[str], dof: int) -> dict:
     row["peak_abs_tau"] = _num((m.get("peak_abs_tau") or {}).get("overall"))
     row["tau_reversals_per_s"] = _num(m.get("tau_reversals_per_s"))
     row["envelope_violations"] = _num(m.get("envelope_violations"))
+    if "fault.arm" in labels:
+        row.update(_faulty_joint(m, labels["fault.arm"], labels["fault.joint"]))
     row["wall_time_s"] = _num(result.get("wall_time_s"))
     row["sim_wall_time_s"] = _num(result.get("sim_wall_time_s"))
     row["worker"] = result.get("worker")
     return row
+
+
+def _faulty_joint(m: Mapping, arm: int, joint: int) -> dict:
+    """The measures of the faulty arm and joint (1-based) of a single-fault run."""
+    def at(block, *idx):
+        try:
+            v = block
+            for i in idx:
+                v = v[i]
+            return _num(v)
+        except (TypeError, IndexError, KeyError):
+            return math.nan
+    a, j = int(arm) - 1, int(joint) - 1
+    per_arm = m.get("per_arm") or {}
+    return {"IAE_faulty": at(per_arm.get("IAE"), a, j),
+            "ISV_faulty": at(per_arm.get("ISV"), a, j),
+            "max_abs_tracking_error_faulty": at(
+                (m.get("max_abs_tracking_error_after_Ta") or {}).get("per_arm"), a, j)}
 
 
 def metric_columns(dof: int) -> list[str]:
@@ -80,7 +105,8 @@ def metric_columns(dof: int) -> list[str]:
 def build_table(results: Sequence[Mapping], columns: Sequence[str], dof: int) -> pd.DataFrame:
     """The DataFrame of a campaign's results (column order: module docstring)."""
     rows = [row_of(r, columns, dof) for r in results]
-    order = (["run_id", *columns, "status", "ok", "t_end"] + metric_columns(dof)
+    extra = list(FAULTY_COLUMNS) if "fault.arm" in columns else []
+    order = (["run_id", *columns, "status", "ok", "t_end"] + metric_columns(dof) + extra
              + list(RUN_COLUMNS))
     df = pd.DataFrame(rows, columns=order)
     return df.infer_objects()   # swept-value columns of one type -> that dtype
