@@ -263,7 +263,7 @@ def cluster_client(client=None, *, workers: int | None = None, scheduler: str | 
     if scheduler is not None:
         try:
             c = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise ParameterError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
         try:
             yield c
