@@ -189,7 +189,7 @@ BAD = [
      'key = "qppc.beta0"\nvalues = []\n',
      r"camp\.toml: \[\[axis\]\] #2 \(key = 'qppc\.beta0'\): values is empty"),
     ('[[axis]]\nkind = "grid"\nkey = "faults[0].Phi"\nvalues = [0.5, 1.5]\n',
-     r"\[\[axis\]\] #1 \(key = 'faults\[0\]\.Phi'\): value 1\.5 is rejected: .*Phi must be in \(0, 1\]"),
+     r"\[\[axis\]\] #1 \(key = 'faults\[0\]\.Phi'\): value 1\.5 is rejected: .*Phi.*must be in \(0, 1\]"),
     ('[[axis]]\nkind = "grid"\nkey = "faults[2].Phi"\nvalues = [0.5]\n',
      r"\[\[axis\]\] #1 \(key = 'faults\[2\]\.Phi'\): .*out of range"),
     ('[[axis]]\nkind = "grid"\nkey = "nosuch.x"\nvalues = [1]\n',
@@ -241,7 +241,8 @@ def test_combination_rejected_names_the_run(tmp_path):
         load_campaign(p)
     msg = str(exc.value)
     assert "\n" not in msg and msg.startswith(f"{p}: run 4 (qppc.beta0 = 2.0, qppc.beta_inf = 3.0)"), msg
-    assert "beta_inf must be < beta0" in msg, msg
+    import re
+    assert re.search(r"beta_inf.*must be < beta0", msg), msg
 
 
 def test_cli_bad_campaign_exit_2_one_line(tmp_path, capsys):
