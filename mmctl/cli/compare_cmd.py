@@ -30,6 +30,9 @@ def add_parser(sub) -> None:
                    help=f"comma-separated subset of {','.join(STRATEGIES)} (default: all)")
     p.add_argument("--workers", type=int, metavar="N",
                    help=f"parallel processes (default: the number of CPUs, {os.cpu_count()})")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="submit the runs to an existing Dask scheduler (tcp://HOST:8786) "
+                        "instead of an embedded LocalCluster")
     p.add_argument("--no-literal", action="store_true",
                    help=f"do not also run the strategies on {LITERAL_SCENARIO}")
     p.add_argument("--quiet", action="store_true", help="no progress lines and no summary")
@@ -51,7 +54,8 @@ def run(args) -> int:
     strategies = parse_strategies(args.strategies)      # fail before any run starts
     res = run_comparison(args.scenario, strategies=strategies, duration=args.duration,
                          out_dir=args.out, workers=args.workers, literal=not args.no_literal,
-                         progress=False if args.quiet else None, force=args.force)
+                         progress=False if args.quiet else None, force=args.force,
+                         scheduler=args.scheduler)
     if not args.quiet:
         _summary(res, STRATEGY_LABELS)
     return 0

@@ -60,7 +60,7 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
                    out_dir: str | os.PathLike = "results/compare", workers: int | None = None,
                    literal: bool = True, progress: bool | None = None, *,
                    figures: bool = True, measure_cost: bool = True,
-                   force: bool = False) -> dict:
+                   force: bool = False, scheduler: str | None = None) -> dict:
     """Run the comparative study and write its files into ``out_dir`` (module docstring).
 
     ``scenario``: built-in name, TOML path or a :class:`~mmctl.sim.scenario.Scenario`
@@ -72,7 +72,9 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
     finished run on stderr (None: only if stderr is a terminal). ``figures`` and
     ``measure_cost`` can be switched off for quick tests. The folder is written as one
     unit (:func:`mmctl._io.staged_dir`: staged beside ``out_dir``, swapped in at the end;
-    ``force`` replaces a folder holding files mmctl did not write).
+    ``force`` replaces a folder holding files mmctl did not write). The runs go to the
+    campaign machinery (Dask: an embedded ``LocalCluster`` of ``workers`` processes, or
+    the cluster at ``scheduler``).
 
     Returns ``{"out_dir", "scenario", "duration", "strategies", "readings":
     {reading: {"scenario", "runs": {strategy: summary}, "table": rows, "claims"}},
@@ -114,7 +116,8 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
         emit(f"mmctl compare: {len(tasks)} runs ({', '.join(strategies)} on "
              f"{', '.join(r for r, _ in readings)}), {T:g} s each, "
              f"{min(workers, len(tasks))} worker(s)")
-        results = run_tasks(tasks, workers=min(workers, len(tasks)), progress=emit)
+        results = run_tasks(tasks, workers=min(workers, len(tasks)), progress=emit,
+                            scheduler=scheduler)
         by_reading: dict[str, dict[str, dict]] = {r: {} for r, _ in readings}
         for r in results:
             by_reading[r["reading"]][r["strategy"]] = r

@@ -1,7 +1,7 @@
 """Running the study's simulations: one task per (reading, strategy).
 
 :func:`run_tasks` is the one place where runs are executed, so that another executor
-(the Dask campaign machinery of issue 11) can replace the process pool here alone::
+(here, the Dask campaign machinery of issue 11) is swapped in one place::
 
     run_tasks(tasks, workers=1, progress=None) -> list[dict]      # in task order
 
@@ -13,18 +13,15 @@ per-run figures) and returns a picklable summary (:class:`RunSummary`). A run th
 blows up is not an error: the engine returns the partial trajectory with its status,
 and the summary carries :func:`~mmctl.study.divergence.stop_info`.
 
-With ``workers > 1`` the tasks go to a :class:`concurrent.futures.ProcessPoolExecutor`
-with *spawned* workers (no forked copy of the parent's Pinocchio/BLAS state); an
-interrupt terminates the worker processes the pool started. ``workers <= 1`` runs the
-tasks in-process, one after the other.
+The runs go to the campaign machinery (:mod:`mmctl.campaign.executor`, Dask
+distributed: an embedded ``LocalCluster``, or a scheduler by address), the same pool
+``mmctl sweep`` uses; ``workers <= 1`` runs the tasks in-process, one after the other.
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
-import multiprocessing
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TypedDict
 
@@ -100,43 +97,24 @@ def _progress_line(k: int, total: int, r: RunSummary) -> str:
 
 
 def run_tasks(tasks: Sequence[RunTask], workers: int = 1,
-              progress: Callable[[str], None] | None = None) -> list[RunSummary]:
-    """Run every task (:func:`run_task`) and return their summaries **in task order**.
-
-    ``workers``: processes; ``<= 1`` runs in-process, else a spawned
-    :class:`~concurrent.futures.ProcessPoolExecutor` of ``min(workers, len(tasks))``
-    workers. ``progress``: called with one line per finished run (in completion order),
-    or None for silence. An exception in a worker, or an interrupt, stops the workers
-    this call started and is re-raised."""
+              progress: Callable[[str], None] | None = None, *,
+              scheduler: str | None = None, client=None) -> list[RunSummary]:
+    """Run every task (:func:`run_task`) and return their summaries **in task order**,
+    on the campaign machinery (:func:`mmctl.campaign.executor.run_tasks`: one pool for
+    every multi-run command). ``workers``: Dask worker processes of an embedded
+    ``LocalCluster`` (``<= 1``, or a single task: in this process, no Dask);
+    ``scheduler`` / ``client``: an existing Dask cluster instead. ``progress``: called
+    with one line per finished run (in completion order), or None for silence."""
+    from ..campaign.executor import run_tasks as run_many
     tasks = list(tasks)
     emit = progress if progress is not None else (lambda line: None)
-    done: dict[int, RunSummary] = {}
+    local = (workers <= 1 or len(tasks) <= 1) and scheduler is None and client is None
 
-    def finished(i: int, r: RunSummary) -> None:
-        done[i] = r
-        emit(_progress_line(len(done), len(tasks), r))
-
-    if workers <= 1 or len(tasks) <= 1:
-        for i, task in enumerate(tasks):
-            finished(i, run_task(task))
-        return [done[i] for i in range(len(tasks))]
-    # spawn: fresh interpreters, no forked copy of the parent's Pinocchio/BLAS state
-    ctx = multiprocessing.get_context("spawn")
-    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx)
-    try:
-        futs = {pool.submit(run_task, task): i for i, task in enumerate(tasks)}
-        for fut in cf.as_completed(futs):
-            finished(futs[fut], fut.result())
-    except BaseException:
-        # interrupted (or a worker failed): do not wait for the running simulations;
-        # stop the worker processes this pool started, then re-raise
-        procs = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
-        for proc in procs:
-            proc.join(timeout=5)
-        raise
-    pool.shutdown(wait=True)
-    return [done[i] for i in range(len(tasks))]
+    def report(done: int, total: int, r: RunSummary) -> None:
+        emit(_progress_line(done, total, r))
+    out = run_many(tasks, fn=run_task, workers=0 if local else min(workers, len(tasks)),
+                   scheduler=scheduler, client=client, progress=report, label="runs")
+    for r in out:
+        if not isinstance(r, Mapping) or "reading" not in r:
+            raise MmctlError(f"mmctl compare: a run failed on its worker: {r}")
+    return out
