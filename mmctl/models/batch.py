@@ -361,8 +361,6 @@ class ArmBatch:
         """(Ht (n, N), HT (n, N, N)): diagonal and off-diagonal parts of M^-1 (eq. 3)."""
         return split_inverse_mass(self.inverse_mass(q))
 
-    #: the eq. 3 split of an H already computed (e.g. by :meth:`aba_minv`)
-    split = staticmethod(split_inverse_mass)
 
     def gravity(self, q: Any) -> np.ndarray:
         """G_i(q_i) (n, N): the paper's constant, the model's gravity torque, or zeros."""

@@ -32,12 +32,13 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _checks
+from .formation_inputs import check_formation_inputs
 from ..errors import ModelError, ParameterError
 from .robot import ArmModel
 
 __all__ = ["Formation", "GRAVITY_MODES", "split_inverse_mass"]
 
-GRAVITY_MODES = ("paper", "physical", "none")
+from .formation_inputs import FORMATION_GRAVITY_MODES as GRAVITY_MODES  # noqa: E402
 
 
 def split_inverse_mass(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,21 +53,6 @@ def split_inverse_mass(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     k = np.arange(H.shape[-1])
     HT[..., k, k] = 0.0
     return Ht, HT
-
-
-def _as_se3(pose: Any, k: int) -> pin.SE3:
-    if isinstance(pose, pin.SE3):
-        return pin.SE3(pose)
-    T = np.asarray(pose, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise ParameterError(f"Formation.base_poses[{k}] must be a pin.SE3 or a finite 4x4 "
-                             f"homogeneous matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0 \
-            or not np.allclose(T[3], [0, 0, 0, 1]):
-        raise ParameterError(f"Formation.base_poses[{k}] is not a rigid transform "
-                             f"(rotation not orthonormal or last row not [0 0 0 1])")
-    return pin.SE3(R.copy(), T[:3, 3].copy())
 
 
 class Formation:
@@ -92,56 +78,20 @@ class Formation:
                  gravity: str = "paper", paper_gravity: Any = (9.8, 9.8), *,
                  world_gravity: Any = None):
         arms = list(arms) if not isinstance(arms, ArmModel) else [arms]
-        if not arms:
-            raise ParameterError("Formation.arms must hold at least one ArmModel, got []")
-        for k, arm in enumerate(arms):
-            if not isinstance(arm, ArmModel):
-                raise ParameterError(f"Formation.arms[{k}] must be an ArmModel, "
-                                     f"got {type(arm).__name__}")
-        N = arms[0].nv
-        if any(arm.nv != N for arm in arms):
-            counts: dict[str, int] = {}
-            for arm in arms:
-                counts.setdefault(arm.name, arm.nv)
-            listed = ", ".join(f"{name!r} {nv}" for name, nv in counts.items())
-            raise ParameterError(
-                f"a formation needs the same number of joints on every arm, got {listed} "
-                f"joints (lock joints with locked_joints to match them)")
-        _checks.choice("Formation", "gravity", gravity, GRAVITY_MODES)
-        n = len(arms)
-        if base_poses is None:
-            poses = [pin.SE3.Identity() for _ in arms]
-        else:
-            base_poses = list(base_poses)
-            if len(base_poses) != n:
-                raise ParameterError(f"Formation.base_poses must have one pose per arm "
-                                     f"({n}), got {len(base_poses)}")
-            poses = [_as_se3(p, k) for k, p in enumerate(base_poses)]
-        try:
-            G = np.asarray(paper_gravity, dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError(f"Formation.paper_gravity must be numbers, "
-                                 f"got {paper_gravity!r}") from None
-        if G.shape == (N,):
-            G = np.broadcast_to(G, (n, N)).copy()
-        if G.shape != (n, N) or not np.all(np.isfinite(G)):
-            if gravity == "paper":
-                raise ParameterError(f"Formation.paper_gravity must be finite with shape "
-                                     f"({N},) or ({n}, {N}), got {paper_gravity!r}")
-            G = np.zeros((n, N))  # unused outside the paper mode
-
+        inp = check_formation_inputs("Formation", arms, base_poses, gravity, paper_gravity,
+                                     world_gravity)
+        arms, n, N = inp.arms, inp.n, inp.dof
         self.arms: list[ArmModel] = arms
-        self.base_poses: list[pin.SE3] = poses
+        self.base_poses: list[pin.SE3] = inp.base_poses
         self.gravity_mode: str = gravity
         self.n: int = n
         self.dof: int = N
         self._shape = (n, N)
-        self.paper_gravity = G
-        self.paper_gravity.setflags(write=False)
+        self.paper_gravity = inp.paper_gravity
 
         self.model: pin.Model = self._combine(None)[0]
         self.model.name = "formation"
-        self.world_gravity = self._world_gravity(world_gravity)
+        self.world_gravity = inp.world_gravity
         self.model.gravity = pin.Motion(self.world_gravity, np.zeros(3))
         self.data: pin.Data = self.model.createData()
         self._check_layout()
@@ -184,27 +134,6 @@ class Formation:
                     obj.name = self.prefix(i) + obj.name
                 model, geom = pin.appendModel(model, mi, geom, gi, 0, pose)
         return model, geom
-
-    def _world_gravity(self, world_gravity: Any) -> np.ndarray:
-        if self.gravity_mode != "physical":
-            return np.zeros(3)
-        if world_gravity is not None:
-            try:
-                g = np.asarray(world_gravity, dtype=float)
-            except (TypeError, ValueError):
-                g = np.zeros(0)
-            if g.shape != (3,) or not np.all(np.isfinite(g)):
-                raise ParameterError(f"Formation.world_gravity must be 3 finite numbers, "
-                                     f"got {world_gravity!r}")
-            return g.copy()
-        g0 = self.arms[0].default_gravity
-        for k, arm in enumerate(self.arms):
-            if not np.allclose(arm.default_gravity, g0, atol=1e-12):
-                raise ParameterError(
-                    f"Formation.gravity='physical' needs one world gravity, but arms[0] "
-                    f"{self.arms[0].name!r} has default_gravity {g0.tolist()} and arms[{k}] "
-                    f"{arm.name!r} {arm.default_gravity.tolist()}; pass world_gravity=...")
-        return np.array(g0, dtype=float)
 
     def _check_layout(self) -> None:
         """Arm i's joints must be the combined velocity indices i*N .. i*N+N-1, in order."""
@@ -289,8 +218,6 @@ class Formation:
         """(Ht (n, N), HT (n, N, N)): diagonal and off-diagonal parts of M^-1 (eq. 3)."""
         return split_inverse_mass(self.inverse_mass(q))
 
-    #: the eq. 3 split of an H already computed (e.g. by :meth:`dynamics_step`)
-    split = staticmethod(split_inverse_mass)
 
     def coriolis(self, q: Any, dq: Any) -> np.ndarray:
         """C_i(q_i, dq_i) (n, N, N), Pinocchio's Coriolis matrix: C dq = Coriolis/centrifugal."""

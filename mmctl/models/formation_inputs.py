@@ -82,12 +82,21 @@ def check_formation_inputs(owner: str, arms: Sequence[ArmModel] | ArmModel,
             raise ParameterError(f"{owner}.arms[{k}] (arm {k + 1}) must be an ArmModel, "
                                  f"got {type(arm).__name__}")
     N = arms[0].nv
+    bad = next((k for k, arm in enumerate(arms) if arm.nv != N), None)
+    if bad is not None:
+        counts: dict[str, int] = {}
+        for arm in arms:
+            counts.setdefault(arm.name, arm.nv)
+        listed = ", ".join(f"{name!r} {nv}" for name, nv in counts.items())
+        raise ParameterError(
+            f"{owner}.arms: a formation needs the same number of joints on every arm, got "
+            f"{listed} joints (arm {bad + 1} {arms[bad].name!r} has {arms[bad].nv}; lock "
+            f"joints with locked_joints to match them)")
     for k, arm in enumerate(arms):
-        if arm.nv != N or arm.model.nq != arm.nv:
-            raise ParameterError(
-                f"{owner}.arms: every arm needs the same number of joints (nq == nv); "
-                f"arm 1 {arms[0].name!r} has {N}, arm {k + 1} {arm.name!r} has "
-                f"nv={arm.nv}, nq={arm.model.nq}")
+        if arm.model.nq != arm.nv:
+            raise ParameterError(f"{owner}.arms: arm {k + 1} {arm.name!r} has nq = "
+                                 f"{arm.model.nq} != nv = {arm.nv} (a joint with a "
+                                 f"quaternion or a continuous joint: not supported)")
     _checks.choice(owner, "gravity", gravity, FORMATION_GRAVITY_MODES)
     n = len(arms)
     if base_poses is None:
