@@ -37,35 +37,8 @@ def _make(kind, cp, dt, shape, basis):
 
 def _time(data, cp, dt, basis, warmup_steps, repeats, number):
     nrec, n, N = data["sigma"].shape
-    steppers = {}
-    for kind in IAC_COST_KINDS:
-        lrn = _make(kind, cp, dt, (n, N), basis)
-        st = {"k": 0, "theta": lrn.initial_theta()}
-        iac = kind == "identifier_actor_critic"
-
-        def step(lrn=lrn, st=st, iac=iac):
-            k = st["k"]
-            i = k % nrec
-            th = st["theta"]
-            s, F, g = data["sigma"][i], data["F"][i], data["grad_phi"][i]
-            tau = lrn.control(s, F, g, th)
-            if iac:
-                thd = lrn.theta_dot(k * dt, s, tau, data["phi"][i], th, F=F, grad_phi=g)
-            else:
-                thd = lrn.theta_dot(k * dt, s, tau, data["phi"][i], th)
-            st["theta"] = th + dt * thd
-            st["k"] = k + 1
-        steppers[kind] = (step, st)
-    with np.errstate(all="ignore"):
-        for step, _ in steppers.values():
-            for _ in range(warmup_steps):
-                step()
-        samples = {k: [] for k in steppers}
-        for _ in range(repeats):
-            for kind, (step, _) in steppers.items():
-                samples[kind] += _lc.measure_step_cost(step, repeats=1, number=number)
-    finite = {k: bool(np.isfinite(st["theta"]).all()) for k, (_, st) in steppers.items()}
-    return samples, finite
+    learners = {kind: _make(kind, cp, dt, (n, N), basis) for kind in IAC_COST_KINDS}
+    return _lc.time_learner_steps(data, learners, dt, warmup_steps, repeats, number)
 
 
 def measure_iac_cost(scenario="paper", *, record_s: float = _lc.COST_RECORD_S,

@@ -166,22 +166,28 @@ def measure_learner_costs(scenario="paper", *, record_s: float = COST_RECORD_S,
     }
 
 
-def _time_learners(data, cp, ap, dt, basis, warmup_steps, repeats, number):
-    """Per-step timings of fresh CNNODP and actor-critic learners fed ``data``."""
-    from ..control.learners import make_learner
-    nrec, n, N = data["sigma"].shape
-    learners = {"cnnodp": make_learner("cnnodp", cp, (n, N), dt, basis),
-                "actor_critic": make_learner("actor_critic", ap, (n, N), dt, basis)}
+def time_learner_steps(data, learners: dict, dt, warmup_steps, repeats, number):
+    """Per-step timings (``control`` + ``theta_dot`` + θ ← θ + dt θ̇) of the given fresh
+    learners fed the same recorded ``data``, interleaved; ``(samples, finite)``. A
+    learner whose ``theta_dot`` takes the input gain and ∇φ (the identifier-actor-
+    critic) is given them."""
+    import inspect
+    nrec = data["sigma"].shape[0]
     steppers = {}
     for kind, lrn in learners.items():
         st = {"k": 0, "theta": lrn.initial_theta()}
+        wants_gain = "grad_phi" in inspect.signature(lrn.theta_dot).parameters
 
-        def step(lrn=lrn, st=st):
+        def step(lrn=lrn, st=st, wants_gain=wants_gain):
             k = st["k"]
             i = k % nrec
             th = st["theta"]
-            tau = lrn.control(data["sigma"][i], data["F"][i], data["grad_phi"][i], th)
-            thd = lrn.theta_dot(k * dt, data["sigma"][i], tau, data["phi"][i], th)
+            s, F, g = data["sigma"][i], data["F"][i], data["grad_phi"][i]
+            tau = lrn.control(s, F, g, th)
+            if wants_gain:
+                thd = lrn.theta_dot(k * dt, s, tau, data["phi"][i], th, F=F, grad_phi=g)
+            else:
+                thd = lrn.theta_dot(k * dt, s, tau, data["phi"][i], th)
             st["theta"] = th + dt * thd
             st["k"] = k + 1
         steppers[kind] = (step, st)
@@ -194,4 +200,14 @@ def _time_learners(data, cp, ap, dt, basis, warmup_steps, repeats, number):
             for kind, (step, _) in steppers.items():
                 samples[kind] += measure_step_cost(step, repeats=1, number=number)
     finite = {k: bool(np.isfinite(st["theta"]).all()) for k, (_, st) in steppers.items()}
+    return samples, finite
+
+
+def _time_learners(data, cp, ap, dt, basis, warmup_steps, repeats, number):
+    """Per-step timings of fresh CNNODP and actor-critic learners fed ``data``."""
+    from ..control.learners import make_learner
+    nrec, n, N = data["sigma"].shape
+    learners = {"cnnodp": make_learner("cnnodp", cp, (n, N), dt, basis),
+                "actor_critic": make_learner("actor_critic", ap, (n, N), dt, basis)}
+    samples, finite = time_learner_steps(data, learners, dt, warmup_steps, repeats, number)
     return samples, finite, int(getattr(learners["cnnodp"], "replay_count", 0))
