@@ -178,3 +178,21 @@ def test_batched_and_combined_dynamics_give_the_same_run():
     assert a.meta["dynamics"] == "Formation" and b.meta["dynamics"] == "ArmBatch"
     for k in KEYS:
         _assert_close(b.traj[k], a.traj[k], f"batched vs combined: {k}")
+
+
+def test_a_log_too_large_for_memory_goes_to_disk_with_the_same_numbers(monkeypatch, tmp_path):
+    """Issue 10: past LOG_IN_MEMORY_BYTES the log is a memory-mapped temporary file; the
+    trajectory, the saved npz and the metrics are those of the in-memory log."""
+    import mmctl.sim.plan as plan
+    from mmctl.analysis.pipeline import save_result
+    from mmctl.sim.results import load_result
+    scen = _scenario({})
+    mem = simulate(scen, duration=0.5, progress=False)
+    monkeypatch.setattr(plan, "LOG_IN_MEMORY_BYTES", 1024)
+    disk = simulate(scen, duration=0.5, progress=False)
+    assert not disk.traj["q"].flags["OWNDATA"]                # a view of the mapped log
+    for k in mem.traj:
+        np.testing.assert_array_equal(disk.traj[k], mem.traj[k])
+    save_result(disk, tmp_path / "d", figures=False)
+    back = load_result(tmp_path / "d")
+    np.testing.assert_array_equal(back.traj["E"], mem.traj["E"])

@@ -102,7 +102,7 @@ class Plan:
         self.W[ck.CW_ONES] = 1.0
         self.TH, self.ring, self.wd, self.ist, self.fst = ctrl_kd.memory
         self.LW = 3 + 3 * N + sk.N_LOGGED * ml + ml * self.KWLOG
-        self.LOG = np.empty((steps // self.log_every + 1, self.LW))
+        self.LOG = _log_buffer(steps // self.log_every + 1, self.LW)
 
     def args(self, k: int, ddq0, Minv) -> tuple:
         return (k, self.P, self.IP, ddq0, Minv, self.X, self.XD, self.S, self.W, self.TH,
@@ -121,12 +121,43 @@ class Plan:
         na = self.log_arms.size
         ml = na * N
         L = self.LOG[:li]
-        out = {"t": L[:, 0].copy(), "beta": L[:, 1].copy(), "envelope": L[:, 2].copy()}
+        # in memory: copies; a log on disk (larger than LOG_IN_MEMORY_BYTES): views of the
+        # mapped file, read page by page by whoever uses them (the npz writer streams)
+        take = (lambda a: a) if _is_mapped(self.LOG) else (lambda a: a.copy())
+        out = {"t": take(L[:, 0]), "beta": take(L[:, 1]), "envelope": take(L[:, 2])}
         for c, key in enumerate(("q_L", "v_0", "h_0")):
-            out[key] = L[:, 3 + c * N:3 + (c + 1) * N].copy()
+            out[key] = take(L[:, 3 + c * N:3 + (c + 1) * N])
         base = 3 + 3 * N
         for c, key in enumerate(LOG_KEYS_NN):
-            out[key] = L[:, base + c * ml:base + (c + 1) * ml].reshape(li, na, N).copy()
+            out[key] = take(L[:, base + c * ml:base + (c + 1) * ml]).reshape(li, na, N)
         base += len(LOG_KEYS_NN) * ml
-        out["theta"] = L[:, base:base + ml * KW].reshape(li, na, N, KW).copy()
+        out["theta"] = take(L[:, base:base + ml * KW]).reshape(li, na, N, KW)
         return out
+
+
+#: a log larger than this goes to a memory-mapped temporary file (unlinked at once: the
+#: OS frees it with the last reference), so a long or wide run's memory stays bounded
+LOG_IN_MEMORY_BYTES = 512 * 1024 ** 2
+_MAPPED: set[int] = set()
+
+
+def _log_buffer(rows: int, width: int) -> np.ndarray:
+    """The log array: in memory, or on disk beyond :data:`LOG_IN_MEMORY_BYTES`."""
+    if rows * width * 8 <= LOG_IN_MEMORY_BYTES:
+        return np.empty((rows, width))
+    import os
+    import tempfile
+    fd, path = tempfile.mkstemp(prefix="mmctl-log-", suffix=".f64")
+    try:
+        os.ftruncate(fd, rows * width * 8)
+        mm = np.memmap(path, dtype=np.float64, mode="r+", shape=(rows, width))
+    finally:
+        os.close(fd)
+        os.unlink(path)
+    arr = np.asarray(mm)                  # a plain ndarray view of the mapping (numba)
+    _MAPPED.add(id(arr))
+    return arr
+
+
+def _is_mapped(a: np.ndarray) -> bool:
+    return id(a) in _MAPPED
