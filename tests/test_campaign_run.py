@@ -219,6 +219,16 @@ def test_run_tasks_custom_function_keeps_order(client):
     from mmctl.errors import ParameterError
     with pytest.raises(ParameterError, match="out_dir"):
         run_tasks(words, client=client, fn=len, out_dir="x")
+    # a task that raises (after its retries) is a failed result, or raised on demand
+    got = run_tasks(["7", "x"], client=client, fn=int, retries=1)
+    assert got[0] == 7 and got[1]["status"].startswith("failed: ValueError")
+    assert got[1]["complete"] is False
+    with pytest.raises(ValueError):
+        run_tasks(["7", "x"], client=client, fn=int, retries=0, raise_errors=True)
+    got = run_tasks(["x"], workers=0, fn=int)
+    assert got[0]["status"].startswith("failed: ValueError")
+    with pytest.raises(ValueError):
+        run_tasks(["x"], workers=0, fn=int, raise_errors=True)
 
 
 def test_cli_sweep_in_process(tmp_path, capsys):
@@ -232,6 +242,14 @@ def test_cli_sweep_in_process(tmp_path, capsys):
     assert main(["sweep", str(p), "--out", str(out), "--workers", "0", "--quiet"]) == 0
     assert capsys.readouterr().out == ""
     assert json.loads((out / "campaign.json").read_text())["summary"]["skipped"] == 2
+    # a folder with someone else's files is refused before anything runs
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert main(["sweep", str(p), "--out", str(other), "--workers", "0", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "files mmctl did not write" in err and err.count("\n") == 1
+    assert sorted(x.name for x in other.iterdir()) == ["notes.txt"]
 
 
 # --------------------------------------------------------------------------- external cluster

@@ -22,6 +22,8 @@ comparative study can use it with its own worker function)::
   an interrupted campaign resumes where it stopped.
 * ``progress``: ``None`` draws a bar on a terminal only, ``True``/``False`` force it, a
   callable ``progress(done, total, result)`` is called as each run finishes instead.
+* ``raise_errors``: re-raise a task that failed for good instead of returning a
+  ``failed`` result (what a caller that treats a failure as a bug wants).
 * ``retries``: Dask retries of a task that raised; a task whose worker died is
   rescheduled on another worker by the scheduler itself (``distributed.scheduler.
   allowed-failures``, 3 by default), so at most the runs in flight are redone.
@@ -56,6 +58,7 @@ from typing import Any
 
 import numpy as np
 
+from .._io import staged_dir
 from ..analysis.metrics import compute_metrics, write_metrics_json
 from ..errors import MmctlError, ParameterError
 from ..sim import results as rio
@@ -208,19 +211,24 @@ def _worker_name() -> str:
 
 
 # --------------------------------------------------------------------------- run folders
+#: the files of a run folder (``_io.check_out_dir``: a folder holding only these is ours)
+RUN_FOLDER_FILES = ("run.json", "meta.json", "metrics.json", "trajectory.npz", rio.MARKER)
+
+
 def write_run_folder(folder: Path, result: Mapping, task: Task) -> None:
-    """One run's folder, atomically: COMPLETE dropped first, written last."""
-    out = rio.begin(folder)
-    if result.get("traj") is not None:
-        rio.atomic_save_npz(out / "trajectory.npz", result["traj"])
-    if result.get("meta") is not None:
-        rio.atomic_write_json(out / "meta.json", result["meta"])
-    write_metrics_json(out / "metrics.json", result["metrics"])
-    info = {k: v for k, v in result.items() if k not in ("metrics", "meta", "traj")}
-    info.update(duration=task.duration, scenario=task.resolved(),
-                trajectories=result.get("traj") is not None)
-    rio.atomic_write_json(out / "run.json", info)
-    rio.finish(out)
+    """One run's folder as one unit (:func:`mmctl._io.staged_dir`: written beside it,
+    ``COMPLETE`` last, swapped in by renames), so a folder holding ``COMPLETE`` holds
+    exactly this run's files."""
+    with staged_dir(folder, ours=RUN_FOLDER_FILES) as tmp:
+        if result.get("traj") is not None:
+            rio.atomic_save_npz(tmp / "trajectory.npz", result["traj"])
+        if result.get("meta") is not None:
+            rio.atomic_write_json(tmp / "meta.json", result["meta"])
+        write_metrics_json(tmp / "metrics.json", result["metrics"])
+        info = {k: v for k, v in result.items() if k not in ("metrics", "meta", "traj")}
+        info.update(duration=task.duration, scenario=task.resolved(),
+                    trajectories=result.get("traj") is not None)
+        rio.atomic_write_json(tmp / "run.json", info)
 
 
 def load_run_folder(folder: Path, *, need_trajectory: bool = False) -> dict | None:
@@ -298,8 +306,10 @@ def _register_warm_up(client, scenario) -> None:
 def run_tasks(tasks: Sequence, *, client=None, workers: int | None = None,
               scheduler: str | None = None, progress: bool | Callable | None = None,
               out_dir: str | os.PathLike | None = None, fn: Callable | None = None,
-              retries: int = 2, label: str = "runs") -> list[dict]:
-    """Run ``tasks`` and return their results in order (module docstring)."""
+              retries: int = 2, label: str = "runs", raise_errors: bool = False) -> list[dict]:
+    """Run ``tasks`` and return their results in order (module docstring).
+    ``raise_errors``: re-raise the first task that fails for good (after cancelling the
+    others) instead of returning it as a ``failed`` result."""
     if fn is not None and out_dir is not None:
         raise ParameterError("run_tasks: out_dir only works with the default worker function")
     items = [as_task(t) for t in tasks] if fn is None else list(tasks)
@@ -330,16 +340,23 @@ def run_tasks(tasks: Sequence, *, client=None, workers: int | None = None,
     try:
         if todo and workers == 0 and client is None and scheduler is None:
             for i in todo:
-                finish(i, fn(items[i]))
+                try:
+                    r = fn(items[i])
+                except Exception as exc:
+                    if raise_errors:
+                        raise
+                    r = _failed(items[i], exc)
+                finish(i, r)
         elif todo:
             _run_on_dask(items, todo, fn, finish, client=client, workers=workers,
-                         scheduler=scheduler, retries=retries)
+                         scheduler=scheduler, retries=retries, raise_errors=raise_errors)
     finally:
         report.close()
     return results  # type: ignore[return-value]
 
 
-def _run_on_dask(items, todo, fn, finish, *, client, workers, scheduler, retries) -> None:
+def _run_on_dask(items, todo, fn, finish, *, client, workers, scheduler, retries,
+                 raise_errors) -> None:
     from distributed import as_completed
     first = items[todo[0]]
     warm_scenario = first.scenario if isinstance(first, Task) else None
@@ -357,14 +374,14 @@ def _run_on_dask(items, todo, fn, finish, *, client, workers, scheduler, retries
         try:
             for fut in as_completed(list(futures)):
                 i = futures[fut]
-                finish(i, _result_of(fut, items[i]))
+                finish(i, _result_of(fut, items[i], raise_errors=raise_errors))
                 fut.release()
         except BaseException:
             c.cancel(list(futures), force=True)
             raise
 
 
-def _result_of(fut, task, attempts: int = 6) -> dict:
+def _result_of(fut, task, attempts: int = 6, *, raise_errors: bool = False) -> dict:
     """The result of a finished future. An error of the task itself (it raised on
     every retry, or the workers running it kept dying: ``KilledWorker``) gives a
     ``failed`` result; an error fetching a result that exists (its worker died just
@@ -374,6 +391,8 @@ def _result_of(fut, task, attempts: int = 6) -> dict:
             return fut.result()
         except Exception as exc:
             if fut.status == "error" or attempt == attempts - 1:
+                if raise_errors:
+                    raise
                 return _failed(task, exc)
             time.sleep(0.5 * (attempt + 1))
     raise AssertionError("unreachable")  # pragma: no cover

@@ -28,13 +28,17 @@ from pathlib import Path
 
 import pandas as pd
 
-from .._io import atomic_write_json
+from .._io import atomic_write_json, check_out_dir
 from ..sim import results as rio
 from .executor import RUNS_DIR, Task, run_tasks
 from .spec import CampaignSpec, load_campaign, parse_campaign
 from .table import build_table, write_table
 
 __all__ = ["Campaign", "package_versions"]
+
+#: what a campaign folder holds (a folder of only these, or with COMPLETE, is ours)
+CAMPAIGN_FILES = ("runs", "runs.parquet", "runs.csv", "campaign.json", "report.md", "*.png",
+                  rio.MARKER)
 
 _PACKAGES = ("mmctl", "numpy", "scipy", "numba", "pin", "dask", "distributed", "pandas",
              "pyarrow", "matplotlib")
@@ -98,21 +102,25 @@ class Campaign:
     def run(self, client=None, *, out_dir: str | os.PathLike | None = None,
             duration: float | None = None, workers: int | None = None,
             scheduler: str | None = None, keep_trajectories: bool = False,
-            progress=None, plots: bool = True) -> pd.DataFrame:
+            progress=None, plots: bool = True, force: bool = False) -> pd.DataFrame:
         """Run every run not already complete in ``out_dir`` and return the table.
 
         ``client``: a ``distributed.Client`` (None: an embedded LocalCluster of
         ``workers`` processes, or ``scheduler`` when given; ``workers=0``: in this
         process). ``duration`` overrides the horizon. ``progress``: see
         :func:`~mmctl.campaign.executor.run_tasks`. Writes the files of the module
-        docstring; ``plots=False`` skips the figures."""
+        docstring; ``plots=False`` skips the figures. ``out_dir`` is checked first: a
+        folder holding files mmctl did not write is refused unless ``force``."""
         if duration is not None:
             return self.with_duration(duration).run(
                 client, out_dir=out_dir, workers=workers, scheduler=scheduler,
-                keep_trajectories=keep_trajectories, progress=progress, plots=plots)
+                keep_trajectories=keep_trajectories, progress=progress, plots=plots,
+                force=force)
         t0 = time.perf_counter()
         started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-        out = rio.begin(Path(out_dir) if out_dir is not None else self.default_out_dir())
+        out = check_out_dir(Path(out_dir) if out_dir is not None else self.default_out_dir(),
+                            ours=CAMPAIGN_FILES, force=force)
+        out = rio.begin(out)
         tasks = self.tasks(keep_trajectories=keep_trajectories)
         info = self._info(started, workers, scheduler, client)
         atomic_write_json(out / "campaign.json", info)

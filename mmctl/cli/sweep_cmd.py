@@ -28,6 +28,8 @@ def add_parser(sub) -> None:
     p.add_argument("--keep-trajectories", action="store_true",
                    help="also save each run's trajectory.npz")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--force", action="store_true",
+                   help="write into DIR even if it holds files mmctl did not write")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=run)
 
@@ -50,7 +52,8 @@ def run(args) -> int:
               f"{where}", file=sys.stderr)
     df = camp.run(out_dir=args.out, workers=args.workers, scheduler=args.scheduler,
                   keep_trajectories=args.keep_trajectories,
-                  progress=False if args.quiet else None, plots=not args.no_plots)
+                  progress=False if args.quiet else None, plots=not args.no_plots,
+                  force=args.force)
     s = camp.last_summary
     if not args.quiet:
         print(f"campaign {camp.name}: {s['runs']} runs: {s['ok']} ok, {s['stopped']} stopped, "
