@@ -145,7 +145,11 @@ class CampaignSpec:
 # --------------------------------------------------------------------------- loading
 def load_campaign(path: str | Path, *, duration: float | None = None) -> CampaignSpec:
     """Read, expand and validate a campaign file (``duration`` overrides the file's)."""
+    if not str(path).strip():
+        raise CampaignError("the campaign file name is empty")
     p = Path(path)
+    if p.is_dir():
+        raise CampaignError(f"campaign file {str(p)!r} is a folder, not a .toml file")
     if not p.is_file():
         raise CampaignError(f"campaign file {str(p)!r} not found")
     try:
