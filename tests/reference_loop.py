@@ -5,12 +5,10 @@ dynamics API with ABA at the full torque). This was the engine's generic path be
 issue 9; the tests keep it as an independent computation of the same laws."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from mmctl.errors import DomainError, MmctlError, SimulationError
-from mmctl.sim.engine import LOG_KEYS_NN, System, _check_finite, domain_to_simulation_error
+from mmctl.sim.engine import LOG_KEYS_NN, System, domain_to_simulation_error
 
 
 def reference_simulate(scenario, duration):

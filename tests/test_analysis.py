@@ -260,7 +260,7 @@ def test_run_figures_written_and_not_blank(tmp_path):
 
 
 def test_comparison_figures_written_and_not_blank(tmp_path):
-    from mmctl.analysis.figures import COMPARISON_FIGURES, save_comparison_figures
+    from mmctl.analysis.comparison_figures import COMPARISON_FIGURES, save_comparison_figures
     runs = {lab: (make_traj(duration=40.0, scale=s, seed=k, chatter=0.5 * k), make_meta())
             for k, (lab, s) in enumerate([("AGITSMC", 1.0), ("Case 1", 1.1),
                                           ("Case 2", 1.2), ("Case 3", 1.3)])}

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from mmctl.analysis import comparison_figures as C
 from mmctl.analysis import figures as F
 
 
@@ -41,18 +42,18 @@ def _run(decay: float, T: float = 60.0, n: int = 3, beta_inf: float = 0.5):
 
 def test_settling_time_matches_the_analytic_crossing():
     traj, meta = _run(decay=4.0)
-    thr = F.SETTLE_BAND * math.tan(math.pi * 0.5 / 2.0)      # 0.02 tan(pi beta_inf / 2)
+    thr = C.SETTLE_BAND * math.tan(math.pi * 0.5 / 2.0)      # 0.02 tan(pi beta_inf / 2)
     expected = -4.0 * math.log(thr / 2.0)                    # 2 exp(-t/4) = thr
-    ts = F.settling_time_of(traj, meta, 0)
+    ts = C.settling_time_of(traj, meta, 0)
     assert ts == pytest.approx(expected, abs=0.011)
     # the convergence window ends after the slowest run settles, not at 10 s
     slow = _run(decay=8.0)
-    lo, hi = F.convergence_window({"a": (traj, meta), "b": slow}, 0)
+    lo, hi = C.convergence_window({"a": (traj, meta), "b": slow}, 0)
     t_slow = -8.0 * math.log(thr / 2.0)
     assert lo == 0.0 and hi >= 1.25 * t_slow and hi <= 1.25 * t_slow + 5.0
     never = _run(decay=1e9)
-    assert F.settling_time_of(*never, 0) is None
-    assert F.convergence_window({"x": never}, 0) == (0.0, 10.0)
+    assert C.settling_time_of(*never, 0) is None
+    assert C.convergence_window({"x": never}, 0) == (0.0, 10.0)
 
 
 def test_transient_end_zooms_on_the_first_seconds():
@@ -79,6 +80,6 @@ def test_figures_draw_with_the_new_panels():
     assert band.max() == pytest.approx(1.0, abs=1e-3) and band.min() == pytest.approx(-1.0, abs=1e-3)
     fig8 = F.fig08_observer_errors(traj, meta)
     assert any(a.get_title().startswith("first") for a in fig8.axes[0].child_axes)
-    fig10 = F.fig_convergence({"AGITSMC": (traj, meta)}, 0,
-                              window=F.convergence_window({"AGITSMC": (traj, meta)}, 0))
+    fig10 = C.fig_convergence({"AGITSMC": (traj, meta)}, 0,
+                              window=C.convergence_window({"AGITSMC": (traj, meta)}, 0))
     assert fig10.axes[1].get_yscale() == "log"

@@ -2,7 +2,7 @@
 
 * :mod:`mmctl.analysis.metrics` — :func:`compute_metrics` and the per-run measures;
 * :mod:`mmctl.analysis.paper_tables` — the paper's Table 5 and headline figures;
-* :mod:`mmctl.analysis.figures` — Figures 3, 5-19 (matplotlib, Agg canvas; imported
+* :mod:`mmctl.analysis.figures` / :mod:`mmctl.analysis.comparison_figures` — Figures 3, 5-9 / 10-19 (matplotlib, Agg canvas; imported
   lazily, so ``import mmctl.analysis`` does not load matplotlib);
 * :mod:`mmctl.analysis.pipeline` — run a scenario and write its result folder.
 
@@ -29,8 +29,15 @@ __all__ = [
 ]
 
 
+_COMPARISON_NAMES = {"save_comparison_figures", "fig_convergence", "fig_error_domain",
+                     "fig_control_inputs"}
+
+
 def __getattr__(name: str):
     if name in _FIGURE_NAMES:
-        from . import figures
-        return getattr(figures, name)
+        if name in _COMPARISON_NAMES:
+            from . import comparison_figures as mod
+        else:
+            from . import figures as mod
+        return getattr(mod, name)
     raise AttributeError(f"module 'mmctl.analysis' has no attribute {name!r}")

@@ -31,7 +31,6 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .. import _checks
 from .formation_inputs import check_formation_inputs
 from ..errors import ModelError, ParameterError
 from .robot import ArmModel

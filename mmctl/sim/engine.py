@@ -372,7 +372,7 @@ def _stacked(dyn):
 def _rk4_plant(plan: Plan, t: float, dt: float) -> None:
     """RK4 of the plant over [t, t + dt] under the held τ_applied (four ABA calls), in
     place on the plan's q, q̇; raises SimulationError if they go non-finite."""
-    sysm, n, N = plan.sysm, plan.n, plan.N
+    sysm = plan.sysm
     dyn = sysm.dynamics
     tau_app = plan.nn(plan.S[sk.S_TAUA]).copy()
     q = plan.nn(plan.X[sk.X_Q]).copy()

@@ -15,7 +15,7 @@ Then, in ``out_dir`` (every file written atomically; ``COMPLETE`` last):
   for the literal reading;
 * ``claims.json`` — the paper's claims checked on the main reading (and
   ``claims_<literal>.json`` on the literal one), :func:`mmctl.study.claims.build_claims`;
-* ``fig10``-``fig19`` — :func:`mmctl.analysis.figures.save_comparison_figures` of the
+* ``fig10``-``fig19`` — :func:`mmctl.analysis.comparison_figures.save_comparison_figures` of the
   main reading (surfaces: the four surface runs; learners: CNNODP vs actor-critic);
 * ``report.md`` — what was run, the tables, the claims that hold and those that do
   not, the stopped runs and what they show (:mod:`mmctl.study.report`);
@@ -31,10 +31,10 @@ import math
 import os
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 
-from .._io import RUN_FILES, staged_dir, read_json
+from .._io import RUN_FILES, staged_dir
 from ..errors import MmctlError, ParameterError
 from ..sim import results as rio
 from .claims import build_claims
@@ -196,7 +196,7 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
 def _write_figures(loaded: Mapping[str, rio.SimulationResult], out: Path, T: float,
                    Ta: float) -> list[Path]:
     """fig10-fig19 of the main reading (surfaces; CNNODP vs actor-critic)."""
-    from ..analysis.figures import save_comparison_figures
+    from ..analysis.comparison_figures import save_comparison_figures
     window = (Ta, T) if T > Ta else (0.0, T)
     loaded = {s: (r.traj, r.meta) for s, r in loaded.items()}
     written: list[Path] = []
