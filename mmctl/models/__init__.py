@@ -12,6 +12,7 @@ from .robot import (EXAMPLE_ROBOTS, STANDARD_GRAVITY, TABLE2_GRAVITY, URDF_GRAVI
                     ModelWarning, default_locked_joints, example_robot_data_dir,
                     example_robot_names, known_robot_names, load_arm)
 from .formation import GRAVITY_MODES, Formation, split_inverse_mass
+from .batch import ArmBatch
 from .closed_form import ClosedFormTwoLink
 from .validate import (ClosedFormReport, ValidationReport, load_params_file,
                        validate_closed_form, validate_table2)
@@ -23,7 +24,7 @@ __all__ = [
     "EXAMPLE_ROBOTS", "STANDARD_GRAVITY", "TABLE2_GRAVITY", "URDF_GRAVITY", "ArmModel",
     "ModelWarning", "default_locked_joints",
     "example_robot_data_dir", "example_robot_names", "known_robot_names", "load_arm",
-    "GRAVITY_MODES", "Formation", "split_inverse_mass",
+    "GRAVITY_MODES", "Formation", "ArmBatch", "split_inverse_mass",
     "ClosedFormTwoLink",
     "ValidationReport", "validate_table2", "ClosedFormReport", "load_params_file",
     "validate_closed_form", "IDENTITIES", "IdentityReport", "check_identities",
