@@ -67,7 +67,7 @@ COMP_ROBUST, COMP_COMMAND, COMP_DERIVATIVES, COMP_PROJECT = 0, 1, 2, 3
 IW_COUNT, IW_HEAD, IW_READY, IW_RCOUNT, IW_RHEAD, IW_CAP, IW_L, IW_K, IW_STORE = range(9)
 IW_SIZE = 9
 FW_DT, FW_TOL, FW_W, FW_LAM, FW_Q, FW_R, FW_PERIOD, FW_RLAST = range(8)
-FW_SIZE = 8                     # then cap sample times, cap weights, cap weight offsets
+FW_SIZE = 8                     # then cap sample times, cap weights, m scratch
 # columns of the window data wd[row, j, :]: ∫, Δσ, residual p, (1 + ΔφᵀΔφ)², Δφ (K)
 WD_I, WD_DSIG, WD_P, WD_NORM, WD_DPHI = range(5)
 IW = dict(count=IW_COUNT, head=IW_HEAD, ready=IW_READY, r_count=IW_RCOUNT, r_head=IW_RHEAD,
@@ -404,22 +404,14 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
     w = fst[FW_W]
     wts = FW_SIZE + cap
     idx = o                                          # ring indices without a modulo
-    cached = FW_SIZE + 2 * cap                       # the offsets of the cached weights
-    reuse = True
     for i in range(cap):
-        off = fst[FW_SIZE + idx] - t1
-        if off != fst[cached + i]:
-            reuse = False
-            fst[cached + i] = off
+        fst[wts + i] = math.exp(-w * (fst[FW_SIZE + idx] - t1))
         idx += 1
         if idx == cap:
             idx = 0
-    if not reuse:                                    # e^{−w (t_i − t1)}: recomputed only
-        for i in range(cap):                         # when an offset changed (bitwise)
-            fst[wts + i] = math.exp(-w * fst[cached + i])
     disc = fst[wts + cap - 1]                        # e^{−w Tw}
     lam = fst[FW_LAM]
-    acc = fst[FW_SIZE + 3 * cap:FW_SIZE + 3 * cap + m]   # the window integrals, per joint
+    acc = fst[FW_SIZE + 2 * cap:FW_SIZE + 2 * cap + m]   # the window integrals, per joint
     for j in range(m):
         acc[j] = 0.0
     prev = o                                         # ∫ by the trapezoid rule, sample by
@@ -594,8 +586,7 @@ def new_window_state(m: int, K: int, cap: int, L: int, store: bool, dt: float, t
     ist = np.zeros(IW_SIZE, dtype=np.int64)
     ist[IW_CAP], ist[IW_L], ist[IW_K] = cap, L, K
     ist[IW_STORE] = int(bool(store) and L > 0 and period is not None)
-    fst = np.zeros(FW_SIZE + 3 * cap + m)             # + scratch: the window integrals
-    fst[FW_SIZE + 2 * cap:] = np.nan                 # no cached window weights yet
+    fst = np.zeros(FW_SIZE + 2 * cap + m)             # + scratch: the window integrals
     fst[FW_DT], fst[FW_TOL], fst[FW_W], fst[FW_LAM] = dt, tol, w, lam
     fst[FW_Q], fst[FW_R] = Q, R
     fst[FW_PERIOD] = -1.0 if period is None else float(period)
