@@ -12,3 +12,17 @@ try:
     _hyp_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 except ImportError:  # pragma: no cover - hypothesis is in the test extra
     pass
+
+
+def pytest_configure(config):
+    """Compile (or load from numba's disk cache) the engine's fused step once, in the
+    main pytest process, before any xdist worker or Dask worker starts: on a fresh clone
+    they would otherwise all compile the same kernels at the same time."""
+    if hasattr(config, "workerinput"):          # an xdist worker: the main process did it
+        return
+    try:
+        from mmctl.sim.engine import simulate
+        from mmctl.sim.scenario import load_scenario
+        simulate(load_scenario("paper"), duration=0.002, progress=False)
+    except Exception:  # pragma: no cover - the tests themselves will report it
+        pass
