@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import json
+
+import pytest
 import subprocess
 import sys
 
@@ -52,10 +54,16 @@ def test_literal_run_stops_and_says_why(tmp_path):
 
 
 def test_bench_json_has_the_documented_keys():
-    p = mmctl("bench", "--duration", "0.3", "--json")
+    p = mmctl("bench", "--duration", "0.3", "--json", "--arms", "9", "--graph", "tree")
     assert p.returncode == 0, p.stderr
     r = json.loads(p.stdout)
-    for k in ("scenario", "steps", "engine_wall_s", "floor_wall_s", "ratio", "realtime_factor"):
+    for k in ("arms", "steps", "build_s", "engine_wall_s", "floor_wall_s", "ratio",
+              "us_per_arm_step", "peak_rss_mb", "threads", "scenario", "realtime_factor"):
         assert k in r
+    assert r["arms"] == 9 and r["threads"] == 1
+    assert r["us_per_arm_step"] == pytest.approx(1e6 * r["engine_wall_s"] / r["steps"] / 9)
     assert r["steps"] == 300 and r["engine_wall_s"] > 0 and r["floor_wall_s"] > 0
+    for bad in (["--arms", "0"], ["--arms", "-3"], ["--threads", "0"]):
+        q = mmctl("bench", "--duration", "0.1", *bad)
+        assert q.returncode == 2 and len(q.stderr.strip().splitlines()) == 1, q.stderr
     assert abs(r["ratio"] - r["engine_wall_s"] / r["floor_wall_s"]) < 1e-9
