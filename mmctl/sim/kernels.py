@@ -75,24 +75,26 @@ OK, QPPC_DOMAIN, SURFACE_DOMAIN, NON_FINITE = 0, 1, 2, 3
 
 
 @njit
-def disturbance(t, amplitude, omega, bias, onset, out):
-    """Γ(t) = amplitude sin(omega t) + bias for t >= onset, else 0 (eq. 1, Table 3);
-    flat over arms and joints (the arm selection is zeros in amplitude and bias)."""
+def disturbance(t, amplitude, omega, bias, onset, phase, out):
+    """Γ(t) = amplitude sin(omega t + phase) + bias for t >= onset, else 0 (eq. 1,
+    Table 3: phase 0); flat over arms and joints (the arm selection is zeros in
+    amplitude and bias). ``phase = 0`` gives exactly sin(omega t) (x + 0.0 = x)."""
     if t < onset:
         for j in range(out.shape[0]):
             out[j] = 0.0
         return
-    s = math.sin(omega * t)
+    s = math.sin(omega * t + phase)
     for j in range(out.shape[0]):
         out[j] = amplitude[j] * s + bias[j]
 
 
 @njit
 def disturbance_calc(seg, t, out):
-    """Γ(t) from the disturbance's kernel-data segment into ``out`` (m,)."""
+    """Γ(t) from the disturbance's kernel-data segment into ``out`` (m,); the segment
+    is ``[omega, onset, amplitude (m), bias (m), phase]`` (the phase last)."""
     m = out.shape[0]
     disturbance(t, seg[DS_AMP:DS_AMP + m], seg[DS_OMEGA], seg[DS_AMP + m:DS_AMP + 2 * m],
-                seg[DS_ONSET], out)
+                seg[DS_ONSET], seg[DS_AMP + 2 * m], out)
 
 
 @njit

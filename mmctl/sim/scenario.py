@@ -165,13 +165,15 @@ class InitialConfig:
 
 @dataclass(frozen=True)
 class DisturbanceConfig:
-    """[disturbance]: Γ_i = amplitude * sin(omega t) + bias (Table 3), per joint, from
-    ``onset`` (s) on the arms listed in ``arms`` (1-based, or "all")."""
+    """[disturbance]: Γ_i = amplitude * sin(omega t + phase) + bias (Table 3: phase 0),
+    per joint, from ``onset`` (s) on the arms listed in ``arms`` (1-based, or "all");
+    ``phase`` in rad (one number for every arm and joint)."""
     amplitude: tuple[float, ...] = (0.25, 0.25)
     omega: float = 3.0
     bias: tuple[float, ...] = (0.0, 0.0)
     onset: float = 0.0
     arms: str | tuple[int, ...] = "all"
+    phase: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.onset, (int, float)) or isinstance(self.onset, bool) \

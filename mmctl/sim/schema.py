@@ -428,7 +428,8 @@ SECTION_KEYS: dict[str, dict[str, Callable]] = {
     "leader": {"amplitude": _VEC_OR_SCALAR, "omega": _NONNEG, "offset": _VEC_OR_SCALAR},
     "initial": {k: _VEC_OR_SCALAR for k in ("q", "dq", "qhat", "v", "h")},
     "disturbance": {"amplitude": _VEC_OR_SCALAR, "omega": Number(),
-                    "bias": _VEC_OR_SCALAR, "onset": _NONNEG, "arms": Selection("arm")},
+                    "bias": _VEC_OR_SCALAR, "onset": _NONNEG, "arms": Selection("arm"),
+                    "phase": Number()},
     "feedforward": {"kind": Choice(("none", "gravity", "nonlinear")), "scale": _NONNEG},
     # component sections: refinements only
     "learner": {"L": Integer(lo=1, hi=MAX_REPLAY), "Tw": _POS, "sample_every": _POS},
