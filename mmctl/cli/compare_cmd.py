@@ -1,6 +1,9 @@
 """``mmctl compare [SCENARIO] [--out DIR] [--duration S] [--strategies a,b,...]
-[--workers N] [--no-literal] [--quiet]``: the comparative study of Section 4.3
-(Table 5, the headline claims, Figures 10-19). See :mod:`mmctl.study.compare`."""
+[--workers N] [--no-literal] [--monte-carlo [N]] [--seed S] [--quiet]``: the
+comparative study of Section 4.3 (Table 5, the headline claims, Figures 10-19), and
+with ``--monte-carlo`` every strategy on N paired random draws (Table 5 with 95 %
+intervals, claim fractions, ranking frequencies). See :mod:`mmctl.study.compare` and
+:mod:`mmctl.study.montecarlo`."""
 from __future__ import annotations
 
 import os
@@ -9,6 +12,7 @@ from ..errors import ParameterError
 from . import finite_number
 
 def add_parser(sub) -> None:
+    from ..study.montecarlo import MC_DEFAULT_N
     from ..study.strategies import LITERAL_SCENARIO, STRATEGIES
     p = sub.add_parser(
         "compare", help="the comparative study of Section 4.3 (Table 5, claims, Figures 10-19)",
@@ -35,6 +39,13 @@ def add_parser(sub) -> None:
                         "instead of an embedded LocalCluster")
     p.add_argument("--no-literal", action="store_true",
                    help=f"do not also run the strategies on {LITERAL_SCENARIO}")
+    p.add_argument("--monte-carlo", type=int, nargs="?", const=MC_DEFAULT_N, default=None,
+                   metavar="N", dest="monte_carlo",
+                   help=f"also run every strategy on N paired random draws of SCENARIO "
+                        f"(initial state, disturbance amplitude and phase, fault onset, "
+                        f"severity and arm; default N = {MC_DEFAULT_N})")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="seed of the Monte-Carlo draws (default 0; recorded)")
     p.add_argument("--quiet", action="store_true", help="no progress lines and no summary")
     p.set_defaults(func=run)
 
@@ -52,10 +63,19 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers must be >= 1, got {args.workers}")
     strategies = parse_strategies(args.strategies)      # fail before any run starts
+    if args.monte_carlo is not None and args.monte_carlo < 1:
+        raise ParameterError(f"--monte-carlo must be an integer >= 1, got {args.monte_carlo}")
+    if args.seed < 0:
+        raise ParameterError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.monte_carlo is not None:
+        from ..study.montecarlo import draw_overrides
+        from ..study.strategies import scenario_spec
+        draw_overrides(scenario_spec(scen)[0], 1, args.seed)   # e.g. no [[faults]] template
     res = run_comparison(args.scenario, strategies=strategies, duration=args.duration,
                          out_dir=args.out, workers=args.workers, literal=not args.no_literal,
                          progress=False if args.quiet else None, force=args.force,
-                         scheduler=args.scheduler)
+                         scheduler=args.scheduler, monte_carlo=args.monte_carlo,
+                         seed=args.seed)
     if not args.quiet:
         _summary(res, STRATEGY_LABELS)
     return 0
@@ -74,4 +94,11 @@ def _summary(res: dict, labels: dict) -> None:
     failed = [c["id"] for c in main["claims"] if not c["holds"]]
     print(f"  claims holding ({len(held)}/{len(main['claims'])}): {', '.join(held) or 'none'}")
     print(f"  claims not holding / not evaluable: {', '.join(failed) or 'none'}")
+    mc = res.get("monte_carlo")
+    if mc is not None:
+        print(f"  Monte-Carlo: {mc['n']} draws (seed {mc['seed']}), {len(mc['runs'])} runs, "
+              f"{len(mc['stopped'])} stopped, {mc['wall_time_s']:.1f} s wall")
+        for cid, f in mc["fractions"].items():
+            print(f"    {cid}: holds in {f['k']}/{f['n']} draws "
+                  f"(95 % CI [{f['ci'][0]:.2f}, {f['ci'][1]:.2f}]): {f['verdict']}")
     print(f"  report: {os.path.join(res['out_dir'], 'report.md')}")

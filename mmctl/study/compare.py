@@ -22,6 +22,13 @@ Then, in ``out_dir`` (every file written atomically; ``COMPLETE`` last):
 * ``summary.json`` — the runs (status, wall time, folder), the learner cost
   measurement (:mod:`mmctl.study.learner_cost`), the files written.
 
+With ``monte_carlo=N`` (``mmctl compare --monte-carlo N``) every strategy also runs on N
+paired random draws of the main reading (:mod:`mmctl.study.montecarlo`): the runs go to
+``montecarlo/runs/<run id>/`` (``montecarlo/draws.json``: the seed and every drawn
+value), ``montecarlo.json`` holds the aggregates, ``table5_mc.csv`` Table 5 as mean and
+95 % t-interval, the claims in ``claims.json`` gain ``mc_fraction``, ``mc_ci``,
+``mc_n`` (Wilson interval) and report.md gives both verdicts side by side.
+
 Definitions of every measure: ``docs/notes/analysis.md``; this study:
 ``docs/notes/compare.md``.
 """
@@ -45,6 +52,7 @@ from .runner import RunTask, run_tasks
 from .strategies import (CNNODP_LABEL, LITERAL_SCENARIO, STRATEGY_LABELS, SURFACE_STRATEGIES,
                          build_scenario, parse_strategies, scenario_spec, spec_digest,
                          strategy_overrides)
+from .montecarlo import MC_FOLDER, attach_mc, run_montecarlo, write_mc_table5_csv
 from .table5 import table5_rows, write_table5_csv
 
 __all__ = ["run_comparison"]
@@ -53,14 +61,16 @@ __all__ = ["run_comparison"]
 #: what a study folder of ``mmctl compare`` holds (a folder holding only these, or
 #: COMPLETE, may be replaced without --force)
 STUDY_FILES = RUN_FILES + ("runs", "table5*.csv", "table5*.md", "claims*.json", "report.md",
-                           "summary.json", "fig1[0-9]*.png", "fig1[0-9]*.html")
+                           "summary.json", "fig1[0-9]*.png", "fig1[0-9]*.html", MC_FOLDER,
+                           "montecarlo.json")
 
 
 def run_comparison(scenario="paper", strategies=None, duration: float | None = None,
                    out_dir: str | os.PathLike = "results/compare", workers: int | None = None,
                    literal: bool = True, progress: bool | None = None, *,
                    figures: bool = True, measure_cost: bool = True,
-                   force: bool = False, scheduler: str | None = None) -> dict:
+                   force: bool = False, scheduler: str | None = None,
+                   monte_carlo: int | None = None, seed: int = 0) -> dict:
     """Run the comparative study and write its files into ``out_dir`` (module docstring).
 
     ``scenario``: built-in name, TOML path or a :class:`~mmctl.sim.scenario.Scenario`
@@ -74,7 +84,8 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
     unit (:func:`mmctl._io.staged_dir`: staged beside ``out_dir``, swapped in at the end;
     ``force`` replaces a folder holding files mmctl did not write). The runs go to the
     campaign machinery (Dask: an embedded ``LocalCluster`` of ``workers`` processes, or
-    the cluster at ``scheduler``).
+    the cluster at ``scheduler``). ``monte_carlo``: also run every strategy on that many
+    paired draws of the main reading, seeded by ``seed`` (module docstring).
 
     Returns ``{"out_dir", "scenario", "duration", "strategies", "readings":
     {reading: {"scenario", "runs": {strategy: summary}, "table": rows, "claims"}},
@@ -86,6 +97,11 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
     if duration is not None and not (isinstance(duration, (int, float)) and duration > 0
                                      and math.isfinite(duration)):
         raise ParameterError(f"run_comparison: duration must be > 0 s, got {duration!r}")
+    if monte_carlo is not None and (not isinstance(monte_carlo, int) or isinstance(monte_carlo, bool)
+                                    or monte_carlo < 1):
+        raise ParameterError(f"run_comparison: monte_carlo must be an integer >= 1, got {monte_carlo!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ParameterError(f"run_comparison: seed must be an integer >= 0, got {seed!r}")
     if workers is None:
         workers = os.cpu_count() or 1
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
@@ -133,6 +149,11 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
             except MmctlError as exc:
                 cost_error = f"the learner cost measurement failed ({exc})"
 
+        mc = None
+        if monte_carlo is not None:
+            mc = run_montecarlo(main_spec, strategies, monte_carlo, seed, T, out / MC_FOLDER,
+                                workers=workers, scheduler=scheduler, emit=emit)
+
         files: list[Path] = []
         summary_readings = {}
         for idx, (reading, _) in enumerate(readings):
@@ -144,6 +165,8 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
                                                   else None)) if idx == 0 else
                                   f"not measured on this reading (the cost of a learner step does not "
                                   f"depend on it): see the claims of {main_name}")
+            if idx == 0 and mc is not None:
+                claims = attach_mc(claims, mc["fractions"])
             summary_readings[reading] = {"scenario": reading, "runs": runs, "table": rows,
                                          "claims": claims}
             suffix = "" if idx == 0 else f"_{reading}"
@@ -151,6 +174,9 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
                 files.append(write_table5_csv(rows, out / f"table5{suffix}.csv"))
             files.append(write_claims_json(claims, out / f"claims{suffix}.json"))
 
+        if mc is not None:
+            files.append(write_mc_table5_csv(mc["table"], out / "table5_mc.csv"))
+            files.append(rio.atomic_write_json(out / "montecarlo.json", mc))
         main = summary_readings[main_name]
         loaded = {s: rio.load_result(r["folder"], require=("t", "E", "tau_cmd"))
                   for s, r in main["runs"].items()}
@@ -166,7 +192,7 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
         files.append(write_study_report(out / "report.md", summary_readings, readings, T, costs,
                                         cost_error, fig_files, analysis,
                                         workers=min(workers, len(tasks)),
-                                        wall=time.perf_counter() - t_start))
+                                        wall=time.perf_counter() - t_start, mc=mc))
         wall = time.perf_counter() - t_start
         summary = {
             "scenario": main_name, "readings": [r for r, _ in readings], "duration": T,
@@ -178,6 +204,9 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
             "scenario_sha256": {r: spec_digest(sp) for r, sp in readings},
             "provenance": provenance(),
             "costs": costs, "cost_error": cost_error, "analysis": analysis,
+            "monte_carlo": (None if mc is None else
+                            {"n": mc["n"], "seed": mc["seed"], "runs": len(mc["runs"]),
+                             "stopped": len(mc["stopped"]), "wall_time_s": mc["wall_time_s"]}),
             "files": [str(p.relative_to(out)) for p in files] + ["summary.json"],
         }
         files.append(rio.atomic_write_json(out / "summary.json", summary))
@@ -190,7 +219,8 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
     return {"out_dir": str(out), "scenario": main_name, "duration": T,
             "strategies": list(strategies), "readings": summary_readings,
             "table": main["table"], "claims": main["claims"], "costs": costs,
-            "analysis": analysis, "files": [str(p) for p in files], "wall_time_s": wall}
+            "analysis": analysis, "files": [str(p) for p in files], "wall_time_s": wall,
+            "monte_carlo": mc}
 
 
 def _write_figures(loaded: Mapping[str, rio.SimulationResult], out: Path, T: float,
@@ -206,8 +236,9 @@ def _write_figures(loaded: Mapping[str, rio.SimulationResult], out: Path, T: flo
     learn = {}
     if "agitsmc" in loaded:
         learn[CNNODP_LABEL] = loaded["agitsmc"]
-    if "actor_critic" in loaded:
-        learn["actor-critic"] = loaded["actor_critic"]
+    for s in ("actor_critic", "identifier_actor_critic"):
+        if s in loaded:
+            learn[STRATEGY_LABELS[s]] = loaded[s]
     if learn:
         written += save_comparison_figures(learn, out, kind="learners", domain_window=window)
     return written

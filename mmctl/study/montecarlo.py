@@ -168,7 +168,7 @@ def mc_tasks(spec, draws: Sequence[Mapping], strategies: Sequence[str], duration
                 raise ParameterError(f"a draw and strategy {s} both set {sorted(clash)}")
             over = {**copy.deepcopy(d["overrides"]), **so}
             tasks.append(Task(raw, over, float(duration), labels={"draw": d["draw"], "strategy": s},
-                              source=source, name=name))
+                              source=source, name=name).with_id())
     return tasks
 
 

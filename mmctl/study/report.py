@@ -23,10 +23,11 @@ from .claims import CLAIM_KEYS, get_path
 from .divergence import COMMON_MARGIN_S, stopped_text
 from .strategies import CNNODP_LABEL, STRATEGIES, STRATEGY_LABELS, build_scenario
 from .table5 import fmt, table5_markdown
+from .montecarlo import mc_markdown
 
 __all__ = ["provenance", "learner_table_markdown", "write_claims_json", "write_report_md",
            "write_study_table5_md", "write_study_report", "horizon_note", "stopped_section",
-           "md_cell", "md_rows", "md_metrics", "fmt_na"]
+           "md_cell", "md_rows", "md_metrics", "fmt_na", "claims_table"]
 
 
 def provenance() -> dict:
@@ -88,6 +89,8 @@ def learner_table_markdown(runs: Mapping[str, Mapping]) -> str:
     settling time into 2 % of the final envelope, mean |E| over the last 100 s, max |E|
     after Ta. ``runs`` maps strategy -> run summary (from the workers)."""
     rows = [(CNNODP_LABEL, runs.get("agitsmc")), ("actor-critic", runs.get("actor_critic"))]
+    if "identifier_actor_critic" in runs:
+        rows.append((STRATEGY_LABELS["identifier_actor_critic"], runs["identifier_actor_critic"]))
     lines = ["| learner | status | IAE j1, j2 | ITAE j1, j2 | ISV j1, j2 | settling time (s) "
              "| mean abs E last window (rad) | max abs E after Ta (rad) |",
              "|---|---|---|---|---|---|---|---|"]
@@ -154,7 +157,7 @@ def write_report_md(path: str | os.PathLike, *, table_rows: Sequence[Mapping],
                     what_was_run: str | None = None, discussion: str | None = None,
                     figures: Sequence[str | os.PathLike] = (),
                     literal_table_rows: Sequence[Mapping] | None = None,
-                    literal_note: str | None = None) -> Path:
+                    literal_note: str | None = None, monte_carlo: str | None = None) -> Path:
     """A short report a reader can follow: what was run, Table 5, the claims that hold
     and those that do not (with their notes), optional discussion, the figures, and the
     literal reading's table if given. ``runs`` maps label -> metrics dict."""
@@ -182,11 +185,14 @@ def write_report_md(path: str | os.PathLike, *, table_rows: Sequence[Mapping],
     failed = [c for c in claims if not c["holds"]]
     L += ["## Claims", "",
           f"{len(held)} of {len(claims)} claims hold in our runs (details in `claims.json`).", ""]
+    L += claims_table(claims) + [""]
     L += ["### Claims that hold", ""]
     L += [f"- **{c['id']}** — {c['claim']}. {c['note']}" for c in held] or ["- none"]
     L += ["", "### Claims that do not hold (or cannot be evaluated)", ""]
     L += [f"- **{c['id']}** — {c['claim']}. {c['note']}" for c in failed] or ["- none"]
     L.append("")
+    if monte_carlo:
+        L += ["## Monte-Carlo", "", monte_carlo.rstrip(), ""]
     if discussion:
         L += ["## Why we think so", "", discussion.rstrip(), ""]
     if literal_table_rows is not None:
@@ -206,6 +212,32 @@ def write_report_md(path: str | os.PathLike, *, table_rows: Sequence[Mapping],
             L.append(f"- [{f.name}]({rel.as_posix()})")
         L.append("")
     return atomic_write_text(path, "\n".join(L).rstrip() + "\n")
+
+
+def claims_table(claims: Sequence[Mapping]) -> list[str]:
+    """Markdown lines: one row per claim, its single-run verdict and, when the claims
+    carry Monte-Carlo fields (``mc_fraction``, ``mc_ci``, ``mc_n``), the Monte-Carlo
+    verdict beside it."""
+    mc = any("mc_n" in c for c in claims)
+    if mc:
+        L = ["| claim | single run | Monte-Carlo: holds in (fraction, 95 % Wilson CI) "
+             "| Monte-Carlo verdict |", "|---|---|---|---|"]
+    else:
+        L = ["| claim | single run |", "|---|---|"]
+    for c in claims:
+        single = "holds" if c["holds"] else (
+            "not evaluable" if str(c.get("note", "")).startswith("not evaluable") else "does not hold")
+        row = [f"**{c['id']}**", single]
+        if mc:
+            if c.get("mc_fraction") is None:
+                row += ["— (does not depend on a draw)", "n/a"]
+            else:
+                lo, hi = c["mc_ci"]
+                k = round(c["mc_fraction"] * c["mc_n"])
+                row += [f"{k} / {c['mc_n']} ({c['mc_fraction']:.2f}, [{lo:.2f}, {hi:.2f}])",
+                        str(c.get("mc_verdict", ""))]
+        L.append("| " + " | ".join(row) + " |")
+    return L
 
 
 def _case_errors(readings) -> str:
@@ -291,7 +323,7 @@ def _split_table(split: Mapping[str, Any], T: float) -> list[str]:
 
 
 def write_study_report(path: Path, summary, readings, T, costs, cost_error, fig_files,
-                       analysis=None, *, workers, wall) -> Path:
+                       analysis=None, *, workers, wall, mc=None) -> Path:
     """``report.md`` of a study: what was run, the runs, Table 5, the claims, the
     discussion (stopped runs, integral split, common horizon, learners, learner cost),
     the literal reading and the figures."""
@@ -373,4 +405,5 @@ def write_study_report(path: Path, summary, readings, T, costs, cost_error, fig_
         runs={STRATEGY_LABELS[s]: md_metrics(r["metrics"]) for s, r in main["runs"].items()},
         title=f"Comparative study (Section 4.3): `{main_name}`",
         what_was_run=what, discussion="\n".join(disc), figures=fig_files,
-        literal_table_rows=lit_rows, literal_note=lit_note)
+        literal_table_rows=lit_rows, literal_note=lit_note,
+        monte_carlo=None if mc is None else mc_markdown(mc))

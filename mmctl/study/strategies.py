@@ -6,7 +6,11 @@ scenario overrides that select them, and the scenario each run is built from.
   surface's Table-3/4 parameters come from the scenario file's ``[surface.<kind>]``
   sub-table, everything else is the scenario's, A-7);
 * the actor-critic baseline of Section 4.3.2 on the AGITSMC surface: strategy
-  ``actor_critic`` (override ``[learner] kind``; same λ, p0, w, Tw, Q, R, A-9).
+  ``actor_critic`` (override ``[learner] kind``; same λ, p0, w, Tw, Q, R, A-9);
+* the identifier-actor-critic baseline (Section 4.2's cost comparison; Bhasin et al.
+  2013, A-12) on the AGITSMC surface: strategy ``identifier_actor_critic`` (override
+  ``[learner] kind = "identifier_actor_critic"``; its own keys from
+  ``[learner.identifier_actor_critic]`` or their defaults).
   ``agitsmc`` doubles as the CNNODP run of the learner comparison.
 
 A scenario is handed to the workers as a *spec* (:func:`scenario_spec`): the parent
@@ -30,7 +34,8 @@ __all__ = ["STRATEGIES", "SURFACE_STRATEGIES", "LEARNER_STRATEGIES", "LITERAL_SC
 
 
 #: every strategy, in the order they are run and reported
-STRATEGIES: tuple[str, ...] = ("agitsmc", "case1", "case2", "case3", "actor_critic")
+STRATEGIES: tuple[str, ...] = ("agitsmc", "case1", "case2", "case3", "actor_critic",
+                               "identifier_actor_critic")
 
 #: the Table-5 strategies (surfaces, learner CNNODP)
 SURFACE_STRATEGIES: tuple[str, ...] = ("agitsmc", "case1", "case2", "case3")
@@ -44,7 +49,7 @@ LITERAL_SCENARIO = "paper-literal"
 #: how a strategy is called in the tables and figures
 STRATEGY_LABELS: dict[str, str] = {
     "agitsmc": "AGITSMC", "case1": "Case 1", "case2": "Case 2", "case3": "Case 3",
-    "actor_critic": "actor-critic",
+    "actor_critic": "actor-critic", "identifier_actor_critic": "identifier-actor-critic",
 }
 
 #: the label of the ``agitsmc`` run in the learner comparison
@@ -54,6 +59,7 @@ _ALIASES = {
     "agitsmc": "agitsmc", "proposed": "agitsmc", "cnnodp": "agitsmc",
     "case1": "case1", "case2": "case2", "case3": "case3",
     "actorcritic": "actor_critic", "ac": "actor_critic",
+    "identifieractorcritic": "identifier_actor_critic", "iac": "identifier_actor_critic",
 }
 
 
@@ -88,8 +94,8 @@ def strategy_overrides(strategy: str) -> dict:
     """The scenario overrides that select a strategy (``{section: {key: value}}``)."""
     if strategy in SURFACE_STRATEGIES:
         return {"surface": {"kind": strategy}, "learner": {"kind": "cnnodp"}}
-    if strategy == "actor_critic":
-        return {"surface": {"kind": "agitsmc"}, "learner": {"kind": "actor_critic"}}
+    if strategy in ("actor_critic", "identifier_actor_critic"):
+        return {"surface": {"kind": "agitsmc"}, "learner": {"kind": strategy}}
     raise ParameterError(f"unknown strategy {strategy!r}: known strategies are {', '.join(STRATEGIES)}")
 
 
