@@ -208,7 +208,12 @@ def test_strategy_names():
     assert K.parse_strategies("Case 2, agitsmc,actor-critic,case_2") == ("agitsmc", "case2", "actor_critic")
     assert K.strategy_overrides("actor_critic") == {"surface": {"kind": "agitsmc"},
                                                     "learner": {"kind": "actor_critic"}}
-    with pytest.raises(ParameterError, match=r"'case4'.*agitsmc, case1, case2, case3, actor_critic"):
+    assert K.parse_strategies("IAC,identifier-actor-critic") == ("identifier_actor_critic",)
+    assert K.strategy_overrides("identifier_actor_critic") == {
+        "surface": {"kind": "agitsmc"}, "learner": {"kind": "identifier_actor_critic"}}
+    assert K.STRATEGY_LABELS["identifier_actor_critic"] == "identifier-actor-critic"
+    with pytest.raises(ParameterError, match=r"'case4'.*agitsmc, case1, case2, case3, actor_critic, "
+                                             r"identifier_actor_critic"):
         K.parse_strategies("agitsmc,case4")
     with pytest.raises(ParameterError):
         K.run_comparison(strategies="nope", out_dir="/nonexistent/never-written")
