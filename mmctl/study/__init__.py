@@ -12,8 +12,10 @@ nothing below it imports it. One module per job:
 * :mod:`mmctl.study.claims` — the paper's claims checked against the runs;
 * :mod:`mmctl.study.table5` — Table 5 beside the paper's (rows, Markdown, CSV);
 * :mod:`mmctl.study.report` — claims.json, table5.md, report.md, provenance;
+* :mod:`mmctl.study.montecarlo` — the study under Monte-Carlo (paired seeded draws,
+  t / Wilson intervals, claim fractions, ranking frequencies);
 * :mod:`mmctl.study.compare` — :func:`~mmctl.study.compare.run_comparison`, the
-  comparative study of Section 4.3 (``mmctl compare``).
+  comparative study of Section 4.3 (``mmctl compare``, ``--monte-carlo N``).
 
 The names below are imported lazily (``import mmctl.study`` loads nothing heavy).
 Definitions: ``docs/notes/compare.md`` and ``docs/notes/analysis.md``.
