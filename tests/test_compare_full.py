@@ -16,7 +16,7 @@ def test_full_study_paper_reading(tmp_path):
                            progress=False)
     runs = res["readings"]["paper"]["runs"]
     # on the defended reading every strategy finishes the 350 s
-    for s in ("agitsmc", "case1", "case2", "case3", "actor_critic"):
+    for s in ("agitsmc", "case1", "case2", "case3", "actor_critic", "identifier_actor_critic"):
         assert runs[s]["status"] == "ok", (s, runs[s]["status"])
     rows = res["table"]
     assert {r["strategy"] for r in rows} == {"AGITSMC", "Case 1", "Case 2", "Case 3"}

@@ -17,11 +17,14 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "compare", help="the comparative study of Section 4.3 (Table 5, claims, Figures 10-19)",
         description="Run the four sliding surfaces (AGITSMC, Case 1-3, learner CNNODP) and the "
-                    "actor-critic baseline (AGITSMC surface) in parallel, on SCENARIO and "
-                    f"(unless --no-literal) on {LITERAL_SCENARIO}; write table5.csv/.md, "
-                    "claims.json, fig10-fig19, report.md and the run folders into DIR. A "
-                    "strategy that diverges is reported as stopped (when and why), not "
-                    "retried or tuned.")
+                    "actor-critic and identifier-actor-critic baselines (AGITSMC surface) in "
+                    f"parallel, on SCENARIO and (unless --no-literal) on {LITERAL_SCENARIO}; "
+                    "write table5.csv/.md, claims.json, fig10-fig19, report.md and the run "
+                    "folders into DIR. A strategy that diverges is reported as stopped (when "
+                    "and why), not retried or tuned. With --monte-carlo N, every strategy also "
+                    "runs on N paired seeded draws of SCENARIO: Table 5 with 95 % intervals "
+                    "(table5_mc.csv), each claim's fraction of draws with a Wilson interval, "
+                    "the ranking frequencies (montecarlo.json, report.md).")
     p.add_argument("scenario", nargs="?", default="paper",
                    help="built-in name (paper, paper-literal, ...) or a .toml file (default: paper)")
     p.add_argument("--out", metavar="DIR", default="results/compare",
