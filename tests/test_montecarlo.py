@@ -280,3 +280,25 @@ def test_a_bad_phase_is_one_line(tmp_path, capsys):
     assert main(["run", str(p), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert "[disturbance] phase" in err and "bad.toml" in err and len(err.splitlines()) == 1
+
+
+def test_cli_rerun_with_the_seed_reproduces_the_draws_and_the_runs(study, tmp_path, capsys):
+    """The same seed through the CLI, fewer draws and strategies: its draws are the first
+    ones of the study's, and the overlapping runs have the same id and metrics."""
+    _, out = study
+    rc = main(["compare", "--monte-carlo", "2", "--seed", "7", "--duration", "0.6",
+               "--strategies", "agitsmc,case2", "--no-literal", "--workers", "1",
+               "--out", str(tmp_path / "cli")])
+    assert rc == 0
+    assert "Monte-Carlo: 2 draws (seed 7), 4 runs, 0 stopped" in capsys.readouterr().out
+    mine = json.loads((tmp_path / "cli" / MC.MC_FOLDER / "draws.json").read_text())
+    theirs = json.loads((out / MC.MC_FOLDER / "draws.json").read_text())
+    assert mine["draws"] == theirs["draws"][:2]
+    a, b = _runs(tmp_path / "cli"), _runs(out)
+    assert set(a) == {(d, s) for d in (1, 2) for s in ("agitsmc", "case2")}
+    for key, m in a.items():
+        assert m["per_joint"] == b[key]["per_joint"]
+        assert m["peak_abs_tau"] == b[key]["peak_abs_tau"]
+    ids = lambda p: {json.loads(f.read_text())["run_id"]                     # noqa: E731
+                     for f in (p / MC.MC_FOLDER / "runs").glob("*/run.json")}
+    assert ids(tmp_path / "cli") <= ids(out)
