@@ -2,7 +2,12 @@
 docs/reproduction.md; not in the paper).
 
 ``kind``: ``none`` (the paper); ``gravity``, G(q); ``nonlinear``, C(q, q̇) q̇ + G(q);
-both from the Pinocchio model the controller holds, times ``scale``. In the paper's
+both from the Pinocchio model the controller holds, times ``scale``.
+``inverse_dynamics`` (R-6 of docs/reproduction.md) is the computed-torque inner loop
+τ = M(q) u + scale (C(q, q̇) q̇ + G(q)): the stack designs u in acceleration units
+(the controller then sees Ht = 1, and the closed loop it acts on is q̈ = u + M⁻¹Γ);
+the engine forms M(q) u from Pinocchio's M⁻¹ (a Cholesky solve per arm block) and
+adds the row :meth:`torque` returns (C q̇ + G). In the paper's
 constant-gravity mode G is a constant, computed once; otherwise it is re-evaluated
 every step (:meth:`FeedForward.torque`)."""
 from __future__ import annotations
@@ -14,7 +19,7 @@ from ..errors import ParameterError
 
 __all__ = ["FeedForward", "FEEDFORWARD_KINDS"]
 
-FEEDFORWARD_KINDS = ("none", "gravity", "nonlinear")
+FEEDFORWARD_KINDS = ("none", "gravity", "nonlinear", "inverse_dynamics")
 
 
 class FeedForward:
@@ -37,13 +42,21 @@ class FeedForward:
                                        and dynamics.gravity_mode != "physical")
 
     def torque(self, dynamics, q, dq) -> np.ndarray:
-        """τ_ff (n, N) at (q, q̇) from ``dynamics`` (a Formation or an ArmBatch)."""
+        """τ_ff (n, N) at (q, q̇) from ``dynamics`` (a Formation or an ArmBatch); for
+        ``inverse_dynamics`` the model term C q̇ + G (the engine adds M u)."""
         if self.kind == "none":
             return np.zeros(np.shape(q))
         g = dynamics.gravity(q) if self.kind == "gravity" else dynamics.nonlinear_effects(q, dq)
         return self.scale * g
 
+    @property
+    def inverse_dynamics(self) -> bool:
+        """True for the computed-torque inner loop (the stack designs accelerations)."""
+        return self.kind == "inverse_dynamics"
+
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: ``[active]``; the torque row itself is the engine's signal."""
-        return KernelData(iprm=ipack(int(self.active)))
+        """Kernel data: ``[active, kind]`` (``mmctl.control.kernels.IFF_*``, kinds
+        ``FF_*`` in FEEDFORWARD_KINDS order); the torque row itself is the engine's
+        signal."""
+        return KernelData(iprm=ipack(int(self.active), FEEDFORWARD_KINDS.index(self.kind)))

@@ -125,12 +125,16 @@ def qppc_beta(t, beta0, beta_inf, Ta):
 
 
 @njit
-def qppc_transform(E, Edot, beta, beta_dot, Z, Zdot, r, R):
+def qppc_transform(E, Edot, beta, beta_dot, Z, Zdot, r, R, edge=0.0):
     """Z = tan(arctan(E)/β), Ż = r Ė − R, r, R (eqs. 16, 19) into Z, Zdot, r, R.
 
-    Returns the first flat index with E non-finite or |arctan E|/β >= π/2 − margin
-    (outputs then incomplete), or -1."""
+    ``edge`` = 0 (``[qppc] edge = "stop"``): returns the first flat index with E
+    non-finite or |arctan E|/β >= π/2 − margin (outputs then incomplete), or -1.
+    ``edge`` > 0 (``edge = "saturate"``, the margin): u = arctan(E)/β is clamped at
+    ±(π/2 − edge), so Z, r, R stay finite and bounded near and past the envelope
+    (only a non-finite E is an error)."""
     lim = HALF_PI - DOMAIN_MARGIN
+    clamp = HALF_PI - edge
     bb = beta_dot / (beta * beta)
     for j in range(E.shape[0]):
         x = E[j]
@@ -138,7 +142,12 @@ def qppc_transform(E, Edot, beta, beta_dot, Z, Zdot, r, R):
             return j
         a = math.atan(x)
         u = a / beta
-        if abs(u) >= lim:
+        if edge > 0.0:
+            if u > clamp:
+                u = clamp
+            elif u < -clamp:
+                u = -clamp
+        elif abs(u) >= lim:
             return j
         z = math.tan(u)
         sec2 = 1.0 + z * z                                   # sec²(arctan(E)/β)
@@ -603,8 +612,9 @@ def new_window_state(m: int, K: int, cap: int, L: int, store: bool, dt: float, t
 # build the segments (``kernel_data()``); nothing outside this module and the
 # component's class reads a slot.
 #
-# QPPC (mmctl.control.qppc.QPPC):            float [beta0, beta_inf, Ta]
-QP_BETA0, QP_BETA_INF, QP_TA = range(3)
+# QPPC (mmctl.control.qppc.QPPC):            float [beta0, beta_inf, Ta, edge margin
+#                                            (0: stop at the domain edge)]
+QP_BETA0, QP_BETA_INF, QP_TA, QP_EDGE = range(4)
 # surface (mmctl.control.surfaces):          float [the kind's parameters, see
 #                                            surface_eval], int [kind, uses QPPC,
 #                                            acts on QPPC's Z (A-7)]
@@ -622,6 +632,13 @@ CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR = range(5)
 ICP_ENABLED = 0
 # controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
 ICT_EFFORT = 0
+# feed-forward (mmctl.control.feedforward):  int [active, kind (FF_*)]
+IFF_ACTIVE, IFF_KIND = range(2)
+FF_NONE, FF_GRAVITY, FF_NONLINEAR, FF_INVERSE_DYNAMICS = range(4)
+# actuators (mmctl.control.actuators):        int [saturate, anti-windup];
+#                                            float [limit (m)]
+IAC_SATURATE, IAC_ANTIWINDUP = range(2)
+AC_LIMIT = 0
 # faults (mmctl.control.faults.ActuatorFaults): int [count]; float per fault
 #                                            [Phi, bias, amp, omega, onset, mask (m)]
 FT_PHI, FT_BIAS, FT_AMP, FT_OMEGA, FT_ONSET, FT_MASK = range(6)
@@ -680,7 +697,8 @@ def controller_calc(t, qp, sfs, sfi, bss, bsi, lrs, lri, cps, cpi, cti, q, dq, q
         ee[j] = dq[j] - v[j]                                   # eq. 11
     beta, bd, _, env = qppc_beta(t, qp[QP_BETA0], qp[QP_BETA_INF], qp[QP_TA])
     if sfi[ISF_USES_QPPC] != 0:
-        bad = qppc_transform(E, Edot, beta, bd, W[CW_Z], W[CW_ZDOT], W[CW_R], W[CW_RR])
+        bad = qppc_transform(E, Edot, beta, bd, W[CW_Z], W[CW_ZDOT], W[CW_R], W[CW_RR],
+                             qp[QP_EDGE])
         if bad >= 0:
             return CTRL_QPPC_DOMAIN, bad, beta, env
     bad = surface_calc(sfs, sfi, E, Edot, ee, W[CW_ONES], Ht, W[CW_Z], W[CW_ZDOT], W[CW_R],
@@ -758,3 +776,80 @@ def faults_calc(seg, iseg, t, tau):
         o = f * stride
         fault_apply(t, seg[o + FT_PHI], seg[o + FT_BIAS], seg[o + FT_AMP], seg[o + FT_OMEGA],
                     seg[o + FT_ONSET], seg[o + FT_MASK:o + stride], tau, tau)
+
+
+@njit
+def actuator_saturate(seg, iseg, tau, sat):
+    """Actuator effort limits (``[actuators] saturate``), in place on the commanded
+    torque ``tau`` (m,): τ = clamp(τ, −limit, +limit); ``sat[j]`` = +1 / −1 where the
+    joint saturated at the upper / lower bound, else 0. Returns the number saturated."""
+    m = tau.shape[0]
+    count = 0
+    for j in range(m):
+        lim = seg[AC_LIMIT + j]
+        x = tau[j]
+        if x > lim:
+            tau[j] = lim
+            sat[j] = 1.0
+            count += 1
+        elif x < -lim:
+            tau[j] = -lim
+            sat[j] = -1.0
+            count += 1
+        else:
+            sat[j] = 0.0
+    return count
+
+
+@njit
+def controller_antiwindup(sat, XD, TH, KW):
+    """Conditional integration on the saturated joints (``sat[j]`` = ±1, the side):
+    the adaptive gains γ̂1, γ̂2 may only decrease (a larger gain pushes the command
+    further into the bound), the surface integral s is frozen when its rate pushes
+    τ further into the bound (τh falls with s: ∂τh/∂s = −λ F b3/R < 0, so the
+    rate ṡ with sign(ṡ) = −sat is frozen), and the learner's θ̂ is frozen."""
+    m = sat.shape[0]
+    theta_dot = TH[TH_THETA_DOT]
+    for j in range(m):
+        sj = sat[j]
+        if sj == 0.0:
+            continue
+        if XD[CX_SURF, j] * sj < 0.0:
+            XD[CX_SURF, j] = 0.0
+        if XD[CX_G1, j] > 0.0:
+            XD[CX_G1, j] = 0.0
+        if XD[CX_G2, j] > 0.0:
+            XD[CX_G2, j] = 0.0
+        for c in range(KW):
+            theta_dot[j, c] = 0.0
+
+
+@njit
+def mass_times(Minv_block, u, out, A):
+    """out = M u for one arm, solving M⁻¹ out = u (M⁻¹ the arm's (N, N) block from
+    Pinocchio, symmetric positive definite) by Cholesky in the scratch ``A`` (N, N)."""
+    N = u.shape[0]
+    for a in range(N):
+        for b in range(N):
+            A[a, b] = Minv_block[a, b]
+    for a in range(N):                                 # A = L Lᵀ (lower, in place)
+        s = A[a, a]
+        for c in range(a):
+            s -= A[a, c] * A[a, c]
+        d = math.sqrt(s)
+        A[a, a] = d
+        for b in range(a + 1, N):
+            s = A[b, a]
+            for c in range(a):
+                s -= A[b, c] * A[a, c]
+            A[b, a] = s / d
+    for a in range(N):                                 # L y = u
+        s = u[a]
+        for c in range(a):
+            s -= A[a, c] * out[c]
+        out[a] = s / A[a, a]
+    for a in range(N - 1, -1, -1):                     # Lᵀ x = y
+        s = out[a]
+        for c in range(a + 1, N):
+            s -= A[c, a] * out[c]
+        out[a] = s / A[a, a]

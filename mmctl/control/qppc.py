@@ -32,11 +32,13 @@ from .._kdata import KernelData, pack
 from ..errors import DomainError, ParameterError
 from . import kernels as _k
 
-__all__ = ["QPPCParams", "QPPC", "QPPCOutput", "DOMAIN_MARGIN"]
+__all__ = ["QPPCParams", "QPPC", "QPPCOutput", "DOMAIN_MARGIN", "QPPC_EDGES"]
 
 #: the transform is declared out of its domain when |arctan(E)|/β >= π/2 − DOMAIN_MARGIN
 #: (keeps tan(arctan(E)/β) <= ~1/DOMAIN_MARGIN = 1e9, finite and usable)
 DOMAIN_MARGIN = 1e-9
+#: laws at the QPPC domain edge (QPPCParams.edge)
+QPPC_EDGES = ("stop", "saturate")
 
 
 class QPPCOutput(NamedTuple):
@@ -55,13 +57,26 @@ class QPPCParams:
     """Performance function parameters (eq. 14; Table 3: β0 = 10, β∞ = 0.5, Ta = 20 s).
 
     Requires β0 > 0, β∞ > 0, β∞ < β0 and Ta > 0.
+
+    ``edge`` is the law at the domain edge (docs/reproduction.md R-8): ``"stop"`` (the
+    paper: the transform is undefined there, the simulator stops with the diagnosis)
+    or ``"saturate"``: arctan(E)/β is clamped at ±(π/2 − ``edge_margin``), so Z stays
+    finite (|Z| <= cot(edge_margin)) and the command bounded, a law a real controller
+    can run when a disturbance or fault pushes E to the envelope.
     """
 
     beta0: float = 10.0
     beta_inf: float = 0.5
     Ta: float = 20.0
+    edge: str = "stop"
+    edge_margin: float = 0.05
 
     def __post_init__(self) -> None:
+        if self.edge not in QPPC_EDGES:
+            raise ParameterError(f"QPPCParams.edge must be one of {QPPC_EDGES}, got {self.edge!r}")
+        if not (isinstance(self.edge_margin, (int, float)) and 0.0 < self.edge_margin < 1.0):
+            raise ParameterError(f"QPPCParams.edge_margin must be in (0, 1) rad, "
+                                 f"got {self.edge_margin!r}")
         positive("QPPCParams", "beta0", self.beta0)
         positive("QPPCParams", "beta_inf", self.beta_inf)
         positive("QPPCParams", "Ta", self.Ta)
@@ -82,9 +97,16 @@ class QPPC:
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: ``[beta0, beta_inf, Ta]`` (slots ``mmctl.control.kernels.QP_*``)."""
+        """Kernel data: ``[beta0, beta_inf, Ta, edge margin (0 = stop)]`` (slots
+        ``mmctl.control.kernels.QP_*``)."""
         p = self.params
-        return KernelData(prm=pack(p.beta0, p.beta_inf, p.Ta))
+        return KernelData(prm=pack(p.beta0, p.beta_inf, p.Ta, self.edge_value))
+
+    @property
+    def edge_value(self) -> float:
+        """The kernels' edge argument: 0 (stop) or the saturation margin."""
+        p = self.params
+        return float(p.edge_margin) if p.edge == "saturate" else 0.0
 
     def beta(self, t: float) -> float:
         """β(t), eq. 14 (continuous, with continuous derivative, at t = Ta)."""
@@ -149,7 +171,7 @@ class QPPC:
         Ef = flat(E, shape)
         out = np.empty((4, Ef.shape[0]))
         bad = _k.qppc_transform(Ef, flat(Edot, shape), beta, beta_dot,
-                                out[0], out[1], out[2], out[3])
+                                out[0], out[1], out[2], out[3], self.edge_value)
         if bad >= 0:
             raise self._domain_error(E, t, beta, tuple(int(i) for i in np.unravel_index(bad, shape)))
         Z, Zdot, r, R = (x.reshape(shape) for x in out)

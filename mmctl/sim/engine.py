@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 from numba import typeof
 
+from ..control.actuators import Actuators
 from ..control.basis import make_basis
 from ..control.compensation import FaultCompensator
 from ..control.controller import FormationController
@@ -51,9 +52,10 @@ from ..multiagent.observer import DistributedObserver
 from . import kernels as sk
 from .disturbance import Disturbance
 from .plan import LOG_KEYS_NN, Plan
+from .plant import friction_torque, perturbed_arms
 from .progress import Progress
 from .results import SimulationResult
-from .scenario import Scenario, as_array
+from .scenario import Scenario, as_array, joint_vector
 
 __all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", "run_meta",
            "default_base_poses", "default_log_arms", "LOG_ALL_ARMS_UP_TO"]
@@ -93,21 +95,29 @@ class System:
         backend = s.simulation.dynamics
         if backend == "auto":
             backend = "batched" if len(arms) >= BATCHED_FROM_ARMS else "combined"
-        if backend == "combined":
-            #: the combined Pinocchio model (also what the 3-D views draw); None when
-            #: the batched backend runs the dynamics
-            self.formation = Formation(arms, poses, gravity=s.formation.gravity, **kw)
-            self.dynamics = self.formation
-        else:
-            self.formation = None
-            self.dynamics = ArmBatch(arms, poses, gravity=s.formation.gravity,
-                                     threads=s.simulation.threads, **kw)
+
+        def build(arm_list):
+            if backend == "combined":
+                return Formation(arm_list, poses, gravity=s.formation.gravity, **kw)
+            return ArmBatch(arm_list, poses, gravity=s.formation.gravity,
+                            threads=s.simulation.threads, **kw)
+        #: the controller's (nominal) dynamics model; ``formation``: the combined
+        #: Pinocchio model (also what the 3-D views draw), None when the batched
+        #: backend runs the dynamics
+        self.dynamics = build(arms)
+        self.formation = self.dynamics if backend == "combined" else None
+        #: the plant integrated by the engine: the nominal model, or the perturbed
+        #: copy of [plant] (mmctl.sim.plant)
+        self.plant_config = s.plant
+        self.plant = build(perturbed_arms(arms, s.plant)) if s.plant.active else self.dynamics
         self.n, self.N = self.dynamics.n, self.dynamics.dof
         n, N = self.n, self.N
         self.graph = s.comm_graph()
         self.observer = DistributedObserver(s.observer, self.graph)
+        arm0 = arms[0]
         self.leader = SinusoidLeader(as_array(s.leader.amplitude, N, "[leader] amplitude"),
-                                     s.leader.omega, as_array(s.leader.offset, N, "[leader] offset"))
+                                     s.leader.omega,
+                                     joint_vector(s.leader.offset, N, "[leader] offset", arm0))
         self.qppc = QPPC(s.qppc)
         surface = make_surface(s.surface.kind, s.surface.params)
         basis = make_basis(s.learner.options.get("basis", "paper"),
@@ -119,7 +129,13 @@ class System:
         self.faults = [ActuatorFault(f, (n, N)) for f in s.faults]
         self.disturbance = Disturbance.from_config(
             s.disturbance, n, N, lambda v, what: as_array(v, N, what))
+        effort_limit = np.stack([a.effort_limit for a in arms])
+        if s.disturbance.scale == "effort_limit":       # fractions of each joint's limit
+            d = self.disturbance
+            self.disturbance = Disturbance(d.amplitude * effort_limit, d.omega,
+                                           d.bias * effort_limit, d.onset)
         self.feedforward = FeedForward(s.feedforward.kind, s.feedforward.scale)
+        self.actuators = Actuators(s.actuators, effort_limit)
 
     def apply_faults(self, tau_cmd: np.ndarray, t: float) -> np.ndarray:
         """The torque reaching the joints (eq. 4, every fault in turn)."""
@@ -133,8 +149,11 @@ class System:
         from its components), each (n, N) (theta (n, N, n_weights))."""
         s, n, N = self.scenario, self.n, self.N
         ones = np.ones((n, 1))
-        st = {k: ones * as_array(getattr(s.initial, k), N, f"[initial] {k}")
+        arm0 = self.dynamics.arms[0]
+        qL0 = self.leader(0.0).q
+        st = {k: ones * joint_vector(getattr(s.initial, k), N, f"[initial] {k}", arm0, qL0)
               for k in ("q", "dq", "qhat", "v", "h")}
+        st["q"] = st["q"] + as_array(s.initial.q_error, N, "[initial] q_error")
         ctrl = self.controller
         st["surface"] = np.zeros((n, N))
         st["theta"] = ctrl.learner.initial_theta()
@@ -293,6 +312,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     dyn = sysm.dynamics
     n, N = plan.n, plan.N
     rk4 = s.simulation.integrator == "rk4"
+    # the plant integrated here (not in the fused step): RK4, or the [plant] model
+    py_plant = _rk4_plant if rk4 else (_euler_plant if sysm.plant is not dyn else None)
     X, S = plan.X, plan.S
     qf, dqf, tauf = X[sk.X_Q], X[sk.X_DQ], S[sk.S_TAUF]
     ffrow = S[sk.S_FF]
@@ -318,8 +339,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                 _raise(plan, code, k)
             if monitor is not None:
                 monitor(k, k * dt, view)
-            if rk4 and k < steps:
-                _rk4_plant(plan, k * dt, dt)
+            if py_plant is not None and k < steps:
+                py_plant(plan, k * dt, dt)
             if upd is not None and k % log_every == 0:
                 upd(k)
     except SimulationError as exc:
@@ -347,6 +368,9 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                  "max_abs_tracking_error_after_Ta": v(S[sk.S_MAXTRK]).copy(),
                  "peak_abs_tau": v(S[sk.S_PEAK]).copy(),
                  "peak_abs_tau_after_Ta": v(S[sk.S_PEAKTA]).copy()}
+    if sysm.actuators.saturate:
+        integrals["saturated_s"] = v(S[sk.S_TSAT]).copy()
+        integrals["effort_limit"] = sysm.actuators.limit.copy()
     return SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
                             status=status, wall_time_s=wall, error=err)
 
@@ -369,17 +393,35 @@ def _stacked(dyn):
     return aba_minv
 
 
+def _euler_plant(plan: Plan, t: float, dt: float) -> None:
+    """Semi-implicit Euler of the [plant] model over [t, t + dt] under the held
+    τ_applied, the disturbance and the plant's friction (one ABA call), in place on
+    the plan's q, q̇; raises SimulationError if they go non-finite."""
+    sysm = plan.sysm
+    tau_app = plan.nn(plan.S[sk.S_TAUA])
+    q = plan.nn(plan.X[sk.X_Q])
+    dq = plan.nn(plan.X[sk.X_DQ])
+    tau = tau_app + sysm.disturbance(t) + friction_torque(sysm.plant_config, dq)
+    dqn = dq + dt * sysm.plant.forward_dynamics(q, dq, tau)
+    qn = q + dt * dqn
+    _check_finite(t + dt, q=qn, dq=dqn)
+    plan.X[sk.X_Q] = qn.reshape(-1)
+    plan.X[sk.X_DQ] = dqn.reshape(-1)
+
+
 def _rk4_plant(plan: Plan, t: float, dt: float) -> None:
     """RK4 of the plant over [t, t + dt] under the held τ_applied (four ABA calls), in
     place on the plan's q, q̇; raises SimulationError if they go non-finite."""
     sysm, n, N = plan.sysm, plan.n, plan.N
-    dyn = sysm.dynamics
+    dyn = sysm.plant
+    cfg = sysm.plant_config
     tau_app = plan.nn(plan.S[sk.S_TAUA]).copy()
     q = plan.nn(plan.X[sk.X_Q]).copy()
     dq = plan.nn(plan.X[sk.X_DQ]).copy()
 
     def f(tt, qq, vv):
-        return vv, dyn.forward_dynamics(qq, vv, tau_app + sysm.disturbance(tt))
+        return vv, dyn.forward_dynamics(qq, vv, tau_app + sysm.disturbance(tt)
+                                        + friction_torque(cfg, vv))
     k1q, k1v = f(t, q, dq)
     k2q, k2v = f(t + dt / 2, q + dt / 2 * k1q, dq + dt / 2 * k1v)
     k3q, k3v = f(t + dt / 2, q + dt / 2 * k2q, dq + dt / 2 * k2v)
@@ -456,6 +498,8 @@ def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: 
                   "pinned": [int(b) for b in np.asarray(g.pinned).astype(int)]},
         "surface": s.surface.kind, "learner": s.learner.kind,
         "feedforward": s.feedforward.kind,
+        "actuators": dataclass_dict(s.actuators), "plant": dataclass_dict(s.plant),
+        "qppc_edge": s.qppc.edge,
         "compensation": bool(s.compensation.enabled),
         "faults": [dataclass_dict(f) for f in s.faults],
         "disturbance": dataclass_dict(s.disturbance),

@@ -41,13 +41,15 @@ from ..multiagent import kernels as _mk
 _jit.cache_depends_on(__file__, _ck.__file__, _mk.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
-from ..control.kernels import controller_calc, controller_integrate, faults_calc  # noqa: E402
+from ..control.kernels import (actuator_saturate, controller_antiwindup,  # noqa: E402
+                               controller_calc, controller_integrate, faults_calc, mass_times)
+import numpy as np  # noqa: E402
 from ..multiagent.kernels import leader_calc, observer_calc  # noqa: E402
 
 # ---- the components whose segments the plan places (table at IP[H_TABLE:])
 (C_LEADER, C_OBSERVER, C_QPPC, C_SURFACE, C_BASIS, C_LEARNER, C_COMP, C_CTRL, C_FAULTS,
- C_DIST, C_FF) = range(11)
-N_COMPONENTS = 11
+ C_DIST, C_FF, C_ACT) = range(12)
+N_COMPONENTS = 12
 # ---- IP header
 (H_N, H_NJ, H_STEPS, H_LOG_EVERY, H_LI, H_BAD, H_PLANT_EULER, H_ML, H_KW, H_LOGIDX) = range(10)
 H_TABLE = 10
@@ -60,7 +62,7 @@ X_Q, X_DQ, X_OBS, X_CTRL = 0, 1, 2, 5
 X_ROWS = X_CTRL + _ck.CX_ROWS
 # ---- rows of S
 (S_HT, S_TAUC, S_TAUA, S_FF, S_TAUF, S_G, S_IAE, S_ITAE, S_ISV, S_ISVFB, S_REV, S_PTAU,
- S_PDTAU, S_MAXE, S_MAXTRK, S_PEAK, S_PEAKTA, S_SCRATCH) = range(18)
+ S_PDTAU, S_MAXE, S_MAXTRK, S_PEAK, S_PEAKTA, S_SAT, S_TSAT, S_SCRATCH) = range(20)
 S_ROWS = S_SCRATCH + 4                        # scratch: the leader signal (4 N <= 4 m), then 2 rows
 # ---- disturbance segment (mmctl.sim.disturbance.Disturbance): [omega, onset, amp (m), bias (m)]
 DS_OMEGA, DS_ONSET, DS_AMP = range(3)
@@ -131,6 +133,8 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     q = X[X_Q]
     dq = X[X_DQ]
     Ht = S[S_HT]
+    ffi = _iseg(IP, C_FF)
+    ff_id = ffi[_ck.IFF_ACTIVE] != 0 and ffi[_ck.IFF_KIND] == _ck.FF_INVERSE_DYNAMICS
 
     # ---- leader and observer (eqs. 6-8)
     lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
@@ -139,10 +143,14 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
                   X[X_OBS].reshape((n, N)), X[X_OBS + 1].reshape((n, N)),
                   X[X_OBS + 2].reshape((n, N)), lead, XD[X_OBS].reshape((n, N)),
                   XD[X_OBS + 1].reshape((n, N)), XD[X_OBS + 2].reshape((n, N)))
-    for i in range(n):
-        for a in range(N):
-            j = i * N + a
-            Ht[j] = _minv(Minv, j, j, a, a, N)                  # eq. 3 diagonal
+    if ff_id:                                                   # computed torque: the
+        for j in range(m):                                      # stack designs q̈
+            Ht[j] = 1.0
+    else:
+        for i in range(n):
+            for a in range(N):
+                j = i * N + a
+                Ht[j] = _minv(Minv, j, j, a, a, N)              # eq. 3 diagonal
 
     # ---- the controller (QPPC, surface, basis, learner, compensation)
     code, bad, beta, env = controller_calc(
@@ -159,12 +167,32 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     # ---- command (+ feed-forward), actuator faults (eq. 4)
     tau_c = S[S_TAUC]
     tau_a = S[S_TAUA]
-    if _iseg(IP, C_FF)[0] != 0:
+    if ff_id:                                                   # τ = M(q) u + C q̇ + G
+        blk = np.empty((N, N))
+        scr = np.empty((N, N))
+        for i in range(n):
+            for a in range(N):
+                for b in range(N):
+                    blk[a, b] = _minv(Minv, i * N + a, i * N + b, a, b, N)
+            mass_times(blk, tau_g[i * N:(i + 1) * N], tau_c[i * N:(i + 1) * N], scr)
+        for j in range(m):
+            tau_c[j] += S[S_FF, j]
+    elif ffi[_ck.IFF_ACTIVE] != 0:
         for j in range(m):
             tau_c[j] = tau_g[j] + S[S_FF, j]
     else:
         for j in range(m):
             tau_c[j] = tau_g[j]
+    aci = _iseg(IP, C_ACT)
+    if aci[_ck.IAC_SATURATE] != 0:                              # effort limits
+        sat = S[S_SAT]
+        if actuator_saturate(_seg(P, IP, C_ACT), aci, tau_c, sat) > 0:
+            if aci[_ck.IAC_ANTIWINDUP] != 0:
+                controller_antiwindup(sat, XD[X_CTRL:X_CTRL + _ck.CX_ROWS], TH, IP[H_KW])
+            if k < IP[H_STEPS]:
+                for j in range(m):
+                    if sat[j] != 0.0:
+                        S[S_TSAT, j] += dt
     for j in range(m):
         tau_a[j] = tau_c[j]
     faults_calc(_seg(P, IP, C_FAULTS), _iseg(IP, C_FAULTS), t, tau_a)

@@ -52,7 +52,8 @@ class Plan:
                sk.C_COMP: parts["compensator"], sk.C_CTRL: ctrl_kd,
                sk.C_FAULTS: faults_kernel_data(sysm.faults, n, N),
                sk.C_DIST: sysm.disturbance.kernel_data(n, N, dt),
-               sk.C_FF: sysm.feedforward.kernel_data(n, N, dt)}
+               sk.C_FF: sysm.feedforward.kernel_data(n, N, dt),
+               sk.C_ACT: sysm.actuators.kernel_data(n, N, dt)}
         # float arena: [dt | segments]; int arena: [header | logged joints | segments]
         P = Arena(np.float64)
         P.add("header", np.array([dt]))
@@ -68,7 +69,9 @@ class Plan:
             IP[sk.H_TABLE + 4 * c + 3] = kd.iprm.size
         IP[sk.H_N], IP[sk.H_NJ], IP[sk.H_STEPS] = n, N, steps
         IP[sk.H_LOG_EVERY] = self.log_every
-        IP[sk.H_PLANT_EULER] = int(s.simulation.integrator == "semi-implicit-euler")
+        # the fused step integrates the plant unless the engine does it (RK4, [plant])
+        IP[sk.H_PLANT_EULER] = int(s.simulation.integrator == "semi-implicit-euler"
+                                   and sysm.plant is sysm.dynamics)
         IP[sk.H_ML] = ml
         self.KW = int(ctrl_kd.n_weights)
         IP[sk.H_KW] = self.KW

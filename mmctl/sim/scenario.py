@@ -28,7 +28,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
+from ..control.actuators import ActuatorParams
 from ..control.compensation import FaultCompensationParams
 from ..control.faults import FaultParams
 from ..control.learners import LEARNER_PARAMS
@@ -47,12 +49,17 @@ from .scenario_checks import (  # noqa: F401 (API)
     horizon_steps,
     in_range,
 )
+from .plant import PlantConfig
 from .schema import Bad, toml_repr
 
 #: scenarios shipped with the package (``mmctl run NAME``)
-BUILTIN = ("paper", "paper-literal", "ur5-formation")
+BUILTIN = ("paper", "paper-literal", "ur5-formation", "any-arm")
 
-FEEDFORWARD_KINDS = ("none", "gravity", "nonlinear")
+FEEDFORWARD_KINDS = ("none", "gravity", "nonlinear", "inverse_dynamics")
+#: per-joint vectors derived from the arm (see :func:`joint_vector`)
+ARM_DERIVED = ("neutral", "mid_limits")
+#: [disturbance] scale: amplitude / bias in N·m, or fractions of each joint's effort limit
+DISTURBANCE_SCALES = ("torque", "effort_limit")
 INTEGRATORS = ("semi-implicit-euler", "rk4")
 DYNAMICS_BACKENDS = ("auto", "combined", "batched")
 
@@ -147,31 +154,40 @@ class GraphConfig:
 
 @dataclass(frozen=True)
 class LeaderConfig:
-    """[leader]: q_L(t) = amplitude * sin(omega t) + offset (Table 3), per joint."""
-    amplitude: tuple[float, ...] = (0.3, 0.3)
+    """[leader]: q_L(t) = amplitude * sin(omega t) + offset (Table 3), per joint.
+    ``offset`` may also be derived from the (first) arm: ``"neutral"`` (its neutral
+    configuration) or ``"mid_limits"`` (the middle of each joint's position limits;
+    the neutral value where a joint is unbounded, or its limits span more than 2π)."""
+    amplitude: tuple[float, ...] | float = (0.3, 0.3)
     omega: float = 0.08
-    offset: tuple[float, ...] = (0.2, -0.2)
+    offset: tuple[float, ...] | float | str = (0.2, -0.2)
 
 
 @dataclass(frozen=True)
 class InitialConfig:
-    """[initial]: per-joint initial states, the same for every follower (Table 3)."""
-    q: tuple[float, ...] = (2.0, 2.0)
-    dq: tuple[float, ...] = (0.0, 0.0)
-    qhat: tuple[float, ...] = (0.2, 0.2)
-    v: tuple[float, ...] = (0.0, 0.0)
-    h: tuple[float, ...] = (0.0, 0.0)
+    """[initial]: per-joint initial states, the same for every follower (Table 3).
+    ``q`` and ``qhat`` may also be ``"neutral"``, ``"mid_limits"`` (as the leader's
+    offset) or ``"leader"`` (q_L(0)); ``q_error`` (default 0) is added to ``q``."""
+    q: tuple[float, ...] | float | str = (2.0, 2.0)
+    dq: tuple[float, ...] | float = (0.0, 0.0)
+    qhat: tuple[float, ...] | float | str = (0.2, 0.2)
+    v: tuple[float, ...] | float = (0.0, 0.0)
+    h: tuple[float, ...] | float = (0.0, 0.0)
+    q_error: tuple[float, ...] | float = 0.0
 
 
 @dataclass(frozen=True)
 class DisturbanceConfig:
     """[disturbance]: Γ_i = amplitude * sin(omega t) + bias (Table 3), per joint, from
-    ``onset`` (s) on the arms listed in ``arms`` (1-based, or "all")."""
-    amplitude: tuple[float, ...] = (0.25, 0.25)
+    ``onset`` (s) on the arms listed in ``arms`` (1-based, or "all"). ``scale``:
+    ``"torque"`` (amplitude and bias in N·m) or ``"effort_limit"`` (fractions of each
+    joint's effort limit, ``ArmModel.effort_limit``)."""
+    amplitude: tuple[float, ...] | float = (0.25, 0.25)
     omega: float = 3.0
-    bias: tuple[float, ...] = (0.0, 0.0)
+    bias: tuple[float, ...] | float = (0.0, 0.0)
     onset: float = 0.0
     arms: str | tuple[int, ...] = "all"
+    scale: str = "torque"
 
     def __post_init__(self):
         if not isinstance(self.onset, (int, float)) or isinstance(self.onset, bool) \
@@ -187,7 +203,9 @@ class DisturbanceConfig:
 class FeedforwardConfig:
     """[feedforward]: model terms the controller adds to its command. ``none`` is the
     paper; ``gravity`` adds G(q); ``nonlinear`` adds C(q, q̇) q̇ + G(q), all from
-    Pinocchio. ``scale`` multiplies it (1.0 = exact model)."""
+    Pinocchio; ``inverse_dynamics`` is the computed-torque inner loop
+    τ = M(q) u + C(q, q̇) q̇ + G(q), the stack designing u in acceleration units (R-6).
+    ``scale`` multiplies the model term C q̇ + G / G (1.0 = exact model)."""
     kind: str = "none"
     scale: float = 1.0
 
@@ -225,6 +243,8 @@ class Scenario:
     compensation: FaultCompensationParams
     faults: tuple[FaultParams, ...]
     raw: dict = field(repr=False, default_factory=dict)
+    actuators: ActuatorParams = field(default_factory=ActuatorParams)
+    plant: PlantConfig = field(default_factory=PlantConfig)
 
     @property
     def n(self) -> int:
@@ -296,14 +316,15 @@ def load_scenario(spec: str | Path | None = None) -> Scenario:
 
 _TOP_KEYS = ("name", "description", "simulation", "formation", "graph", "leader", "initial",
              "disturbance", "feedforward", "observer", "qppc", "surface", "learner",
-             "compensation", "faults")
+             "compensation", "faults", "actuators", "plant")
 
 #: plain sections: TOML table name -> dataclass (keys: mmctl.sim.schema.SECTION_KEYS)
 SECTIONS: dict[str, type] = {
     "simulation": SimulationConfig, "formation": FormationConfig, "graph": GraphConfig,
     "leader": LeaderConfig, "initial": InitialConfig, "disturbance": DisturbanceConfig,
     "feedforward": FeedforwardConfig, "observer": ObserverParams, "qppc": QPPCParams,
-    "compensation": FaultCompensationParams,
+    "compensation": FaultCompensationParams, "actuators": ActuatorParams,
+    "plant": PlantConfig,
 }
 #: component sections: name -> (kind registry, default kind, extra non-parameter keys)
 COMPONENTS: dict[str, tuple[dict, str, dict]] = {
@@ -528,6 +549,35 @@ def _deep_merge(base: dict, over: dict) -> dict:
         else:
             out[k] = v
     return out
+
+
+def arm_vector(arm, kind: str) -> np.ndarray:
+    """(N,) per-joint values derived from an arm: ``"neutral"`` (its neutral
+    configuration) or ``"mid_limits"`` (the middle of each joint's position limits;
+    the neutral value where the limits are not finite or span more than 2π)."""
+    m = arm.model
+    if m.nq != m.nv:
+        raise ScenarioError(f"{arm.name}: {kind!r} needs one position per joint "
+                            f"(nq = {m.nq}, nv = {m.nv})")
+    neutral = np.asarray(pin.neutral(m), dtype=float).copy()
+    if kind == "neutral":
+        return neutral
+    lo, hi = np.asarray(m.lowerPositionLimit, float), np.asarray(m.upperPositionLimit, float)
+    ok = np.isfinite(lo) & np.isfinite(hi) & (hi > lo) & (hi - lo <= 2 * math.pi + 1e-9)
+    return np.where(ok, 0.5 * (lo + hi), neutral)
+
+
+def joint_vector(values, N: int, what: str, arm=None, leader=None) -> np.ndarray:
+    """A per-joint vector of length N: numbers (scalars broadcast, :func:`as_array`),
+    or a word derived from ``arm`` (:data:`ARM_DERIVED`) or ``"leader"`` (the vector
+    ``leader``, q_L(0))."""
+    if isinstance(values, str):
+        if values == "leader" and leader is not None:
+            return np.asarray(leader, dtype=float).copy()
+        if values in ARM_DERIVED and arm is not None:
+            return arm_vector(arm, values)
+        raise ScenarioError(f"{what} = {toml_repr(values)}: not available here")
+    return as_array(values, N, what)
 
 
 def as_array(values, N: int, what: str) -> np.ndarray:

@@ -75,7 +75,7 @@ def check_arms(form: FormationConfig) -> None:
 
 #: per-joint vectors: (section, key); their lengths must agree (one entry per joint)
 PER_JOINT = (("leader", "amplitude"), ("leader", "offset"),
-             *(("initial", k) for k in ("q", "dq", "qhat", "v", "h")),
+             *(("initial", k) for k in ("q", "dq", "qhat", "v", "h", "q_error")),
              ("disturbance", "amplitude"), ("disturbance", "bias"),
              ("formation", "paper_gravity"))
 

@@ -380,6 +380,24 @@ class LogArms(Selection):
         return out if out == "all" else tuple(out)
 
 
+@dataclasses.dataclass(frozen=True)
+class VectorOrWord:
+    """A per-joint vector (or a scalar, broadcast) or one of ``words`` (a value derived
+    from the arm, e.g. ``"mid_limits"``)."""
+    words: tuple
+
+    def describe(self) -> str:
+        return (f"a number, a list of numbers or one of "
+                f"{', '.join(json.dumps(w) for w in self.words)}")
+
+    def __call__(self, v: Any):
+        if isinstance(v, str):
+            if v in self.words:
+                return v
+            raise Bad(f"must be {self.describe()}")
+        return _VEC_OR_SCALAR(v)
+
+
 #: the largest formation a scenario may describe (issue 10 runs 2000 arms)
 MAX_ARMS = 100_000
 
@@ -414,11 +432,21 @@ SECTION_KEYS: dict[str, dict[str, Callable]] = {
                         desc="a list of [from, to] pairs of follower numbers"),
         "pinned": IndexList("follower", min_len=1),
     },
-    "leader": {"amplitude": _VEC_OR_SCALAR, "omega": _NONNEG, "offset": _VEC_OR_SCALAR},
-    "initial": {k: _VEC_OR_SCALAR for k in ("q", "dq", "qhat", "v", "h")},
+    "leader": {"amplitude": _VEC_OR_SCALAR, "omega": _NONNEG,
+               "offset": VectorOrWord(("neutral", "mid_limits"))},
+    "initial": {**{k: _VEC_OR_SCALAR for k in ("dq", "v", "h", "q_error")},
+                **{k: VectorOrWord(("neutral", "mid_limits", "leader")) for k in ("q", "qhat")}},
     "disturbance": {"amplitude": _VEC_OR_SCALAR, "omega": Number(),
-                    "bias": _VEC_OR_SCALAR, "onset": _NONNEG, "arms": Selection("arm")},
-    "feedforward": {"kind": Choice(("none", "gravity", "nonlinear")), "scale": _NONNEG},
+                    "bias": _VEC_OR_SCALAR, "onset": _NONNEG, "arms": Selection("arm"),
+                    "scale": Choice(("torque", "effort_limit"))},
+    "feedforward": {"kind": Choice(("none", "gravity", "nonlinear", "inverse_dynamics")),
+                    "scale": _NONNEG},
+    "actuators": {"saturate": Bool(), "effort_scale": Number(lo=0.0, hi=100.0, lo_open=True),
+                  "antiwindup": Bool()},
+    "plant": {"mass_error": Number(lo=0.0, hi=1.0, hi_open=True), "viscous": _NONNEG,
+              "coulomb": _NONNEG, "coulomb_velocity": _POS, "seed": Integer(lo=0)},
+    "qppc": {"edge": Choice(("stop", "saturate")),
+             "edge_margin": Number(lo=0.0, hi=1.0, lo_open=True, hi_open=True)},
     # component sections: refinements only
     "learner": {"L": Integer(lo=1, hi=MAX_REPLAY), "Tw": _POS, "sample_every": _POS},
     "surface.case3": {"eps": _POS},
