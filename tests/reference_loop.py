@@ -2,7 +2,12 @@
 component, in numpy, calling the component classes' own methods (observer
 ``derivatives``, controller ``compute``, faults ``apply``, the Formation's checked
 dynamics API with ABA at the full torque). This was the engine's generic path before
-issue 9; the tests keep it as an independent computation of the same laws."""
+issue 9; the tests keep it as an independent computation of the same laws.
+
+Issue 14's options, written independently here: the computed-torque inner loop
+(τ = M(q) u + C q̇ + G with M from CRBA, the controller seeing Ht = 1), the actuator
+saturation with conditional integration (numpy), the [plant] model (the perturbed
+Formation the System builds, its ABA at the full torque plus friction)."""
 from __future__ import annotations
 
 import math
@@ -11,6 +16,7 @@ import numpy as np
 
 from mmctl.errors import DomainError, MmctlError, SimulationError
 from mmctl.sim.engine import LOG_KEYS_NN, System, _check_finite, domain_to_simulation_error
+from mmctl.sim.plant import friction_torque
 
 
 def reference_simulate(scenario, duration):
@@ -25,6 +31,9 @@ def reference_simulate(scenario, duration):
     form, obs, leader, ctrl = sysm.formation, sysm.observer, sysm.leader, sysm.controller
     ff_kind, ff_scale = s.feedforward.kind, s.feedforward.scale
     rk4 = s.simulation.integrator == "rk4"
+    plant, pcfg = sysm.plant, s.plant
+    act = sysm.actuators
+    sat_on, aw_on = act.saturate, bool(s.actuators.antiwindup)
 
     st = sysm.initial_state()
     q, dq, qhat, v, h = st["q"], st["dq"], st["qhat"], st["v"], st["h"]
@@ -55,6 +64,8 @@ def reference_simulate(scenario, duration):
             qhat_dot, v_dot, h_dot = obs.derivatives(qhat, v, h, lead)
             Minv = form.inverse_mass(q)
             Ht = np.diagonal(Minv, axis1=1, axis2=2)
+            if ff_kind == "inverse_dynamics":
+                Ht = np.ones_like(Ht)
             try:
                 out = ctrl.compute(t, q, dq, qhat, qhat_dot, v, Ht, surf, theta, g1, g2)
             except DomainError as exc:
@@ -64,6 +75,22 @@ def reference_simulate(scenario, duration):
                 tau_cmd = tau_cmd + ff_scale * form.gravity(q)
             elif ff_kind == "nonlinear":
                 tau_cmd = tau_cmd + ff_scale * form.nonlinear_effects(q, dq)
+            elif ff_kind == "inverse_dynamics":
+                M = form.mass_matrix(q)
+                tau_cmd = np.einsum("nab,nb->na", M, tau_cmd) \
+                    + ff_scale * form.nonlinear_effects(q, dq)
+            surf_dot, g1_dot, g2_dot = out.surface_dot, out.gamma1_dot, out.gamma2_dot
+            theta_dot = out.theta_dot
+            if sat_on:
+                lim = act.limit
+                side = np.where(tau_cmd > lim, 1.0, np.where(tau_cmd < -lim, -1.0, 0.0))
+                tau_cmd = np.clip(tau_cmd, -lim, lim)
+                if aw_on and side.any():
+                    on = side != 0
+                    surf_dot = np.where(on & (surf_dot * side < 0), 0.0, surf_dot)
+                    g1_dot = np.where(on & (g1_dot > 0), 0.0, g1_dot)
+                    g2_dot = np.where(on & (g2_dot > 0), 0.0, g2_dot)
+                    theta_dot = np.where(on[..., None], 0.0, theta_dot)
             tau_app = sysm.apply_faults(tau_cmd, t)
             tau_tot = tau_app + sysm.disturbance(t)
 
@@ -96,17 +123,17 @@ def reference_simulate(scenario, duration):
 
             # ---- integrate
             if rk4:
-                q, dq = _rk4_plant(form, q, dq, tau_app, sysm, t, dt)
+                q, dq = _rk4_plant(plant, q, dq, tau_app, sysm, t, dt)
             else:
-                ddq = form.forward_dynamics(q, dq, tau_tot)
+                ddq = plant.forward_dynamics(q, dq, tau_tot + friction_torque(pcfg, dq))
                 dq = dq + dt * ddq
                 q = q + dt * dq
             qhat = qhat + dt * qhat_dot
             v = v + dt * v_dot
             h = h + dt * h_dot
-            surf = surf + dt * out.surface_dot
-            theta = theta + dt * out.theta_dot
-            g1, g2 = ctrl.compensator.project(g1 + dt * out.gamma1_dot, g2 + dt * out.gamma2_dot)
+            surf = surf + dt * surf_dot
+            theta = theta + dt * theta_dot
+            g1, g2 = ctrl.compensator.project(g1 + dt * g1_dot, g2 + dt * g2_dot)
             _check_finite(t + dt, q=q, dq=dq, theta=theta, gamma1=g1, gamma2=g2, sigma=out.sigma,
                           context=(out.E, tau_cmd))
     except SimulationError as exc:
@@ -125,7 +152,8 @@ def reference_simulate(scenario, duration):
 
 def _rk4_plant(form, q, dq, tau_app, sysm, t, dt):
     def f(tt, qq, vv):
-        return vv, form.forward_dynamics(qq, vv, tau_app + sysm.disturbance(tt))
+        return vv, form.forward_dynamics(qq, vv, tau_app + sysm.disturbance(tt)
+                                         + friction_torque(sysm.scenario.plant, vv))
     k1q, k1v = f(t, q, dq)
     k2q, k2v = f(t + dt / 2, q + dt / 2 * k1q, dq + dt / 2 * k1v)
     k3q, k3v = f(t + dt / 2, q + dt / 2 * k2q, dq + dt / 2 * k2v)

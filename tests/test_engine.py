@@ -39,6 +39,21 @@ CASES = {
                                  "feedforward": {"kind": "none"}},
     "nonlinear-feedforward": {"feedforward": {"kind": "nonlinear", "scale": 0.5}},
     "rk4": {"simulation": {"integrator": "rk4"}},
+    # issue 14's readings (each against the oracle's own numpy version)
+    "inverse-dynamics": {"feedforward": {"kind": "inverse_dynamics", "scale": 0.8}},
+    "saturate-antiwindup": {"actuators": {"saturate": True, "effort_scale": 0.02},
+                            "feedforward": {"kind": "nonlinear"}},
+    "saturate-no-antiwindup": {"actuators": {"saturate": True, "effort_scale": 0.02,
+                                             "antiwindup": False}},
+    "qppc-edge-saturate": {"qppc": {"beta0": 0.8, "beta_inf": 0.3, "Ta": 1.0,
+                                    "edge": "saturate", "edge_margin": 0.3}},
+    "plant-model-error": {"plant": {"mass_error": 0.2, "viscous": 0.5, "coulomb": 0.3,
+                                    "seed": 3}},
+    "plant-rk4-id": {"plant": {"mass_error": 0.1, "viscous": 0.2},
+                     "simulation": {"integrator": "rk4"},
+                     "feedforward": {"kind": "inverse_dynamics"}},
+    "effort-limit-disturbance": {"disturbance": {"scale": "effort_limit",
+                                                 "amplitude": [0.001, 0.002]}},
 }
 
 

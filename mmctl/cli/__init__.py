@@ -19,7 +19,7 @@ import sys
 from ..errors import MmctlError
 
 #: sub-command modules, in the order ``mmctl --help`` lists them
-COMMANDS = ("urdf", "validate", "model", "run", "bench", "compare", "view")
+COMMANDS = ("urdf", "validate", "model", "run", "bench", "compare", "view", "robustness")
 
 
 def finite_number(text: str) -> float:

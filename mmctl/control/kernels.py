@@ -130,24 +130,34 @@ def qppc_transform(E, Edot, beta, beta_dot, Z, Zdot, r, R, edge=0.0):
 
     ``edge`` = 0 (``[qppc] edge = "stop"``): returns the first flat index with E
     non-finite or |arctan E|/β >= π/2 − margin (outputs then incomplete), or -1.
-    ``edge`` > 0 (``edge = "saturate"``, the margin): u = arctan(E)/β is clamped at
-    ±(π/2 − edge), so Z, r, R stay finite and bounded near and past the envelope
-    (only a non-finite E is an error)."""
+    ``edge`` > 0 (``edge = "saturate"``, the margin m): past the clamp point
+    |E| >= E_c = tan(β (π/2 − m)) (inside the envelope) the transform continues as
+    its tangent line there, Z = sgn(E) (cot m + r_c (|E| − E_c)), r = r_c,
+    R = sgn(E) R_c (the values at E_c): Z, r, R stay finite, the gain never vanishes
+    (the barrier's r ∝ sec² would make a sampled loop unstable, arctan's 1/(1 + E²)
+    would leave no authority far out); only a non-finite E is an error."""
     lim = HALF_PI - DOMAIN_MARGIN
     clamp = HALF_PI - edge
     bb = beta_dot / (beta * beta)
+    Ec = math.tan(beta * clamp) if beta * clamp < HALF_PI else math.inf
     for j in range(E.shape[0]):
         x = E[j]
         if not math.isfinite(x):
             return j
+        if edge > 0.0 and abs(x) >= Ec:
+            sg = 1.0 if x > 0.0 else -1.0
+            zc = math.tan(clamp)
+            s2 = 1.0 + zc * zc
+            rr = s2 / (beta * (1.0 + Ec * Ec))
+            RR = sg * s2 * math.atan(Ec) * bb
+            Z[j] = sg * (zc + rr * (abs(x) - Ec))
+            r[j] = rr
+            R[j] = RR
+            Zdot[j] = rr * Edot[j] - RR
+            continue
         a = math.atan(x)
         u = a / beta
-        if edge > 0.0:
-            if u > clamp:
-                u = clamp
-            elif u < -clamp:
-                u = -clamp
-        elif abs(u) >= lim:
+        if abs(u) >= lim:
             return j
         z = math.tan(u)
         sec2 = 1.0 + z * z                                   # sec²(arctan(E)/β)

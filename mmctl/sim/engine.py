@@ -358,6 +358,9 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     meta = run_meta(sysm, duration=T, status=status, t_end=t_end, wall=wall)
     meta["jit_load_s"] = jit_s
     meta["cpu_time_s"] = cpu
+    meta["effort_limit"] = sysm.actuators.limit.tolist()      # (n, N), N*m
+    if sysm.actuators.saturate:                                # seconds at the bound
+        meta["saturated_s"] = plan.nn(S[sk.S_TSAT]).tolist()
     if plan.log_arms.size != n:
         meta["log_arms"] = [int(a) + 1 for a in plan.log_arms]
     v = plan.nn
@@ -368,9 +371,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                  "max_abs_tracking_error_after_Ta": v(S[sk.S_MAXTRK]).copy(),
                  "peak_abs_tau": v(S[sk.S_PEAK]).copy(),
                  "peak_abs_tau_after_Ta": v(S[sk.S_PEAKTA]).copy()}
-    if sysm.actuators.saturate:
-        integrals["saturated_s"] = v(S[sk.S_TSAT]).copy()
-        integrals["effort_limit"] = sysm.actuators.limit.copy()
+
     return SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
                             status=status, wall_time_s=wall, error=err)
 

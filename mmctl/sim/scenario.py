@@ -564,7 +564,9 @@ def arm_vector(arm, kind: str) -> np.ndarray:
         return neutral
     lo, hi = np.asarray(m.lowerPositionLimit, float), np.asarray(m.upperPositionLimit, float)
     ok = np.isfinite(lo) & np.isfinite(hi) & (hi > lo) & (hi - lo <= 2 * math.pi + 1e-9)
-    return np.where(ok, 0.5 * (lo + hi), neutral)
+    with np.errstate(invalid="ignore", over="ignore"):
+        mid = 0.5 * (lo + hi)
+    return np.where(ok, mid, neutral)
 
 
 def joint_vector(values, N: int, what: str, arm=None, leader=None) -> np.ndarray:
