@@ -45,6 +45,17 @@ CONTEXT = {
     ("surface", "case1", "k2"): {"surface": {"case1": {"error": "raw"}},
                                  "initial": {"q": [0.2, 0.2], "qhat": [0.2, 0.2]},
                                  "qppc": {"beta0": 0.9, "beta_inf": 0.5, "Ta": 0.5}},
+    # issue 14: the edge law acts once E reaches the clamp point (here within 0.3 s)
+    ("qppc", None, "edge"): {"qppc": {"beta0": 0.9, "beta_inf": 0.5, "Ta": 0.3}},
+    ("qppc", None, "edge_margin"): {"qppc": {"beta0": 0.9, "beta_inf": 0.5, "Ta": 0.3,
+                                             "edge": "saturate"}},
+    # the effort limits act once the command reaches them (5 % of the R-arms' limits)
+    ("actuators", None, "saturate"): {"actuators": {"effort_scale": 0.05}},
+    ("actuators", None, "effort_scale"): {"actuators": {"saturate": True, "effort_scale": 0.05}},
+    ("actuators", None, "antiwindup"): {"actuators": {"saturate": True, "effort_scale": 0.05}},
+    # the Coulomb velocity scale acts with a Coulomb term, the seed with a model error
+    ("plant", None, "coulomb_velocity"): {"plant": {"coulomb": 0.5}},
+    ("plant", None, "seed"): {"plant": {"mass_error": 0.2}},
 }
 
 
@@ -99,7 +110,8 @@ def _perturb(value, field_name: str, choices=None):
 CHOICES = {"h_law": ("closed", "coupled"), "gain_exponent": ("2c", "c"),
            "input_gain": ("paper", "exact"), "error": ("raw", "qppc"),
            "integrator": ("semi-implicit-euler", "rk4"), "gravity": ("paper", "physical"),
-           "kind": ("none", "gravity", "nonlinear")}
+           "kind": ("none", "gravity", "nonlinear"), "edge": ("stop", "saturate"),
+           "scale": ("torque", "effort_limit")}
 
 
 def _cases():
@@ -108,7 +120,8 @@ def _cases():
     plain = {"simulation": scen.simulation, "formation": scen.formation, "graph": scen.graph,
              "leader": scen.leader, "initial": scen.initial, "disturbance": scen.disturbance,
              "feedforward": scen.feedforward, "observer": scen.observer, "qppc": scen.qppc,
-             "compensation": scen.compensation}
+             "compensation": scen.compensation, "actuators": scen.actuators,
+             "plant": scen.plant}
     for sec, obj in plain.items():
         for f in dataclasses.fields(obj):
             if (sec, f.name) in EXEMPT:
@@ -142,7 +155,7 @@ def _override(sec, kind, name, value):
         f = dict(BASE_OVER["faults"][0])
         f[name] = value
         return {"faults": [f]}
-    return {sec: {name: value}}
+    return _merge(CONTEXT.get((sec, None, name), {}), {sec: {name: value}})
 
 
 def _reference(sec, kind, name=None):
@@ -151,7 +164,7 @@ def _reference(sec, kind, name=None):
         return _run(_merge(CONTEXT.get((sec, kind, name), {}), {"surface": {"kind": kind}}))
     if sec == "learner":
         return _run({"learner": {"kind": kind}})
-    return _run({})
+    return _run(CONTEXT.get((sec, None, name), {}))
 
 
 def _value_for(sec, kind, name, value):

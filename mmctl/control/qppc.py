@@ -69,7 +69,7 @@ class QPPCParams:
     beta_inf: float = 0.5
     Ta: float = 20.0
     edge: str = "stop"
-    edge_margin: float = 0.05
+    edge_margin: float = 0.5
 
     def __post_init__(self) -> None:
         if self.edge not in QPPC_EDGES:
