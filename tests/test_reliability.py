@@ -55,7 +55,7 @@ CASES = [
     ({"initial": {"q": [math.nan, 2.0]}}, "[initial] q[1] = nan: must be a finite number"),
     ({"initial": {"v": [0.0, -math.inf]}}, "[initial] v[2] = -inf"),
     ({"formation": {"base_poses": [[0, 0, 0, 0, 0, math.inf]] * 7}},
-     "[formation] base_poses[1] = [0, 0, 0, 0, 0, inf]"),
+     "[formation] base_poses[1] = [0, 0, 0, 0, 0, inf]: entry 6: must be a finite number"),
     ({"formation": {"spacing": math.nan}}, "[formation] spacing = nan"),
     ({"feedforward": {"scale": math.inf}}, "[feedforward] scale = inf"),
     ({"leader": {"amplitude": "abc"}},
@@ -138,6 +138,10 @@ CASES = [
     ({"faults": [{"Phi": 1.5}]}, "[[faults]] #1 Phi = 1.5: must be in (0, 1]"),
     ({"observer": {"g9": 1.0}}, "[observer]: unknown key 'g9'"),
     ({"description": 3}, "description = 3: must be a string"),
+    ({"simulation": {"log_arms": [9]}}, "[simulation] log_arms[1] = 9: arm 9 outside 1..7"),
+    ({"formation": {"arms": ["R-1"] * 2_000_000}},
+     '[formation] arms = ["R-1", "R-1", "R-1", "R-1", "R-1", "R-1", ... (2000000 entries)]'),
+    ({"name": "x" * 500}, 'name = "' + "x" * 60 + '..." (500 characters)'),
     ({"surface": {"agitsmc": {"a2": 1e300}}}, "[surface.agitsmc] a2 = 1e+300: must be a number "
                                               "of magnitude at most 1e+09"),
 ]
@@ -196,6 +200,10 @@ def test_size_limits_for_duration_override():
     (["run", "--out", ""], "--out '': give a folder name"),
     (["compare", "--duration", "-1"], "must be a finite number > 0"),
     (["view", "/nonexistent/x"], "does not exist"),
+    (["view", ".", "--out", ""], "--out '': give a file name"),
+    (["compare", "--out", ""], "--out '': give a folder name"),
+    (["urdf", "--out", ""], "--out '': give a folder name"),
+    (["run", "--out", "a\x00b"], "contains a NUL character"),
 ])
 def test_cli_bad_arguments_exit_2_with_one_line(argv, expected, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -209,7 +217,12 @@ def test_cli_bad_arguments_exit_2_with_one_line(argv, expected, capsys, tmp_path
     assert not (tmp_path / "results").exists()     # nothing was written
 
 
-def test_cli_out_paths_checked_before_the_run(tmp_path, capsys):
+def test_cli_out_paths_checked_before_the_run(tmp_path, capsys, monkeypatch):
+    import mmctl.analysis.pipeline as pipeline
+
+    def no_run(*a, **k):
+        raise AssertionError("simulate() was called before --out was checked")
+    monkeypatch.setattr(pipeline, "simulate", no_run)
     afile = tmp_path / "afile"
     afile.write_text("x")
     (tmp_path / "mine").mkdir()
@@ -218,9 +231,7 @@ def test_cli_out_paths_checked_before_the_run(tmp_path, capsys):
                           (afile / "sub", "is a file, not a folder"),
                           (tmp_path / ("x" * 250), "the name is too long"),
                           (tmp_path / "mine", "holds files mmctl did not write")):
-        t0 = time.perf_counter()
         assert main(["run", "--out", str(out), "--quiet"]) == 2
-        assert time.perf_counter() - t0 < 5.0          # refused before simulating
         assert expected in capsys.readouterr().err
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
     assert main(["run", str(tmp_path), "--quiet"]) == 2
@@ -410,15 +421,27 @@ def test_progress_eta_from_the_rate_after_start():
     import io
     p = Progress(100, enabled=True, stream=io.StringIO())
     assert p.eta(0) is None and "ETA     --" in p.line(0)       # no rate yet: never nan
-    t0 = p._t0 + 100.0                     # a long warm-up since construction ...
-    p.start()                              # ... is not counted once the loop starts
-    p._t0 = t0
+    p.start()                              # after a warm-up: the reference is now
+    t0 = p._t0
     # oracle: 50 steps in 5 s = 10 steps/s, 50 steps left -> 5 s
     assert p.eta(50, now=t0 + 5.0) == pytest.approx(5.0)
     assert "5.0s elapsed" in p.line(50, now=t0 + 5.0)
     p.start(k=20)                          # restarted at step 20
     assert p.eta(60, now=p._t0 + 4.0) == pytest.approx(4.0)    # 40 left at 10/s
     assert "nan" not in p.line(100, now=p._t0)
+
+
+def test_progress_without_start_does_not_count_the_warm_up():
+    """A loop that draws after its first step (which compiled the JIT) gets an ETA
+    from the rate after that step, without calling start()."""
+    import io
+    p = Progress(100, enabled=True, stream=io.StringIO())
+    p._t_origin = p._t0 = p._t0 - 100.0            # 100 s of warm-up before the loop
+    p.update(0)                                      # the first draw: the reference
+    ref = p._t0
+    assert ref > p._t_origin + 99.0
+    assert p.eta(50, now=ref + 5.0) == pytest.approx(5.0)          # not 105 s of history
+    assert "105.0s elapsed" in p.line(50, now=ref + 5.0)           # wall time since the start
 
 
 def test_a_registered_key_checker_refines_the_check(monkeypatch):
@@ -449,3 +472,13 @@ def test_per_joint_vectors_checked_against_urdf_arms_before_the_run(tmp_path):
                                             r"entries, the arms have 6 joints$"):
         run_and_save(s2, tmp_path / "r", duration=0.01, progress=False, figures=False)
     assert not (tmp_path / "r").exists()
+
+
+def test_arms_with_different_joint_counts_named_1_based(tmp_path):
+    from mmctl.analysis.pipeline import build_system
+    raw = _deep_merge(PAPER, {"formation": {"arms": ["R-1", "R-2", "R-3", "ur5", "R-5", "R-6",
+                                                     "R-7"]}})
+    s = scenario_from_dict(raw, source="mix.toml", name="mix")
+    with pytest.raises(ScenarioError, match=r'^mix\.toml: \[formation\] arms\[4\] = "ur5" has 6 '
+                                            r'joints, arms\[1\] = "R-1" has 2'):
+        build_system(s)

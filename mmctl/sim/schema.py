@@ -13,7 +13,7 @@ Adding a key
    :mod:`mmctl.sim.scenario` (or to the component's parameter dataclass);
 2. add one line to the section's table in :data:`SECTION_KEYS`, e.g.::
 
-       SECTION_KEYS["simulation"]["log_arms"] = Selection()     # "all" or [1, 3]
+       SECTION_KEYS["plant"]["friction"] = Vector(scalar=True)  # a number or one per joint
 
    (or call :func:`add_key` from your own module). Component sections
    (``[surface.<kind>]``, ``[learner]``, ``[observer]``, ``[qppc]``,
@@ -47,8 +47,19 @@ class Bad(Exception):
         self.problem, self.index, self.value = problem, index, value
 
 
+#: a message shows at most this many entries of a list (and this many characters of a
+#: string), so that a huge value still gives a readable line
+_SHOW_ENTRIES, _SHOW_CHARS = 8, 60
+
+
 def toml_repr(v: Any) -> str:
-    """A value written as in a TOML file (strings quoted, true/false, nan/inf)."""
+    """A value written as in a TOML file (strings quoted, true/false, nan/inf); long
+    lists and strings are shortened (``[1, 2, ... (200000 entries)]``)."""
+    if isinstance(v, str) and len(v) > _SHOW_CHARS:
+        return toml_repr(v[:_SHOW_CHARS])[:-1] + f'..." ({len(v)} characters)'
+    if isinstance(v, (list, tuple)) and len(v) > _SHOW_ENTRIES:
+        head = ", ".join(toml_repr(x) for x in v[:_SHOW_ENTRIES - 2])
+        return f"[{head}, ... ({len(v)} entries)]"
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
@@ -230,7 +241,7 @@ class ListOf:
                 out.append(self.elem(x))
             except Bad as exc:
                 if exc.index is not None:       # nested: keep the innermost index
-                    raise Bad(f"entry {k}: {exc.problem}" if n > 1 else exc.problem,
+                    raise Bad(f"entry {exc.index}: {exc.problem}",
                               index=k, value=x) from None
                 raise Bad(exc.problem, index=k, value=x) from None
         return tuple(out)
