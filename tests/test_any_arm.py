@@ -210,6 +210,32 @@ def test_bad_new_keys_give_one_line(over, expect):
     assert "\n" not in msg and "any-arm.toml" in msg and expect in msg, msg
 
 
+def test_new_readings_agree_between_the_combined_and_batched_backends():
+    scen = _any("ur5", disturbance={"amplitude": 0.01}, plant={"mass_error": 0.1},
+                actuators={"effort_scale": 0.05})
+    a = simulate(scen, duration=0.5, progress=False)
+    b = simulate(scen.with_overrides({"simulation": {"dynamics": "batched"}}), duration=0.5,
+                 progress=False)
+    assert a.ok and b.ok and b.meta["dynamics"] == "ArmBatch"
+    assert max(max(r) for r in a.meta["saturated_s"]) > 0          # the limits bind
+    for k in ("q", "dq", "tau_cmd", "gamma1", "theta"):
+        scale = max(np.abs(a.traj[k]).max(), 1e-12)
+        assert np.abs(a.traj[k] - b.traj[k]).max() <= 1e-9 * scale, k
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["--arms", "ur5,nosuch"], "nosuch"),
+    (["--duration", "3"], "--duration 3: must exceed Ta"),
+    (["--model-error", "1.5"], "--model-error 1.5"),
+    (["--workers", "0"], "--workers 0"),
+])
+def test_robustness_bad_input_is_one_line(argv, expect, capsys):
+    from mmctl.cli import main
+    assert main(["robustness", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and expect in err and "Traceback" not in err, err
+
+
 # ------------------------------------------------------------ the matrix (short)
 def test_robustness_matrix_short_horizon(capsys, tmp_path):
     """ur3, panda and double_pendulum over every fault case and level, 7.5 s (faults

@@ -46,9 +46,9 @@ def run(args) -> int:
                             f"(the targets are measured after Ta)")
     if not 0.0 <= args.model_error < 1.0:
         raise ScenarioError(f"--model-error {args.model_error:g}: must be >= 0 and < 1")
-    workers = args.workers or os.cpu_count() or 1
-    if workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers {args.workers}: must be >= 1")
+    workers = args.workers or os.cpu_count() or 1
     tasks = rb.cases(arms, duration=args.duration, model_error=args.model_error,
                      scenario=args.scenario)
     tty = sys.stderr.isatty() and not args.json

@@ -14,7 +14,16 @@ The engine owns time. Per step ``k`` (t = k dt) it
    state: semi-implicit Euler (the controller is sampled and held over the step, as a
    digital controller would be; q̈ = q̈_free + M⁻¹ τ_applied since ABA is affine in τ);
 4. with ``integrator = "rk4"``, integrates the plant itself with four ABA calls under
-   the held torque (the controller's states stay explicit Euler).
+   the held torque (the controller's states stay explicit Euler); with ``[plant]``
+   active (:mod:`mmctl.sim.plant`) the plant is a perturbed copy of the controller's
+   model, integrated here (one more ABA per step, semi-implicit Euler) while the
+   step's Ht and feed-forward come from the nominal model.
+
+Issue 14's readings live in the fused step too (each off in ``paper.toml``): the
+computed-torque inner loop (``[feedforward] kind = "inverse_dynamics"``: the controller
+sees Ht = 1 and τ = M(q) u + C q̇ + G, M u from the step's M⁻¹), the actuator effort
+limits with anti-windup (``[actuators]``, :mod:`mmctl.control.actuators`) and the
+QPPC edge law (``[qppc] edge``).
 
 Every component hands the step its parameters and state as kernel data
 (:mod:`mmctl._kdata`, :mod:`mmctl.sim.plan`); the component classes' ``compute`` /
