@@ -7,7 +7,9 @@ both from the Pinocchio model the controller holds, times ``scale``.
 τ = M(q) u + scale (C(q, q̇) q̇ + G(q)): the stack designs u in acceleration units
 (the controller then sees Ht = 1, and the closed loop it acts on is q̈ = u + M⁻¹Γ);
 the engine forms M(q) u from Pinocchio's M⁻¹ (a Cholesky solve per arm block) and
-adds the row :meth:`torque` returns (C q̇ + G). In the paper's
+adds the row :meth:`torque` returns (C q̇ + G). In that mode the controller's outputs
+(τh, τγ: the logged ``tau_h``, the ``ISV_feedback`` integral) are accelerations in
+rad/s²; ``tau_cmd`` and ``tau_applied`` stay torques. In the paper's
 constant-gravity mode G is a constant, computed once; otherwise it is re-evaluated
 every step (:meth:`FeedForward.torque`)."""
 from __future__ import annotations

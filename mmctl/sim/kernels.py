@@ -6,8 +6,13 @@ and M⁻¹(q) (both from Pinocchio) it evaluates the leader and the observer (eq
 the controller (:func:`mmctl.control.kernels.controller_calc`: QPPC, sliding surface,
 basis, learner, fault compensation), the feed-forward, the actuator faults (eq. 4),
 logs, accumulates the metrics and integrates every state (semi-implicit Euler; the
-plant's q̈ = q̈_free + M⁻¹ τ_applied, ABA being affine in τ; or, for RK4, everything
-but the plant, which the engine then integrates with four ABA calls).
+plant's q̈ = q̈_free + M⁻¹ τ_applied, ABA being affine in τ; or, for RK4 and for a
+``[plant]`` model, everything but the plant, which the engine then integrates).
+Issue 14: with the inverse-dynamics feed-forward the controller sees Ht = 1 and the
+command is M(q) u + C q̇ + G (M u by :func:`~mmctl.control.kernels.mass_times` on the
+arm's M⁻¹ block); the actuators' segment (``C_ACT``) clamps the command at the effort
+limits and the controller's :func:`~mmctl.control.kernels.controller_antiwindup`
+freezes its integrators on the saturated joints.
 
 Data. Every component hands the engine a :class:`~mmctl._kdata.KernelData` segment
 (its parameters, named by slot constants next to its own kernel). The engine's plan
@@ -20,7 +25,7 @@ and never reads inside one. The engine's own layout is named here:
   ``X_Q, X_DQ`` (plant), ``X_OBS`` .. +3 (observer q̂, v, h), ``X_CTRL`` .. +3 (the
   controller's rows, :data:`mmctl.control.kernels.CX_ROWS`);
 * ``S`` (rows, m): the engine's signals ``S_*`` (Ht, commands, the free torque,
-  metric accumulators);
+  metric accumulators, the actuators' saturation side and saturated time);
 * ``W``: the controller's workspace (rows ``CW_*``), ``TH, ring, wd, ist, fst``: the
   learner's memory, both owned by the controller's kernel data;
 * ``LOG`` (samples, width): t, β, envelope, q_L, v_0, h_0 (N each), then the 13 logged
