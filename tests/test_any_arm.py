@@ -266,7 +266,7 @@ def test_robustness_matrix_short_horizon(capsys, tmp_path):
 
 @pytest.mark.slow
 def test_full_robustness_matrix_holds_what_docs_reproduction_reports():
-    """The full matrix (19 arms x 3 fault cases x 4 levels, 15 s; ≈ 65 s on 2 workers,
+    """The full matrix (19 arms x 3 fault cases x 4 levels, 15 s; ≈ 120 s on 2 workers,
     benchmarks/README.md): the measured claims of docs/reproduction.md "Any arm"."""
     from mmctl.study import robustness as rb
     rows = rb.run_cases(rb.cases(rb.default_arms()), workers=2)
@@ -278,4 +278,4 @@ def test_full_robustness_matrix_holds_what_docs_reproduction_reports():
             assert r["status"] == "ok" and r["max_abs_tracking_error_after_Ta"] < 1e-3, r
             assert r["reversals_per_s"] < 5, r
     held = sum(rb.verdict(r).startswith("ok") for r in rows)
-    assert held >= 80, held                       # 83 of 228 measured
+    assert held >= 110, held                      # 114 of 228 measured
