@@ -41,7 +41,7 @@ def _any(arm="ur5", **over):
 # ------------------------------------------------------------------ R-6 computed torque
 def test_inverse_dynamics_closed_loop_is_qdd_equals_u():
     scen = _any("panda", compensation={"enabled": False}, actuators={"saturate": False},
-                simulation={"log_dt": 0.001})
+                simulation={"dt": 0.001, "log_dt": 0.001})
     seen = []
     res = simulate(scen, duration=0.3, progress=False,
                    monitor=lambda k, t, v: seen.append((v.F.copy(), v.dsigma_dqdot.copy())))
