@@ -10,12 +10,10 @@ saturation with conditional integration (numpy), the [plant] model (the perturbe
 Formation the System builds, its ABA at the full torque plus friction)."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from mmctl.errors import DomainError, MmctlError, SimulationError
-from mmctl.sim.engine import LOG_KEYS_NN, System, _check_finite, domain_to_simulation_error
+from mmctl.sim.engine import LOG_KEYS_NN, System, domain_to_simulation_error
 from mmctl.sim.plant import friction_torque
 
 
