@@ -19,7 +19,8 @@ import sys
 from ..errors import MmctlError
 
 #: sub-command modules, in the order ``mmctl --help`` lists them
-COMMANDS = ("urdf", "validate", "model", "run", "bench", "compare", "sweep", "view")
+COMMANDS = ("urdf", "validate", "model", "run", "bench", "compare", "sweep", "view",
+            "robustness")
 
 
 def finite_number(text: str) -> float:
