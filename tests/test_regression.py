@@ -36,12 +36,21 @@ def _leaves(x, path=""):
         yield path, x
 
 
+#: measures defined only after Ta, which the recorded engine reported as 0 for a run
+#: that stopped before Ta and which now say n/a (None), as issue 12 asks
+NA_BEFORE_TA = {".envelope_violations", ".tau_reversals_per_s", ".tau_reversals_per_s_max"}
+
+
 def assert_same_metrics(new: dict, old: dict) -> None:
     new_leaves = dict(_leaves(json.loads(json.dumps(new))))
+    stopped_before_ta = (old.get("t_end") is not None and old.get("Ta") is not None
+                         and old["t_end"] < old["Ta"])
     bad = []
     for path, ov in _leaves(old):
         assert path in new_leaves, f"metric {path} disappeared"
         nv = new_leaves[path]
+        if stopped_before_ta and path in NA_BEFORE_TA and ov == 0 and nv is None:
+            continue
         if isinstance(ov, float) and isinstance(nv, (int, float)) and not isinstance(nv, bool):
             if not (math.isclose(nv, ov, rel_tol=RTOL, abs_tol=1e-12)):
                 bad.append(f"{path}: {nv!r} != {ov!r}")
