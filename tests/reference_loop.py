@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from mmctl.errors import DomainError, MmctlError, SimulationError
-from mmctl.sim.engine import LOG_KEYS_NN, System, domain_to_simulation_error
+from mmctl.sim.engine import (LOG_KEYS_NN, System, _check_finite,  # noqa: F401
+                              domain_to_simulation_error)
 from mmctl.sim.plant import friction_torque
 
 
@@ -158,23 +159,3 @@ def _rk4_plant(form, q, dq, tau_app, sysm, t, dt):
     k4q, k4v = f(t + dt, q + dt * k3q, dq + dt * k3v)
     return (q + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
             dq + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
-
-
-def _check_finite(t: float, context=None, **arrays) -> None:
-    for name, a in arrays.items():
-        if not np.isfinite(a).all():
-            bad = np.argwhere(~np.isfinite(a))[0]
-            arm = int(bad[0]) if a.ndim >= 1 else None
-            jnt = int(bad[1]) if a.ndim >= 2 else None
-            where = f"arm {arm + 1}" + (f", joint {jnt + 1}" if jnt is not None else "")
-            hint = ""
-            if context is not None:
-                E, tau = context
-                with np.errstate(invalid="ignore"):
-                    hint = (f"; the step before: max |E| = {np.nanmax(np.abs(E)):.4g} rad, "
-                            f"max |tau_cmd| = {np.nanmax(np.abs(tau)):.4g} N*m")
-            raise SimulationError(f"t = {t:.4f} s: {name} went non-finite at {where} "
-                                  f"(value {float(a[tuple(bad)])!r}){hint}", time=t, arm=arm,
-                                  joint=jnt, quantity=name, value=float(a[tuple(bad)]))
-
-

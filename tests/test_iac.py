@@ -25,17 +25,7 @@ from mmctl.control.qppc import QPPC, QPPCParams
 from mmctl.control.surfaces import make_surface
 from mmctl.errors import ParameterError
 
-A = -0.5
-W = 0.1
-FS = (0.5, 1.0, 2.0)
-DT = 2e-3
-SIG0 = 2.0
-T_RESET = 2.0
-
-
-def riccati_P(a, F, w):
-    F = np.asarray(F, dtype=float)
-    return (-(w - 2 * a) + np.sqrt((w - 2 * a) ** 2 + 4 * F ** 2)) / (2 * F ** 2)
+from scalar_plant import A, DT, FS, SIG0, T_RESET, W, riccati_P  # noqa: F401
 
 
 @functools.lru_cache(maxsize=None)
