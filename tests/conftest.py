@@ -7,7 +7,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 try:
     from hypothesis import settings as _hyp_settings
 
-    _hyp_settings.register_profile("default", max_examples=150, deadline=None)
+    # the default profile is derandomized: the same examples on every run (a CI run is
+    # reproducible); the long profile explores new ones each time
+    _hyp_settings.register_profile("default", max_examples=150, deadline=None, derandomize=True)
     _hyp_settings.register_profile("long", max_examples=3000, deadline=None)
     _hyp_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 except ImportError:  # pragma: no cover - hypothesis is in the test extra

@@ -45,9 +45,12 @@ def _leaves(tree, path=()):
 
 LEAVES = [(name, path, value) for name, raw in RAW.items() for path, value in _leaves(raw)]
 #: keys that take a number or a list of numbers (one per joint)
-SCALAR_OR_LIST = {"amplitude", "offset", "q", "dq", "qhat", "v", "h", "bias"}
+SCALAR_OR_LIST = {"amplitude", "offset", "q", "dq", "qhat", "v", "h", "bias", "q_error"}
 #: keys that take "all" or a list of indices
 SELECTIONS = {"arms", "joints"}
+#: per-joint vectors that also take a word derived from the arm (R-6..R-10: "neutral",
+#: "mid_limits", "leader"): a string, a number or a list are all of their kinds
+VECTOR_OR_WORD = {"offset", "q", "qhat"}
 
 _weird = st.one_of(
     st.text(max_size=6), st.booleans(), st.just(math.nan), st.just(math.inf),
@@ -132,6 +135,8 @@ def _must_fail(key, old, new) -> bool:
         allowed |= {("list", "number"), ("number", "list")}
     if key in SELECTIONS:
         allowed |= {("list", "str"), ("str", "list")}
+    if key in VECTOR_OR_WORD:
+        allowed |= {("str", "number"), ("str", "list"), ("number", "str"), ("list", "str")}
     return (a, b) not in allowed
 
 

@@ -15,6 +15,7 @@ import re
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -91,3 +92,15 @@ def test_corrupted_table2_urdf_is_a_clean_error_or_a_valid_model(text):
     assert math.isfinite(arm.total_mass) and arm.total_mass >= 0
     for inertia in arm.model.inertias:
         assert np.all(np.isfinite(inertia.lever)) and np.all(np.isfinite(inertia.inertia))
+
+
+def test_an_implausible_link_mass_is_refused_in_one_line():
+    """Found by the property test: a 3.2e25 kg link was accepted and its mass matrix was
+    not numerically positive definite."""
+    from mmctl.models import table2_urdf_string
+    text = table2_urdf_string("R-4").replace('<mass value="1.9"/>',
+                                             '<mass value="3.2202818441514582e+25"/>', 1)
+    assert 'value="3.2202818441514582e+25"' in text
+    with pytest.raises(MmctlError, match="more than 100000 kg") as exc:
+        ArmModel.from_urdf(text)
+    assert "\n" not in str(exc.value)

@@ -347,6 +347,13 @@ def _inertia_text(I: np.ndarray) -> str:
     return " ".join(f"{k}={float(I[i, j]):g}" for k, (i, j) in zip(_INERTIA_KEYS, idx))
 
 
+#: the largest link mass (kg) and principal moment (kg m²) accepted: beyond them a
+#: value is a typo or a unit error, and the mass matrix loses its positive definiteness
+#: to rounding (a 3e25 kg link made M's smallest eigenvalue -4e9, found by the property test)
+MAX_LINK_MASS = 1e5
+MAX_LINK_INERTIA = 1e6
+
+
 def check_inertials(robot: yourdfpy.Robot, label: str) -> None:
     """Physical consistency of every link's inertial (parsed by yourdfpy)."""
     for link in robot.links:
@@ -361,6 +368,12 @@ def check_inertials(robot: yourdfpy.Robot, label: str) -> None:
         if not math.isfinite(m) or not np.all(np.isfinite(I)):
             raise ModelError(f"{where} has a non-finite mass or inertia value")
         zero_tensor = not np.any(I)
+        if m > MAX_LINK_MASS:
+            raise ModelError(f"{where} <mass value={float(m):g}>: more than {MAX_LINK_MASS:g} kg "
+                             f"(a unit error?)")
+        if np.max(np.abs(I)) > MAX_LINK_INERTIA:
+            raise ModelError(f"{where} <inertia {_inertia_text(I)}>: a moment above "
+                             f"{MAX_LINK_INERTIA:g} kg m^2 (a unit error?)")
         if m < 0 or (m == 0 and not zero_tensor):
             raise ModelError(f"{where} <mass value={float(m):g}>: mass must be > 0 "
                              f"(mass 0 only for a massless frame with a zero inertia tensor)")
