@@ -177,6 +177,14 @@ def test_log_arms_subset_keeps_every_arm_in_the_metrics():
     np.testing.assert_array_equal(part.traj["q"], full.traj["q"][:, [1, 4]])
     for k in full.integrals:
         np.testing.assert_array_equal(part.integrals[k], full.integrals[k])
+    # metrics.json of the subset run still covers every arm (full-rate extremes)
+    from mmctl.analysis.metrics import compute_metrics
+    m = compute_metrics(part.traj, part.meta, integrals=part.integrals)
+    mf = compute_metrics(full.traj, full.meta, integrals=full.integrals)
+    assert m["arms"] == 7 and len(m["per_arm"]["IAE"]) == 7
+    assert len(m["peak_abs_tau"]["per_arm"]) == 7
+    assert m["peak_abs_tau"]["overall"] >= mf["peak_abs_tau"]["overall"]   # between samples too
+    assert m["per_joint"] == mf["per_joint"]
 
 
 def _has_log_arms() -> bool:

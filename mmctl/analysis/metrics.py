@@ -234,6 +234,21 @@ def convergence_measures(traj: Mapping, meta: Mapping | None = None, *,
             "window_s": window_s, "window_used_s": wlen, "mean_abs_E_last_window": mlast}
 
 
+#: the engine's full-rate per-arm extremes (SimulationResult.integrals)
+FULL_RATE_EXTREMES = ("max_abs_E_after_Ta", "max_abs_tracking_error_after_Ta", "peak_abs_tau",
+                      "peak_abs_tau_after_Ta")
+
+
+def _full_rate_extremes(integrals, n: int, N: int) -> dict | None:
+    """The engine's full-rate extremes as (n, N) arrays, or None if it gave none."""
+    if integrals is None or not all(k in integrals for k in FULL_RATE_EXTREMES):
+        return None
+    out = {k: np.asarray(integrals[k], dtype=float) for k in FULL_RATE_EXTREMES}
+    if any(a.shape != (n, N) for a in out.values()):
+        raise ParameterError(f"integrals: the full-rate extremes must have shape ({n}, {N})")
+    return out
+
+
 def _stat_block(x: np.ndarray | None) -> dict:
     """{"per_arm": (n,N), "per_joint": max over arms (N,), "overall": max} of an (n,N) array."""
     if x is None:
@@ -356,6 +371,14 @@ def compute_metrics(traj: Mapping[str, np.ndarray], meta: Mapping, *, Ta: float 
     peak_after = np.max(np.abs(tau[after]), axis=0) if has_after else None
     peak_block = _stat_block(peak)
     peak_block["after_Ta"] = _stat_block(peak_after)
+    # the engine's full-rate extremes (every arm, every step): they replace the logged
+    # ones when only some arms were logged (meta["log_arms"]), so that the extremes of
+    # metrics.json still cover the whole formation
+    full = _full_rate_extremes(integrals, n_all, N)
+    if full is not None and meta.get("log_arms") is not None:
+        max_E, max_track = full["max_abs_E_after_Ta"], full["max_abs_tracking_error_after_Ta"]
+        peak_block = _stat_block(full["peak_abs_tau"])
+        peak_block["after_Ta"] = _stat_block(full["peak_abs_tau_after_Ta"])
 
     # ---- envelope violations (once beta < 1)
     constrained = (beta < 1.0) if beta is not None else np.isfinite(env)
