@@ -61,17 +61,12 @@ def assert_same_metrics(new: dict, old: dict) -> None:
 
 
 
-def _jsonable(m):
-    from mmctl.analysis.metrics import to_jsonable
-    return to_jsonable(m)
-
-
 def test_paper_run_matches_the_recorded_metrics():
     scen = load_scenario("paper")
     res = simulate(scen, progress=False)
     assert res.status == "ok"
     m = compute_metrics(res.traj, res.meta, Ta=scen.qppc.Ta, integrals=res.integrals)
-    assert_same_metrics(_jsonable(m), BASELINE["paper"])
+    assert_same_metrics(m, BASELINE["paper"])
 
 
 STRATEGY_OVERRIDES = {
@@ -90,4 +85,4 @@ def test_compare_runs_match_the_recorded_metrics(reading, strategy):
     scen = load_scenario(reading).with_overrides(STRATEGY_OVERRIDES[strategy])
     res = simulate(scen, progress=False)
     m = compute_metrics(res.traj, res.meta, Ta=scen.qppc.Ta, integrals=res.integrals)
-    assert_same_metrics(_jsonable(m), BASELINE[f"compare/{reading}/{strategy}"])
+    assert_same_metrics(m, BASELINE[f"compare/{reading}/{strategy}"])

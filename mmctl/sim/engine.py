@@ -58,6 +58,7 @@ from ..models import Formation, load_arm
 from ..models.batch import ArmBatch
 from ..multiagent.leader import SinusoidLeader
 from ..multiagent.observer import DistributedObserver
+from ..control import kernels as ck
 from . import kernels as sk
 from .disturbance import Disturbance
 from .plan import LOG_KEYS_NN, Plan
@@ -247,28 +248,23 @@ class StepView:
 
     @property
     def sigma(self) -> np.ndarray:
-        from ..control import kernels as ck
         return self._row(self._plan.W, ck.CW_SIGMA)
 
     @property
     def F(self) -> np.ndarray:
         """Input gain of σ̇ = F τ + f (eq. 21)."""
-        from ..control import kernels as ck
         return self._row(self._plan.W, ck.CW_F)
 
     @property
     def dsigma_dqdot(self) -> np.ndarray:
-        from ..control import kernels as ck
         return self._row(self._plan.W, ck.CW_DSDQ)
 
     @property
     def tau_h(self) -> np.ndarray:
-        from ..control import kernels as ck
         return self._row(self._plan.W, ck.CW_TAUH)
 
     @property
     def E(self) -> np.ndarray:
-        from ..control import kernels as ck
         return self._row(self._plan.W, ck.CW_E)
 
     def _th(self, which) -> np.ndarray:
@@ -279,12 +275,10 @@ class StepView:
     @property
     def phi(self) -> np.ndarray:
         """The critic basis φ (n, N, K) the learner saw this step (zeros without one)."""
-        from ..control import kernels as ck
         return self._th(ck.TH_PHI)
 
     @property
     def grad_phi(self) -> np.ndarray:
-        from ..control import kernels as ck
         return self._th(ck.TH_GRAD)
 
     @property
@@ -464,7 +458,6 @@ def _check_finite(t: float, context=None, **arrays) -> None:
 def _raise(plan: Plan, code: int, k: int) -> None:
     """Turn a fused-step error code into the SimulationError that names the time, arm,
     joint and quantity."""
-    from ..control import kernels as ck
     sysm = plan.sysm
     t = k * plan.dt
     v = plan.nn

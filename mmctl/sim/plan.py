@@ -105,7 +105,7 @@ class Plan:
         self.W[ck.CW_ONES] = 1.0
         self.TH, self.ring, self.wd, self.ist, self.fst = ctrl_kd.memory
         self.LW = 3 + 3 * N + sk.N_LOGGED * ml + ml * self.KWLOG
-        self.LOG = _log_buffer(steps // self.log_every + 1, self.LW)
+        self.LOG, self.log_on_disk = _log_buffer(steps // self.log_every + 1, self.LW)
 
     def args(self, k: int, ddq0, Minv) -> tuple:
         return (k, self.P, self.IP, ddq0, Minv, self.X, self.XD, self.S, self.W, self.TH,
@@ -126,7 +126,7 @@ class Plan:
         L = self.LOG[:li]
         # in memory: copies; a log on disk (larger than LOG_IN_MEMORY_BYTES): views of the
         # mapped file, read page by page by whoever uses them (the npz writer streams)
-        take = (lambda a: a) if _is_mapped(self.LOG) else (lambda a: a.copy())
+        take = (lambda a: a) if self.log_on_disk else (lambda a: a.copy())
         out = {"t": take(L[:, 0]), "beta": take(L[:, 1]), "envelope": take(L[:, 2])}
         for c, key in enumerate(("q_L", "v_0", "h_0")):
             out[key] = take(L[:, 3 + c * N:3 + (c + 1) * N])
@@ -141,13 +141,13 @@ class Plan:
 #: a log larger than this goes to a memory-mapped temporary file (unlinked at once: the
 #: OS frees it with the last reference), so a long or wide run's memory stays bounded
 LOG_IN_MEMORY_BYTES = 512 * 1024 ** 2
-_MAPPED: set[int] = set()
 
 
-def _log_buffer(rows: int, width: int) -> np.ndarray:
-    """The log array: in memory, or on disk beyond :data:`LOG_IN_MEMORY_BYTES`."""
+def _log_buffer(rows: int, width: int) -> tuple[np.ndarray, bool]:
+    """(the log array, whether it is on disk): in memory, or a mapped temporary file
+    beyond :data:`LOG_IN_MEMORY_BYTES`."""
     if rows * width * 8 <= LOG_IN_MEMORY_BYTES:
-        return np.empty((rows, width))
+        return np.empty((rows, width)), False
     import os
     import tempfile
     fd, path = tempfile.mkstemp(prefix="mmctl-log-", suffix=".f64")
@@ -157,10 +157,4 @@ def _log_buffer(rows: int, width: int) -> np.ndarray:
     finally:
         os.close(fd)
         os.unlink(path)
-    arr = np.asarray(mm)                  # a plain ndarray view of the mapping (numba)
-    _MAPPED.add(id(arr))
-    return arr
-
-
-def _is_mapped(a: np.ndarray) -> bool:
-    return id(a) in _MAPPED
+    return np.asarray(mm), True           # a plain ndarray view of the mapping (numba)

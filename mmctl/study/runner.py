@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TypedDict
 
@@ -112,9 +112,6 @@ def run_tasks(tasks: Sequence[RunTask], workers: int = 1,
 
     def report(done: int, total: int, r: RunSummary) -> None:
         emit(_progress_line(done, total, r))
-    out = run_many(tasks, fn=run_task, workers=0 if local else min(workers, len(tasks)),
-                   scheduler=scheduler, client=client, progress=report, label="runs")
-    for r in out:
-        if not isinstance(r, Mapping) or "reading" not in r:
-            raise MmctlError(f"mmctl compare: a run failed on its worker: {r}")
-    return out
+    return run_many(tasks, fn=run_task, workers=0 if local else min(workers, len(tasks)),
+                    scheduler=scheduler, client=client, progress=report, label="runs",
+                    raise_errors=True)
