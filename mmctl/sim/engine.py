@@ -386,14 +386,13 @@ def _stacked(dyn):
     if isinstance(dyn, Formation):
         return dyn.aba_minv
     nv = dyn.n * dyn.dof
-    views = {}
+    last = [None, None]                 # the backend's buffer and its (nv, N) view
 
     def aba_minv(q, dq, tau):
         ddq, Minv = dyn.aba_minv(q, dq, tau)
-        v = views.get(id(Minv))
-        if v is None:
-            v = views[id(Minv)] = Minv.reshape(nv, dyn.dof)
-        return ddq, v
+        if Minv is not last[0]:
+            last[0], last[1] = Minv, Minv.reshape(nv, dyn.dof)
+        return ddq, last[1]
     return aba_minv
 
 
