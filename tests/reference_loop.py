@@ -6,8 +6,10 @@ issue 9; the tests keep it as an independent computation of the same laws.
 
 Issue 14's options, written independently here: the computed-torque inner loop
 (τ = M(q) u + C q̇ + G with M from CRBA, the controller seeing Ht = 1), the actuator
-saturation with conditional integration (numpy), the [plant] model (the perturbed
-Formation the System builds, its ABA at the full torque plus friction)."""
+saturation with conditional integration (numpy; per joint, or the arm's feedback scaled
+by one factor found here by bisection), the [plant] model (the perturbed Formation the
+System builds, its ABA at the full torque plus friction), the disturbance observer
+(its own Euler steps on the class's estimate and derivative)."""
 from __future__ import annotations
 
 import numpy as np
@@ -33,10 +35,14 @@ def reference_simulate(scenario, duration):
     plant, pcfg = sysm.plant, s.plant
     act = sysm.actuators
     sat_on, aw_on = act.saturate, bool(s.actuators.antiwindup)
+    scale_mode = s.actuators.mode == "scale"
+    dob = sysm.dob
+    dob_on = dob.active and ff_kind == "inverse_dynamics"
 
     st = sysm.initial_state()
     q, dq, qhat, v, h = st["q"], st["dq"], st["qhat"], st["v"], st["h"]
     surf, theta, g1, g2 = st["surface"], st["theta"], st["gamma1"], st["gamma2"]
+    z = dob.initial_state(dq)
 
     n_log = steps // log_every + 1
     log = {k: np.full((n_log, n, N), np.nan) for k in LOG_KEYS_NN}
@@ -70,19 +76,27 @@ def reference_simulate(scenario, duration):
             except DomainError as exc:
                 raise domain_to_simulation_error(exc, t) from None
             tau_cmd = out.tau_gamma
+            tau_ff = np.zeros_like(tau_cmd)
             if ff_kind == "gravity":
-                tau_cmd = tau_cmd + ff_scale * form.gravity(q)
+                tau_ff = ff_scale * form.gravity(q)
             elif ff_kind == "nonlinear":
-                tau_cmd = tau_cmd + ff_scale * form.nonlinear_effects(q, dq)
+                tau_ff = ff_scale * form.nonlinear_effects(q, dq)
             elif ff_kind == "inverse_dynamics":
                 M = form.mass_matrix(q)
-                tau_cmd = np.einsum("nab,nb->na", M, tau_cmd) \
-                    + ff_scale * form.nonlinear_effects(q, dq)
+                u = tau_cmd
+                if dob_on:
+                    u = u - dob.estimate(z, dq)
+                tau_cmd = np.einsum("nab,nb->na", M, u)
+                tau_ff = ff_scale * form.nonlinear_effects(q, dq)
+            tau_cmd = tau_cmd + tau_ff
+            tau_unlimited = tau_cmd
             surf_dot, g1_dot, g2_dot = out.surface_dot, out.gamma1_dot, out.gamma2_dot
             theta_dot = out.theta_dot
             if sat_on:
                 lim = act.limit
                 side = np.where(tau_cmd > lim, 1.0, np.where(tau_cmd < -lim, -1.0, 0.0))
+                if scale_mode:
+                    tau_cmd, side = _scale_to_limits(tau_cmd, tau_ff, lim, side)
                 tau_cmd = np.clip(tau_cmd, -lim, lim)
                 if aw_on and side.any():
                     on = side != 0
@@ -90,6 +104,10 @@ def reference_simulate(scenario, duration):
                     g1_dot = np.where(on & (g1_dot > 0), 0.0, g1_dot)
                     g2_dot = np.where(on & (g2_dot > 0), 0.0, g2_dot)
                     theta_dot = np.where(on[..., None], 0.0, theta_dot)
+            if dob_on:                   # u_eff: the model's acceleration of the command sent
+                u_eff = u + np.einsum(
+                    "nab,nb->na", Minv, tau_cmd - tau_unlimited)
+                z_dot = dob.derivative(z, dq, u_eff)
             tau_app = sysm.apply_faults(tau_cmd, t)
             tau_tot = tau_app + sysm.disturbance(t)
 
@@ -127,6 +145,8 @@ def reference_simulate(scenario, duration):
                 ddq = plant.forward_dynamics(q, dq, tau_tot + friction_torque(pcfg, dq))
                 dq = dq + dt * ddq
                 q = q + dt * dq
+            if dob_on:
+                z = z + dt * z_dot
             qhat = qhat + dt * qhat_dot
             v = v + dt * v_dot
             h = h + dt * h_dot
@@ -147,6 +167,27 @@ def reference_simulate(scenario, duration):
     return traj, integrals, status, sysm
 
 
+
+
+def _scale_to_limits(tau, ff, lim, side):
+    """Per arm, the largest α in [0, 1] (bisection, 60 halvings) with every joint of
+    ff + α (τ − ff) within its limit, joints whose feed-forward alone exceeds the limit
+    left out; (the scaled command, the side of the cut on every joint of a cut arm)."""
+    fb = tau - ff
+    out, side = tau.copy(), side.copy()
+    for i in range(tau.shape[0]):
+        use = np.abs(ff[i]) < lim[i]
+        def fits(a):
+            return np.all(np.abs(ff[i][use] + a * fb[i][use]) <= lim[i][use])
+        if fits(1.0):
+            continue
+        lo, hi = 0.0, 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+        out[i] = ff[i] + lo * fb[i]
+        side[i] = np.where(fb[i] != 0, np.sign(fb[i]), 0.0)
+    return out, np.where(np.abs(out) > lim, np.sign(out), side)
 
 
 def _rk4_plant(form, q, dq, tau_app, sysm, t, dt):

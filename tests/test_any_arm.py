@@ -124,7 +124,9 @@ def test_qppc_edge_saturate_is_the_tangent_line_past_the_clamp_point():
 
 def test_edge_saturate_keeps_a_run_going_that_stop_ends():
     over = {"qppc": {"beta0": 2.0, "beta_inf": 0.02, "Ta": 0.5, "edge": "stop"},
-            "disturbance": {"amplitude": 0.05}}
+            "disturbance": {"amplitude": 0.05},           # unrejected (R-11 off)
+            "disturbance_observer": {"bandwidth": 0.0},
+            "actuators": {"mode": "clamp"}}              # R-12 alone keeps it inside
     stop = simulate(_any("double_pendulum", **over), duration=1.5, progress=False)
     over["qppc"]["edge"] = "saturate"
     sat = simulate(_any("double_pendulum", **over), duration=1.5, progress=False)

@@ -53,6 +53,10 @@ CONTEXT = {
     ("actuators", None, "saturate"): {"actuators": {"effort_scale": 0.05}},
     ("actuators", None, "effort_scale"): {"actuators": {"saturate": True, "effort_scale": 0.05}},
     ("actuators", None, "antiwindup"): {"actuators": {"saturate": True, "effort_scale": 0.05}},
+    ("actuators", None, "mode"): {"actuators": {"saturate": True, "effort_scale": 0.0005},
+                                  "feedforward": {"kind": "none"}},
+    # the disturbance observer acts on the computed-torque loop only
+    ("disturbance_observer", None, "bandwidth"): {"feedforward": {"kind": "inverse_dynamics"}},
     # the Coulomb velocity scale acts with a Coulomb term, the seed with a model error
     ("plant", None, "coulomb_velocity"): {"plant": {"coulomb": 0.5}},
     ("plant", None, "seed"): {"plant": {"mass_error": 0.2}},
@@ -111,7 +115,7 @@ CHOICES = {"h_law": ("closed", "coupled"), "gain_exponent": ("2c", "c"),
            "input_gain": ("paper", "exact"), "error": ("raw", "qppc"),
            "integrator": ("semi-implicit-euler", "rk4"), "gravity": ("paper", "physical"),
            "kind": ("none", "gravity", "nonlinear"), "edge": ("stop", "saturate"),
-           "scale": ("torque", "effort_limit")}
+           "scale": ("torque", "effort_limit"), "mode": ("clamp", "scale")}
 
 
 def _cases():
@@ -121,7 +125,7 @@ def _cases():
              "leader": scen.leader, "initial": scen.initial, "disturbance": scen.disturbance,
              "feedforward": scen.feedforward, "observer": scen.observer, "qppc": scen.qppc,
              "compensation": scen.compensation, "actuators": scen.actuators,
-             "plant": scen.plant}
+             "plant": scen.plant, "disturbance_observer": scen.disturbance_observer}
     for sec, obj in plain.items():
         for f in dataclasses.fields(obj):
             if (sec, f.name) in EXEMPT:

@@ -10,6 +10,13 @@ acts on it. While a joint is saturated the adaptive laws integrate conditionally
 the surface integral is frozen in the direction that pushes the command further
 into the bound, θ̂ is frozen. ``antiwindup = false`` keeps the saturation only (for
 the comparison of R-7).
+
+``mode``: ``"clamp"`` clamps each joint on its own; ``"scale"`` (R-12) scales the
+feedback part of an arm's command by one factor α ∈ [0, 1] so that every joint fits
+(τ = τ_ff + α (τ_cmd − τ_ff)): the arm's acceleration command keeps its direction, where
+a per-joint clamp turns it and lets a saturated joint's coupling drive its neighbours
+(:func:`mmctl.control.kernels.actuator_scale`; the anti-windup then acts on every joint
+of the scaled arm). A joint whose feed-forward alone exceeds its limit is clamped.
 """
 from __future__ import annotations
 
@@ -20,23 +27,30 @@ import numpy as np
 from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
 
-__all__ = ["ActuatorParams", "Actuators"]
+__all__ = ["ActuatorParams", "Actuators", "ACTUATOR_MODES"]
+
+ACTUATOR_MODES = ("clamp", "scale")
 
 
 @dataclass(frozen=True)
 class ActuatorParams:
     """``saturate``: clamp the command at the limits; ``effort_scale`` (> 0): the
     fraction of the URDF effort limit allowed; ``antiwindup``: conditional
-    integration while saturated."""
+    integration while saturated; ``mode``: ``"clamp"`` (per joint) or ``"scale"``
+    (per arm, direction-preserving)."""
     saturate: bool = False
     effort_scale: float = 1.0
     antiwindup: bool = True
+    mode: str = "clamp"
 
     def __post_init__(self):
         for name in ("saturate", "antiwindup"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"ActuatorParams.{name} must be true or false, "
                                      f"got {getattr(self, name)!r}")
+        if self.mode not in ACTUATOR_MODES:
+            raise ParameterError(f"ActuatorParams.mode must be one of {ACTUATOR_MODES}, "
+                                 f"got {self.mode!r}")
         x = self.effort_scale
         if isinstance(x, bool) or not isinstance(x, (int, float)) or not 0.0 < x <= 100.0:
             raise ParameterError(f"ActuatorParams.effort_scale must be a number in (0, 100], "
@@ -63,18 +77,34 @@ class Actuators:
     def saturate(self) -> bool:
         return bool(self.params.saturate)
 
-    def apply(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(clamped τ, side (+1 upper, −1 lower, 0 free)) of a command (n, N)."""
+    def apply(self, tau: np.ndarray, ff: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """(limited τ, side (+1 / −1: cut upwards / downwards, 0 free)) of a command
+        (n, N); ``ff`` (n, N): its feed-forward part, kept by ``mode = "scale"``."""
         tau = np.asarray(tau, dtype=float)
         if not self.saturate:
             return tau.copy(), np.zeros_like(tau)
-        out = np.clip(tau, -self.limit, self.limit)
-        side = np.where(tau > self.limit, 1.0, np.where(tau < -self.limit, -1.0, 0.0))
+        lim = self.limit
+        if self.params.mode == "scale":
+            ff = np.zeros_like(tau) if ff is None else np.asarray(ff, dtype=float)
+            fb = tau - ff
+            over = (np.abs(tau) > lim) & (np.abs(ff) < lim)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                aj = np.where(over, (np.sign(fb) * lim - ff) / fb, 1.0)
+            alpha = np.minimum(aj.min(axis=1, keepdims=True), 1.0)
+            scaled = (alpha < 1.0) & (fb != 0.0)
+            tau = np.where(scaled, ff + alpha * fb, tau)
+            side = np.where(scaled, np.sign(fb), 0.0)
+        else:
+            side = np.zeros_like(tau)
+        out = np.clip(tau, -lim, lim)
+        side = np.where(tau > lim, 1.0, np.where(tau < -lim, -1.0, side))
         return out, side
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: int ``[saturate, antiwindup]``, float ``[limit (m)]``
-        (``mmctl.control.kernels.IAC_*, AC_*``)."""
+        """Kernel data: int ``[saturate, antiwindup, mode]``, float ``[limit (m)]``
+        (``mmctl.control.kernels.IAC_*, AC_*``; mode in ACTUATOR_MODES order)."""
         p = self.params
-        return KernelData(prm=pack(self.limit), iprm=ipack(int(p.saturate), int(p.antiwindup)))
+        return KernelData(prm=pack(self.limit), iprm=ipack(int(p.saturate), int(p.antiwindup),
+                                                           ACTUATOR_MODES.index(p.mode)))

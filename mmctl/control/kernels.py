@@ -645,9 +645,10 @@ ICT_EFFORT = 0
 # feed-forward (mmctl.control.feedforward):  int [active, kind (FF_*)]
 IFF_ACTIVE, IFF_KIND = range(2)
 FF_NONE, FF_GRAVITY, FF_NONLINEAR, FF_INVERSE_DYNAMICS = range(4)
-# actuators (mmctl.control.actuators):        int [saturate, anti-windup];
+# actuators (mmctl.control.actuators):        int [saturate, anti-windup, mode];
 #                                            float [limit (m)]
-IAC_SATURATE, IAC_ANTIWINDUP = range(2)
+IAC_SATURATE, IAC_ANTIWINDUP, IAC_MODE = range(3)
+AC_MODE_CLAMP, AC_MODE_SCALE = range(2)
 AC_LIMIT = 0
 # faults (mmctl.control.faults.ActuatorFaults): int [count]; float per fault
 #                                            [Phi, bias, amp, omega, onset, mask (m)]
@@ -814,6 +815,51 @@ def actuator_saturate(seg, iseg, tau, sat):
             count += 1
         else:
             sat[j] = 0.0
+    return count
+
+
+@njit
+def actuator_scale(seg, tau, ff, N, sat):
+    """Direction-preserving effort limits (``[actuators] mode = "scale"``), in place
+    on the commanded torque ``tau`` (m,) = feedback + ``ff`` (the feed-forward row):
+    per arm, the feedback part is scaled by the largest α in [0, 1] that brings every
+    joint within its limit, τ = ff + α (τ − ff), so that the arm's acceleration
+    command keeps its direction (a per-joint clamp turns it, and the coupling of a
+    clamped joint drives its neighbours, R-7). A joint whose feed-forward alone
+    exceeds its limit is left out of α and clamped. ``sat[j]`` = the sign of the cut
+    feedback on every joint of a scaled arm, ±1 on a clamped joint, else 0. Returns
+    the number of such joints."""
+    m = tau.shape[0]
+    n = m // N
+    count = 0
+    for i in range(n):
+        alpha = 1.0
+        for a in range(N):
+            j = i * N + a
+            lim = seg[AC_LIMIT + j]
+            x = tau[j]
+            if -lim <= x <= lim or not (-lim < ff[j] < lim):
+                continue
+            fb = x - ff[j]
+            aj = ((lim if fb > 0.0 else -lim) - ff[j]) / fb
+            if aj < alpha:
+                alpha = aj
+        for a in range(N):
+            j = i * N + a
+            lim = seg[AC_LIMIT + j]
+            fb = tau[j] - ff[j]
+            sat[j] = 0.0
+            if alpha < 1.0 and fb != 0.0:
+                tau[j] = ff[j] + alpha * fb
+                sat[j] = 1.0 if fb > 0.0 else -1.0
+            if tau[j] > lim:
+                tau[j] = lim
+                sat[j] = 1.0
+            elif tau[j] < -lim:
+                tau[j] = -lim
+                sat[j] = -1.0
+            if sat[j] != 0.0:
+                count += 1
     return count
 
 

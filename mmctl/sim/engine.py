@@ -48,6 +48,7 @@ from ..control.actuators import Actuators
 from ..control.basis import make_basis
 from ..control.compensation import FaultCompensator
 from ..control.controller import FormationController
+from ..control.disturbance_observer import DisturbanceObserver
 from ..control.faults import ActuatorFault
 from ..control.feedforward import FeedForward
 from ..control.learners import make_learner
@@ -146,6 +147,7 @@ class System:
                                            d.bias * effort_limit, d.onset, d.phase)
         self.feedforward = FeedForward(s.feedforward.kind, s.feedforward.scale)
         self.actuators = Actuators(s.actuators, effort_limit)
+        self.dob = DisturbanceObserver(s.disturbance_observer)
 
     def apply_faults(self, tau_cmd: np.ndarray, t: float) -> np.ndarray:
         """The torque reaching the joints (eq. 4, every fault in turn)."""
@@ -266,6 +268,11 @@ class StepView:
     @property
     def E(self) -> np.ndarray:
         return self._row(self._plan.W, ck.CW_E)
+
+    @property
+    def disturbance_estimate(self) -> np.ndarray:
+        """â of the disturbance observer (R-11), rad/s²; zeros when it is off."""
+        return self._row(self._plan.S, sk.S_AHAT)
 
     def _th(self, which) -> np.ndarray:
         p = self._plan
@@ -501,6 +508,7 @@ def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: 
         "surface": s.surface.kind, "learner": s.learner.kind,
         "feedforward": s.feedforward.kind,
         "actuators": dataclass_dict(s.actuators), "plant": dataclass_dict(s.plant),
+        "disturbance_observer": dataclass_dict(s.disturbance_observer),
         "qppc_edge": s.qppc.edge,
         "compensation": bool(s.compensation.enabled),
         "faults": [dataclass_dict(f) for f in s.faults],

@@ -39,23 +39,26 @@ from __future__ import annotations
 import math
 
 from .. import _jit
+from ..control import disturbance_observer as _dob
 from ..control import iac_kernels as _iac
 from ..control import kernels as _ck
 from ..multiagent import kernels as _mk
 
 # this module's cached machine code embeds the kernels below: recompile when they change
-_jit.cache_depends_on(__file__, _ck.__file__, _mk.__file__, _iac.__file__)
+_jit.cache_depends_on(__file__, _ck.__file__, _mk.__file__, _iac.__file__, _dob.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
-from ..control.kernels import (actuator_saturate, controller_antiwindup,  # noqa: E402
+from ..control.kernels import (actuator_saturate, actuator_scale,  # noqa: E402
+                               controller_antiwindup,
                                controller_calc, controller_integrate, faults_calc, mass_times)
 import numpy as np  # noqa: E402
+from ..control.disturbance_observer import dob_estimate, dob_rate  # noqa: E402
 from ..multiagent.kernels import leader_calc, observer_calc  # noqa: E402
 
 # ---- the components whose segments the plan places (table at IP[H_TABLE:])
 (C_LEADER, C_OBSERVER, C_QPPC, C_SURFACE, C_BASIS, C_LEARNER, C_COMP, C_CTRL, C_FAULTS,
- C_DIST, C_FF, C_ACT) = range(12)
-N_COMPONENTS = 12
+ C_DIST, C_FF, C_ACT, C_DOB) = range(13)
+N_COMPONENTS = 13
 # ---- IP header
 (H_N, H_NJ, H_STEPS, H_LOG_EVERY, H_LI, H_BAD, H_PLANT_EULER, H_ML, H_KW, H_LOGIDX,
  H_KWLOG) = range(11)
@@ -66,10 +69,12 @@ P_DT = 0
 P_HEAD = 1
 # ---- rows of X / XD
 X_Q, X_DQ, X_OBS, X_CTRL = 0, 1, 2, 5
-X_ROWS = X_CTRL + _ck.CX_ROWS
+X_DOB = X_CTRL + _ck.CX_ROWS                  # the disturbance observer's z
+X_ROWS = X_DOB + 1
 # ---- rows of S
 (S_HT, S_TAUC, S_TAUA, S_FF, S_TAUF, S_G, S_IAE, S_ITAE, S_ISV, S_ISVFB, S_REV, S_PTAU,
- S_PDTAU, S_MAXE, S_MAXTRK, S_PEAK, S_PEAKTA, S_SAT, S_TSAT, S_SCRATCH) = range(20)
+ S_PDTAU, S_MAXE, S_MAXTRK, S_PEAK, S_PEAKTA, S_SAT, S_TSAT, S_AHAT, S_UEFF,
+ S_SCRATCH) = range(22)
 S_ROWS = S_SCRATCH + 4                        # scratch: the leader signal (4 N <= 4 m), then 2 rows
 # ---- disturbance segment (mmctl.sim.disturbance.Disturbance): [omega, onset, amp (m), bias (m)]
 DS_OMEGA, DS_ONSET, DS_AMP = range(3)
@@ -176,14 +181,22 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     # ---- command (+ feed-forward), actuator faults (eq. 4)
     tau_c = S[S_TAUC]
     tau_a = S[S_TAUA]
+    dob_on = ff_id and _iseg(IP, C_DOB)[_dob.IDOB_ACTIVE] != 0
     if ff_id:                                                   # τ = M(q) u + C q̇ + G
+        u = tau_g
+        if dob_on:                                              # u − â
+            ahat = S[S_AHAT]
+            u = S[S_UEFF]
+            dob_estimate(_seg(P, IP, C_DOB), X[X_DOB], dq, ahat)
+            for j in range(m):
+                u[j] = tau_g[j] - ahat[j]
         blk = np.empty((N, N))
         scr = np.empty((N, N))
         for i in range(n):
             for a in range(N):
                 for b in range(N):
                     blk[a, b] = _minv(Minv, i * N + a, i * N + b, a, b, N)
-            mass_times(blk, tau_g[i * N:(i + 1) * N], tau_c[i * N:(i + 1) * N], scr)
+            mass_times(blk, u[i * N:(i + 1) * N], tau_c[i * N:(i + 1) * N], scr)
         for j in range(m):
             tau_c[j] += S[S_FF, j]
     elif ffi[_ck.IFF_ACTIVE] != 0:
@@ -195,7 +208,24 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     aci = _iseg(IP, C_ACT)
     if aci[_ck.IAC_SATURATE] != 0:                              # effort limits
         sat = S[S_SAT]
-        if actuator_saturate(_seg(P, IP, C_ACT), aci, tau_c, sat) > 0:
+        if dob_on:                                              # the unclamped command
+            for j in range(m):
+                tau_a[j] = tau_c[j]
+        if aci[_ck.IAC_MODE] == _ck.AC_MODE_SCALE:
+            nsat = actuator_scale(_seg(P, IP, C_ACT), tau_c, S[S_FF], N, sat)
+        else:
+            nsat = actuator_saturate(_seg(P, IP, C_ACT), aci, tau_c, sat)
+        if nsat > 0:
+            if dob_on:                                          # u_eff += M⁻¹ (τ_clamped − τ)
+                u = S[S_UEFF]
+                for i in range(n):
+                    for a in range(N):
+                        j = i * N + a
+                        acc = 0.0
+                        for b in range(N):
+                            jb = i * N + b
+                            acc += _minv(Minv, j, jb, a, b, N) * (tau_c[jb] - tau_a[jb])
+                        u[j] += acc
             if aci[_ck.IAC_ANTIWINDUP] != 0:
                 controller_antiwindup(sat, XD[X_CTRL:X_CTRL + _ck.CX_ROWS], TH, IP[H_KW])
             if k < IP[H_STEPS]:
@@ -205,6 +235,8 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     for j in range(m):
         tau_a[j] = tau_c[j]
     faults_calc(_seg(P, IP, C_FAULTS), _iseg(IP, C_FAULTS), t, tau_a)
+    if dob_on:                                                  # ż = −K (â + u_eff)
+        dob_rate(_seg(P, IP, C_DOB), S[S_AHAT], S[S_UEFF], XD[X_DOB])
 
     # ---- full-rate extremes, every step including the last: max |E| and max |q − q_L|
     #      after Ta, peak |τ_cmd| over the run and after Ta (metrics of arms not logged)
@@ -307,6 +339,11 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     for r in range(X_OBS, X_OBS + 3):
         xr = X[r]
         dr = XD[r]
+        for j in range(m):
+            xr[j] = xr[j] + dt * dr[j]
+    if dob_on:
+        xr = X[X_DOB]
+        dr = XD[X_DOB]
         for j in range(m):
             xr[j] = xr[j] + dt * dr[j]
     controller_integrate(dt, X[X_CTRL:X_CTRL + _ck.CX_ROWS], XD[X_CTRL:X_CTRL + _ck.CX_ROWS],

@@ -53,7 +53,8 @@ class Plan:
                sk.C_FAULTS: faults_kernel_data(sysm.faults, n, N),
                sk.C_DIST: sysm.disturbance.kernel_data(n, N, dt),
                sk.C_FF: sysm.feedforward.kernel_data(n, N, dt),
-               sk.C_ACT: sysm.actuators.kernel_data(n, N, dt)}
+               sk.C_ACT: sysm.actuators.kernel_data(n, N, dt),
+               sk.C_DOB: sysm.dob.kernel_data(n, N, dt)}
         # float arena: [dt | segments]; int arena: [header | logged joints | segments]
         P = Arena(np.float64)
         P.add("header", np.array([dt]))
@@ -88,6 +89,7 @@ class Plan:
                          (sk.X_OBS + 1, "v"), (sk.X_OBS + 2, "h")):
             X[row] = np.asarray(st[key], dtype=float).reshape(-1)
         X[sk.X_CTRL:sk.X_CTRL + ck.CX_ROWS] = ctrl_kd.state0
+        X[sk.X_DOB] = sysm.dob.initial_state(X[sk.X_DQ])
         self.X, self.XD = X, np.zeros_like(X)
         # signals
         S = np.zeros((sk.S_ROWS, m))

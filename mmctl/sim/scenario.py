@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.actuators import ActuatorParams
+from ..control.disturbance_observer import DisturbanceObserverParams
 from ..control.compensation import FaultCompensationParams
 from ..control.faults import FaultParams
 from ..control.learners import LEARNER_PARAMS
@@ -247,6 +248,8 @@ class Scenario:
     raw: dict = field(repr=False, default_factory=dict)
     actuators: ActuatorParams = field(default_factory=ActuatorParams)
     plant: PlantConfig = field(default_factory=PlantConfig)
+    disturbance_observer: DisturbanceObserverParams = field(
+        default_factory=DisturbanceObserverParams)
 
     @property
     def n(self) -> int:
@@ -318,7 +321,7 @@ def load_scenario(spec: str | Path | None = None) -> Scenario:
 
 _TOP_KEYS = ("name", "description", "simulation", "formation", "graph", "leader", "initial",
              "disturbance", "feedforward", "observer", "qppc", "surface", "learner",
-             "compensation", "faults", "actuators", "plant")
+             "compensation", "faults", "actuators", "plant", "disturbance_observer")
 
 #: plain sections: TOML table name -> dataclass (keys: mmctl.sim.schema.SECTION_KEYS)
 SECTIONS: dict[str, type] = {
@@ -326,7 +329,7 @@ SECTIONS: dict[str, type] = {
     "leader": LeaderConfig, "initial": InitialConfig, "disturbance": DisturbanceConfig,
     "feedforward": FeedforwardConfig, "observer": ObserverParams, "qppc": QPPCParams,
     "compensation": FaultCompensationParams, "actuators": ActuatorParams,
-    "plant": PlantConfig,
+    "plant": PlantConfig, "disturbance_observer": DisturbanceObserverParams,
 }
 #: component sections: name -> (kind registry, default kind, extra non-parameter keys)
 COMPONENTS: dict[str, tuple[dict, str, dict]] = {

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from .._checks import MAX_LOG_SAMPLES, MAX_STEPS, MAX_WINDOW_SAMPLES
 from ..errors import GraphError, ScenarioError
+from ..control.disturbance_observer import MAX_BANDWIDTH_DT
 from ..models.robot import example_robot_names
 from ..models.table2 import TABLE2
 from .schema import Bad, _kind, toml_repr
@@ -145,6 +146,17 @@ def check_cross(s: Scenario, N: int | None) -> None:
                             f"{names} of the {n} in [formation] arms: no directed "
                             f"path from a pinned follower (pinned = {list(s.graph.pinned)}); pin "
                             f"one of them or add an edge from a reachable follower") from None
+    K = s.disturbance_observer.bandwidth
+    if K > 0:
+        if s.feedforward.kind != "inverse_dynamics":
+            raise ScenarioError(f"[disturbance_observer] bandwidth = {toml_repr(K)}: needs "
+                                f"[feedforward] kind = \"inverse_dynamics\" (it estimates "
+                                f"the computed-torque loop's acceleration error), got "
+                                f"{toml_repr(s.feedforward.kind)}")
+        if K * sim.dt > MAX_BANDWIDTH_DT:
+            raise ScenarioError(f"[disturbance_observer] bandwidth = {toml_repr(K)}: times "
+                                f"[simulation] dt (= {sim.dt:g}) is {K * sim.dt:.3g}, must be "
+                                f"<= {MAX_BANDWIDTH_DT:g} (the sampled filter)")
     lp = s.learner.params
     if lp is not None:
         if lp.Tw < sim.dt * (1.0 - 1e-9):

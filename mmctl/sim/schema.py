@@ -453,9 +453,10 @@ SECTION_KEYS: dict[str, dict[str, Callable]] = {
     "feedforward": {"kind": Choice(("none", "gravity", "nonlinear", "inverse_dynamics")),
                     "scale": _NONNEG},
     "actuators": {"saturate": Bool(), "effort_scale": Number(lo=0.0, hi=100.0, lo_open=True),
-                  "antiwindup": Bool()},
+                  "antiwindup": Bool(), "mode": Choice(("clamp", "scale"))},
     "plant": {"mass_error": Number(lo=0.0, hi=1.0, hi_open=True), "viscous": _NONNEG,
               "coulomb": _NONNEG, "coulomb_velocity": _POS, "seed": Integer(lo=0)},
+    "disturbance_observer": {"bandwidth": Number(lo=0.0, hi=1e6)},
     "qppc": {"edge": Choice(("stop", "saturate")),
              "edge_margin": Number(lo=0.0, hi=1.0, lo_open=True, hi_open=True)},
     # component sections: refinements only
