@@ -6,7 +6,7 @@ In the spirit of Crocoddyl's ``createData()``, every component of the closed loo
 disturbance, feed-forward, the controller's effort reading) has a method
 ``kernel_data(n, N, dt) -> KernelData``. The component decides what goes in it and
 in which order; the *slots* are named by constants defined next to the component's
-numba kernel (``mmctl.control.kernels.QP_BETA0`` ...), and only that kernel reads
+numba kernel (``mmctl.control.step_kernels.QP_BETA0`` ...), and only that kernel reads
 them. The engine (:mod:`mmctl.sim.plan`) concatenates the components' segments into
 its arenas and tells each component's kernel where its own segment starts; it never
 looks inside one.

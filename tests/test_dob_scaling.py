@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mmctl.control import kernels as ck
+from mmctl.control import step_kernels as cs
 from mmctl.control.actuators import ActuatorParams, Actuators
 from mmctl.control.disturbance_observer import DisturbanceObserver, DisturbanceObserverParams
 from mmctl.errors import ParameterError, ScenarioError
@@ -129,7 +129,7 @@ def _scale_kernel(tau, ff, lim):
     n, N = tau.shape
     out = tau.reshape(-1).copy()
     sat = np.zeros(n * N)
-    ck.actuator_scale(lim.reshape(-1).copy(), out, ff.reshape(-1).copy(), N, sat)
+    cs.actuator_scale(lim.reshape(-1).copy(), out, ff.reshape(-1).copy(), N, sat)
     return out.reshape(n, N), sat.reshape(n, N)
 
 

@@ -6,7 +6,7 @@ The paper's law is unbounded; a real joint delivers at most its rated effort. Wi
 per joint at ``effort_scale`` times the URDF's ``<limit effort>`` (``ArmModel.effort_limit``;
 its documented default where the URDF has none) before the actuator fault (eq. 4)
 acts on it. While a joint is saturated the adaptive laws integrate conditionally
-(:func:`mmctl.control.kernels.controller_antiwindup`): γ̂1, γ̂2 may only decrease,
+(:func:`mmctl.control.step_kernels.controller_antiwindup`): γ̂1, γ̂2 may only decrease,
 the surface integral is frozen in the direction that pushes the command further
 into the bound, θ̂ is frozen. ``antiwindup = false`` keeps the saturation only (for
 the comparison of R-7).
@@ -15,7 +15,7 @@ the comparison of R-7).
 feedback part of an arm's command by one factor α ∈ [0, 1] so that every joint fits
 (τ = τ_ff + α (τ_cmd − τ_ff)): the arm's acceleration command keeps its direction, where
 a per-joint clamp turns it and lets a saturated joint's coupling drive its neighbours
-(:func:`mmctl.control.kernels.actuator_scale`; the anti-windup then acts on every joint
+(:func:`mmctl.control.step_kernels.actuator_scale`; the anti-windup then acts on every joint
 of the scaled arm). A joint whose feed-forward alone exceeds its limit is clamped.
 """
 from __future__ import annotations
@@ -104,7 +104,7 @@ class Actuators:
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
         """Kernel data: int ``[saturate, antiwindup, mode]``, float ``[limit (m)]``
-        (``mmctl.control.kernels.IAC_*, AC_*``; mode in ACTUATOR_MODES order)."""
+        (``mmctl.control.step_kernels.IAC_*, AC_*``; mode in ACTUATOR_MODES order)."""
         p = self.params
         return KernelData(prm=pack(self.limit), iprm=ipack(int(p.saturate), int(p.antiwindup),
                                                            ACTUATOR_MODES.index(p.mode)))

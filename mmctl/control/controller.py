@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._kdata import KernelData, ipack
-from . import kernels as _k
+from . import step_kernels as _cs
 from .basis import BasisInputs
 from ..errors import ParameterError
 from .qppc import QPPC
@@ -108,7 +108,7 @@ class FormationController:
                                 theta_dot=theta_dot, gamma1_dot=g1dot, gamma2_dot=g2dot)
 
     # ------------------------------------------------------------------ kernel data
-    #: the sub-components, in the order :func:`mmctl.control.kernels.controller_calc`
+    #: the sub-components, in the order :func:`mmctl.control.step_kernels.controller_calc`
     #: takes their segments
     PARTS = ("qppc", "surface", "basis", "learner", "compensator")
 
@@ -124,10 +124,10 @@ class FormationController:
         KW = int(lr.n_weights)
         WK = max(int(self.basis.K), KW, 1)
         TH = np.zeros((4, m, WK))
-        TH[_k.TH_THETA, :, :KW] = np.asarray(lr.initial_theta(), dtype=float).reshape(m, KW)
-        X0 = np.zeros((_k.CX_ROWS, m))
+        TH[_cs.TH_THETA, :, :KW] = np.asarray(lr.initial_theta(), dtype=float).reshape(m, KW)
+        X0 = np.zeros((_cs.CX_ROWS, m))
         g1, g2 = self.compensator.initial_state((n, N))
-        X0[_k.CX_G1], X0[_k.CX_G2] = g1.reshape(-1), g2.reshape(-1)
+        X0[_cs.CX_G1], X0[_cs.CX_G2] = g1.reshape(-1), g2.reshape(-1)
         kd = KernelData(iprm=ipack(0 if self.effort == "torque" else 1), state0=X0,
                         memory=(TH,) + tuple(parts["learner"].memory))
         kd.parts = parts

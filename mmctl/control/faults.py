@@ -231,7 +231,7 @@ class NoFault:
 
 def faults_kernel_data(faults, n: int, N: int) -> KernelData:
     """The kernel data of a list of faults applied in turn (eq. 4 each;
-    :func:`mmctl.control.kernels.faults_calc`): ``[count]`` and the faults' segments
+    :func:`mmctl.control.step_kernels.faults_calc`): ``[count]`` and the faults' segments
     (a :class:`NoFault` is the identity and adds none)."""
     segs = [f.kernel_data(n, N) for f in faults if not isinstance(f, NoFault)]
     return KernelData(prm=pack(*[k.prm for k in segs]) if segs else np.zeros(0),

@@ -58,7 +58,7 @@ class FeedForward:
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: ``[active, kind]`` (``mmctl.control.kernels.IFF_*``, kinds
+        """Kernel data: ``[active, kind]`` (``mmctl.control.step_kernels.IFF_*``, kinds
         ``FF_*`` in FEEDFORWARD_KINDS order); the torque row itself is the engine's
         signal."""
         return KernelData(iprm=ipack(int(self.active), FEEDFORWARD_KINDS.index(self.kind)))

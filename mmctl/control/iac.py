@@ -338,7 +338,7 @@ class IdentifierActorCritic:
                     dt: float | None = None):
         """Kernel data: float ``[lam, R, 0, 0, kernel vector (P_SIZE), powers (Kf)]``,
         int ``[LAW_CRITIC, LEARN_IAC, K (the actor's offset), K, n_weights]`` (slots
-        ``LR_*``/``ILR_*`` of :mod:`mmctl.control.kernels`); memory ``(diag (1, m, D),
+        ``LR_*``/``ILR_*`` of :mod:`mmctl.control.step_kernels`); memory ``(diag (1, m, D),
         unused, ist, [fst | ref])``, the arrays this class owns, updated in place."""
         from .._kdata import KernelData, ipack, pack
         p = self.params

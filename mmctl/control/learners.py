@@ -236,7 +236,7 @@ class _LearnerBase:
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
         """Kernel data: float ``[lam, R, p0, pa]``, int ``[law, kind, policy offset, K,
-        n_weights]`` (slots ``LR_*``/``ILR_*`` of :mod:`mmctl.control.kernels`);
+        n_weights]`` (slots ``LR_*``/``ILR_*`` of :mod:`mmctl.control.step_kernels`);
         ``memory`` the IRL window's arrays (ring, wd, ist, fst), updated in place by the
         step, so the learner holds the same history after a run as after calling
         :meth:`theta_dot` step by step (call :meth:`sync_from_kernel` after a run)."""

@@ -98,7 +98,7 @@ class QPPC:
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
         """Kernel data: ``[beta0, beta_inf, Ta, edge margin (0 = stop)]`` (slots
-        ``mmctl.control.kernels.QP_*``)."""
+        ``mmctl.control.step_kernels.QP_*``)."""
         p = self.params
         return KernelData(prm=pack(p.beta0, p.beta_inf, p.Ta, self.edge_value))
 

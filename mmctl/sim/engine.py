@@ -9,7 +9,7 @@ The engine owns time. Per step ``k`` (t = k dt) it
 3. makes one call of the fused numba step :func:`mmctl.sim.kernels.formation_step`:
    leader, distributed observer (eqs. 6-8), the diagonal Ht of M⁻¹ (eq. 3), the
    controller (QPPC, sliding surface, critic basis, learner, fault compensation:
-   :func:`mmctl.control.kernels.controller_calc`), feed-forward, actuator faults
+   :func:`mmctl.control.step_kernels.controller_calc`), feed-forward, actuator faults
    (eq. 4), logging, the full-rate IAE / ITAE / ISV, and the integration of every
    state: semi-implicit Euler (the controller is sampled and held over the step, as a
    digital controller would be; q̈ = q̈_free + M⁻¹ τ_applied since ABA is affine in τ);
@@ -59,7 +59,7 @@ from ..models import Formation, load_arm
 from ..models.batch import ArmBatch
 from ..multiagent.leader import SinusoidLeader
 from ..multiagent.observer import DistributedObserver
-from ..control import kernels as ck
+from ..control import step_kernels as cs
 from . import kernels as sk
 from .disturbance import Disturbance
 from .plan import LOG_KEYS_NN, Plan
@@ -250,24 +250,24 @@ class StepView:
 
     @property
     def sigma(self) -> np.ndarray:
-        return self._row(self._plan.W, ck.CW_SIGMA)
+        return self._row(self._plan.W, cs.CW_SIGMA)
 
     @property
     def F(self) -> np.ndarray:
         """Input gain of σ̇ = F τ + f (eq. 21)."""
-        return self._row(self._plan.W, ck.CW_F)
+        return self._row(self._plan.W, cs.CW_F)
 
     @property
     def dsigma_dqdot(self) -> np.ndarray:
-        return self._row(self._plan.W, ck.CW_DSDQ)
+        return self._row(self._plan.W, cs.CW_DSDQ)
 
     @property
     def tau_h(self) -> np.ndarray:
-        return self._row(self._plan.W, ck.CW_TAUH)
+        return self._row(self._plan.W, cs.CW_TAUH)
 
     @property
     def E(self) -> np.ndarray:
-        return self._row(self._plan.W, ck.CW_E)
+        return self._row(self._plan.W, cs.CW_E)
 
     @property
     def disturbance_estimate(self) -> np.ndarray:
@@ -282,11 +282,11 @@ class StepView:
     @property
     def phi(self) -> np.ndarray:
         """The critic basis φ (n, N, K) the learner saw this step (zeros without one)."""
-        return self._th(ck.TH_PHI)
+        return self._th(cs.TH_PHI)
 
     @property
     def grad_phi(self) -> np.ndarray:
-        return self._th(ck.TH_GRAD)
+        return self._th(cs.TH_GRAD)
 
     @property
     def theta(self) -> np.ndarray:
@@ -470,8 +470,8 @@ def _raise(plan: Plan, code: int, k: int) -> None:
     X, XD, S, W = plan.X, plan.XD, plan.S, plan.W
     if code == sk.NON_FINITE:
         _check_finite(t + plan.dt, q=v(X[sk.X_Q]), dq=v(X[sk.X_DQ]), theta=plan.theta(),
-                      gamma1=v(X[sk.X_CTRL + ck.CX_G1]), gamma2=v(X[sk.X_CTRL + ck.CX_G2]),
-                      sigma=v(W[ck.CW_SIGMA]), context=(v(W[ck.CW_E]), v(S[sk.S_TAUC])))
+                      gamma1=v(X[sk.X_CTRL + cs.CX_G1]), gamma2=v(X[sk.X_CTRL + cs.CX_G2]),
+                      sigma=v(W[cs.CW_SIGMA]), context=(v(W[cs.CW_E]), v(S[sk.S_TAUC])))
         raise SimulationError(f"t = {t + plan.dt:.4f} s: a state went non-finite", time=t)
     # a domain error: the controller class on the same state raises the same error
     bad = int(plan.IP[sk.H_BAD])
@@ -479,14 +479,14 @@ def _raise(plan: Plan, code: int, k: int) -> None:
     try:
         sysm.controller.compute(t, v(X[sk.X_Q]), v(X[sk.X_DQ]), v(X[sk.X_OBS]), v(XD[sk.X_OBS]),
                                 v(X[sk.X_OBS + 1]), v(S[sk.S_HT]),
-                                v(X[sk.X_CTRL + ck.CX_SURF]), plan.theta(),
-                                v(X[sk.X_CTRL + ck.CX_G1]), v(X[sk.X_CTRL + ck.CX_G2]))
+                                v(X[sk.X_CTRL + cs.CX_SURF]), plan.theta(),
+                                v(X[sk.X_CTRL + cs.CX_G1]), v(X[sk.X_CTRL + cs.CX_G2]))
     except DomainError as exc:
         raise domain_to_simulation_error(exc, t) from None
     what = "QPPC transform" if code == sk.QPPC_DOMAIN else "sliding surface"
     raise SimulationError(f"t = {t:.4f} s: arm {arm + 1}, joint {jnt + 1}: the {what} left "
                           f"its domain", time=t, arm=arm, joint=jnt, quantity="E",
-                          value=float(v(W[ck.CW_E])[arm, jnt]))
+                          value=float(v(W[cs.CW_E])[arm, jnt]))
 
 
 def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: float) -> dict:

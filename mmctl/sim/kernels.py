@@ -3,15 +3,15 @@
 :func:`formation_step` does everything of one fixed step of the engine
 (:mod:`mmctl.sim.engine`) except the Pinocchio calls: given q̈_free = ABA(q, q̇, Γ(t) − G)
 and M⁻¹(q) (both from Pinocchio) it evaluates the leader and the observer (eqs. 6-8),
-the controller (:func:`mmctl.control.kernels.controller_calc`: QPPC, sliding surface,
+the controller (:func:`mmctl.control.step_kernels.controller_calc`: QPPC, sliding surface,
 basis, learner, fault compensation), the feed-forward, the actuator faults (eq. 4),
 logs, accumulates the metrics and integrates every state (semi-implicit Euler; the
 plant's q̈ = q̈_free + M⁻¹ τ_applied, ABA being affine in τ; or, for RK4 and for a
 ``[plant]`` model, everything but the plant, which the engine then integrates).
 Issue 14: with the inverse-dynamics feed-forward the controller sees Ht = 1 and the
-command is M(q) u + C q̇ + G (M u by :func:`~mmctl.control.kernels.mass_times` on the
+command is M(q) u + C q̇ + G (M u by :func:`~mmctl.control.step_kernels.mass_times` on the
 arm's M⁻¹ block); the actuators' segment (``C_ACT``) clamps the command at the effort
-limits and the controller's :func:`~mmctl.control.kernels.controller_antiwindup`
+limits and the controller's :func:`~mmctl.control.step_kernels.controller_antiwindup`
 freezes its integrators on the saturated joints.
 
 Data. Every component hands the engine a :class:`~mmctl._kdata.KernelData` segment
@@ -23,7 +23,7 @@ and never reads inside one. The engine's own layout is named here:
 
 * ``X`` / ``XD`` (rows, m): the integrated states and their derivatives, rows
   ``X_Q, X_DQ`` (plant), ``X_OBS`` .. +3 (observer q̂, v, h), ``X_CTRL`` .. +3 (the
-  controller's rows, :data:`mmctl.control.kernels.CX_ROWS`);
+  controller's rows, :data:`mmctl.control.step_kernels.CX_ROWS`);
 * ``S`` (rows, m): the engine's signals ``S_*`` (Ht, commands, the free torque,
   metric accumulators, the actuators' saturation side and saturated time);
 * ``W``: the controller's workspace (rows ``CW_*``), ``TH, ring, wd, ist, fst``: the
@@ -42,15 +42,19 @@ from .. import _jit
 from ..control import disturbance_observer as _dob
 from ..control import iac_kernels as _iac
 from ..control import kernels as _ck
+from ..control import step_kernels as _cs
 from ..multiagent import kernels as _mk
 
-# this module's cached machine code embeds the kernels below: recompile when they change
-_jit.cache_depends_on(__file__, _ck.__file__, _mk.__file__, _iac.__file__, _dob.__file__)
+# this module's cached machine code embeds the kernels below (the composed control step
+# and, through it, the law kernels): recompile when any of them changes
+_jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _mk.__file__, _iac.__file__,
+                      _dob.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
-from ..control.kernels import (actuator_saturate, actuator_scale,  # noqa: E402
-                               controller_antiwindup,
-                               controller_calc, controller_integrate, faults_calc, mass_times)
+from ..control.step_kernels import (actuator_saturate, actuator_scale,  # noqa: E402
+                                    controller_antiwindup,
+                                    controller_calc, controller_integrate, faults_calc,
+                                    mass_times)
 import numpy as np  # noqa: E402
 from ..control.disturbance_observer import dob_estimate, dob_rate  # noqa: E402
 from ..multiagent.kernels import leader_calc, observer_calc  # noqa: E402
@@ -69,7 +73,7 @@ P_DT = 0
 P_HEAD = 1
 # ---- rows of X / XD
 X_Q, X_DQ, X_OBS, X_CTRL = 0, 1, 2, 5
-X_DOB = X_CTRL + _ck.CX_ROWS                  # the disturbance observer's z (R-11)
+X_DOB = X_CTRL + _cs.CX_ROWS                  # the disturbance observer's z (R-11)
 X_ROWS = X_DOB + 1
 # ---- rows of S
 (S_HT, S_TAUC, S_TAUA, S_FF, S_TAUF, S_G, S_IAE, S_ITAE, S_ISV, S_ISVFB, S_REV, S_PTAU,
@@ -148,7 +152,7 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     dq = X[X_DQ]
     Ht = S[S_HT]
     ffi = _iseg(IP, C_FF)
-    ff_id = ffi[_ck.IFF_ACTIVE] != 0 and ffi[_ck.IFF_KIND] == _ck.FF_INVERSE_DYNAMICS
+    ff_id = ffi[_cs.IFF_ACTIVE] != 0 and ffi[_cs.IFF_KIND] == _cs.FF_INVERSE_DYNAMICS
 
     # ---- leader and observer (eqs. 6-8)
     lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
@@ -171,12 +175,12 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
         t, _seg(P, IP, C_QPPC), _seg(P, IP, C_SURFACE), _iseg(IP, C_SURFACE),
         _seg(P, IP, C_BASIS), _iseg(IP, C_BASIS), _seg(P, IP, C_LEARNER),
         _iseg(IP, C_LEARNER), _seg(P, IP, C_COMP), _iseg(IP, C_COMP), _iseg(IP, C_CTRL),
-        q, dq, X[X_OBS], XD[X_OBS], X[X_OBS + 1], Ht, X[X_CTRL:X_CTRL + _ck.CX_ROWS],
-        XD[X_CTRL:X_CTRL + _ck.CX_ROWS], W, TH, ring, wd, ist, fst)
-    if code != _ck.CTRL_OK:
+        q, dq, X[X_OBS], XD[X_OBS], X[X_OBS + 1], Ht, X[X_CTRL:X_CTRL + _cs.CX_ROWS],
+        XD[X_CTRL:X_CTRL + _cs.CX_ROWS], W, TH, ring, wd, ist, fst)
+    if code != _cs.CTRL_OK:
         IP[H_BAD] = bad
-        return QPPC_DOMAIN if code == _ck.CTRL_QPPC_DOMAIN else SURFACE_DOMAIN
-    tau_g = W[_ck.CW_TAUG]
+        return QPPC_DOMAIN if code == _cs.CTRL_QPPC_DOMAIN else SURFACE_DOMAIN
+    tau_g = W[_cs.CW_TAUG]
 
     # ---- command (+ feed-forward), actuator faults (eq. 4)
     tau_c = S[S_TAUC]
@@ -199,19 +203,19 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
             mass_times(blk, u[i * N:(i + 1) * N], tau_c[i * N:(i + 1) * N], scr)
         for j in range(m):
             tau_c[j] += S[S_FF, j]
-    elif ffi[_ck.IFF_ACTIVE] != 0:
+    elif ffi[_cs.IFF_ACTIVE] != 0:
         for j in range(m):
             tau_c[j] = tau_g[j] + S[S_FF, j]
     else:
         for j in range(m):
             tau_c[j] = tau_g[j]
     aci = _iseg(IP, C_ACT)
-    if aci[_ck.IAC_SATURATE] != 0:                              # effort limits (R-7)
+    if aci[_cs.IAC_SATURATE] != 0:                              # effort limits (R-7)
         sat = S[S_SAT]
         if dob_on:                                              # the unclamped command
             for j in range(m):
                 tau_a[j] = tau_c[j]
-        if aci[_ck.IAC_MODE] == _ck.AC_MODE_SCALE:
+        if aci[_cs.IAC_MODE] == _cs.AC_MODE_SCALE:
             nsat = actuator_scale(_seg(P, IP, C_ACT), tau_c, S[S_FF], N, sat)
         else:
             nsat = actuator_saturate(_seg(P, IP, C_ACT), aci, tau_c, sat)
@@ -226,8 +230,8 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
                             jb = i * N + b
                             acc += _minv(Minv, j, jb, a, b, N) * (tau_c[jb] - tau_a[jb])
                         u[j] += acc
-            if aci[_ck.IAC_ANTIWINDUP] != 0:
-                controller_antiwindup(sat, XD[X_CTRL:X_CTRL + _ck.CX_ROWS], TH, IP[H_KW])
+            if aci[_cs.IAC_ANTIWINDUP] != 0:
+                controller_antiwindup(sat, XD[X_CTRL:X_CTRL + _cs.CX_ROWS], TH, IP[H_KW])
             if k < IP[H_STEPS]:
                 for j in range(m):
                     if sat[j] != 0.0:
@@ -240,8 +244,8 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
 
     # ---- full-rate extremes, every step including the last: max |E| and max |q − q_L|
     #      after Ta, peak |τ_cmd| over the run and after Ta (metrics of arms not logged)
-    Ta = _seg(P, IP, C_QPPC)[_ck.QP_TA]
-    E = W[_ck.CW_E]
+    Ta = _seg(P, IP, C_QPPC)[_cs.QP_TA]
+    E = W[_cs.CW_E]
     after = t >= Ta
     for i in range(n):
         for a in range(N):
@@ -261,7 +265,7 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
 
     # ---- log
     KW = IP[H_KW]
-    theta = TH[_ck.TH_THETA]
+    theta = TH[_cs.TH_THETA]
     if k % IP[H_LOG_EVERY] == 0:
         li = k // IP[H_LOG_EVERY]
         row = LOG[li]
@@ -278,19 +282,19 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
             if c < 5:
                 src = X[c]                                      # q, dq, qhat, v, h
             elif c == 5:
-                src = W[_ck.CW_E]
+                src = W[_cs.CW_E]
             elif c == 6:
-                src = W[_ck.CW_E_VEL]
+                src = W[_cs.CW_E_VEL]
             elif c == 7:
-                src = W[_ck.CW_SIGMA]
+                src = W[_cs.CW_SIGMA]
             elif c == 8:
-                src = W[_ck.CW_TAUH]
+                src = W[_cs.CW_TAUH]
             elif c == 9:
                 src = tau_c
             elif c == 10:
                 src = tau_a
             else:
-                src = X[X_CTRL + _ck.CX_G1 + (c - 11)]
+                src = X[X_CTRL + _cs.CX_G1 + (c - 11)]
             for p in range(ml):
                 row[base + c * ml + p] = src[idx[p]]
         base += N_LOGGED * ml
@@ -346,11 +350,11 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
         dr = XD[X_DOB]
         for j in range(m):
             xr[j] = xr[j] + dt * dr[j]
-    controller_integrate(dt, X[X_CTRL:X_CTRL + _ck.CX_ROWS], XD[X_CTRL:X_CTRL + _ck.CX_ROWS],
+    controller_integrate(dt, X[X_CTRL:X_CTRL + _cs.CX_ROWS], XD[X_CTRL:X_CTRL + _cs.CX_ROWS],
                          TH, KW, S[S_SCRATCH + 2:S_SCRATCH + 4])
-    sigma = W[_ck.CW_SIGMA]
-    g1 = X[X_CTRL + _ck.CX_G1]
-    g2 = X[X_CTRL + _ck.CX_G2]
+    sigma = W[_cs.CW_SIGMA]
+    g1 = X[X_CTRL + _cs.CX_G1]
+    g2 = X[X_CTRL + _cs.CX_G2]
     finite = True
     for j in range(m):
         if not (math.isfinite(q[j]) and math.isfinite(dq[j]) and math.isfinite(g1[j])

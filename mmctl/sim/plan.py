@@ -1,7 +1,7 @@
 """The arrays of one run: the components' kernel data placed in the engine's arenas.
 
 :class:`Plan` asks every component of a :class:`~mmctl.sim.engine.System` for its
-:class:`~mmctl.control.kernels`-facing :class:`~mmctl._kdata.KernelData`
+kernel-facing :class:`~mmctl._kdata.KernelData`
 (``kernel_data(n, N, dt)``), concatenates the segments into the float arena ``P`` and
 the int arena ``IP`` and records, per component, where its segment starts (the table
 of :mod:`mmctl.sim.kernels`, components ``C_*``). It allocates the engine's own blocks
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._kdata import Arena
-from ..control import kernels as ck
+from ..control import step_kernels as cs
 from ..control.faults import faults_kernel_data
 from . import kernels as sk
 
@@ -88,7 +88,7 @@ class Plan:
         for row, key in ((sk.X_Q, "q"), (sk.X_DQ, "dq"), (sk.X_OBS, "qhat"),
                          (sk.X_OBS + 1, "v"), (sk.X_OBS + 2, "h")):
             X[row] = np.asarray(st[key], dtype=float).reshape(-1)
-        X[sk.X_CTRL:sk.X_CTRL + ck.CX_ROWS] = ctrl_kd.state0
+        X[sk.X_CTRL:sk.X_CTRL + cs.CX_ROWS] = ctrl_kd.state0
         X[sk.X_DOB] = sysm.dob.initial_state(X[sk.X_DQ])
         self.X, self.XD = X, np.zeros_like(X)
         # signals
@@ -103,8 +103,8 @@ class Plan:
             S[sk.S_FF] = ff.torque(dyn, X[sk.X_Q].reshape(n, N), X[sk.X_DQ].reshape(n, N)
                                    ).reshape(-1)
         self.S = S
-        self.W = np.zeros((ck.CW_ROWS, m))
-        self.W[ck.CW_ONES] = 1.0
+        self.W = np.zeros((cs.CW_ROWS, m))
+        self.W[cs.CW_ONES] = 1.0
         self.TH, self.ring, self.wd, self.ist, self.fst = ctrl_kd.memory
         self.LW = 3 + 3 * N + sk.N_LOGGED * ml + ml * self.KWLOG
         self.LOG, self.log_on_disk = _log_buffer(steps // self.log_every + 1, self.LW)
@@ -117,7 +117,7 @@ class Plan:
         return a.reshape(self.n, self.N)
 
     def theta(self) -> np.ndarray:
-        return self.TH[ck.TH_THETA, :, :self.KW].reshape(self.n, self.N, self.KW)
+        return self.TH[cs.TH_THETA, :, :self.KW].reshape(self.n, self.N, self.KW)
 
     def traj(self, li: int) -> dict:
         """The logged arrays in the results layout (docs/architecture.md); the arm axis
