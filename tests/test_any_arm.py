@@ -243,7 +243,8 @@ def test_robustness_matrix_short_horizon(capsys, tmp_path):
     """ur3, panda and double_pendulum over every fault case and level, 7.5 s (faults
     from 7 s). What holds at this horizon (measured; the full matrix is in
     docs/reproduction.md): every case at levels <= 0.02 runs to the end, within the
-    effort limits and without chatter; no fault, no disturbance tracks to 1e-3 rad."""
+    effort limits, without chatter and within the issue's 0.02 rad; no fault, no
+    disturbance tracks to 1e-3 rad."""
     from mmctl.cli import main
     rc = main(["robustness", "--arms", "ur3,panda,double_pendulum", "--duration", "7.5",
                "--out", str(tmp_path), "--json", "--workers", "1"])
@@ -259,7 +260,7 @@ def test_robustness_matrix_short_horizon(capsys, tmp_path):
             assert c["status"] == "ok", c
             assert c["peak_tau_over_limit"] <= 1.0 + 1e-9, c
             assert c["reversals_per_s"] < 50, c
-            assert c["max_abs_tracking_error_after_Ta"] < 0.06, c
+            assert c["max_abs_tracking_error_after_Ta"] < 0.02, c
         if c["disturbance"] == 0 and c["fault"] == "none":
             assert c["max_abs_tracking_error_after_Ta"] < 1e-3, c
     for name in ("robustness.csv", "robustness.md", "robustness.png"):
@@ -267,17 +268,24 @@ def test_robustness_matrix_short_horizon(capsys, tmp_path):
 
 
 @pytest.mark.slow
-def test_full_robustness_matrix_holds_what_docs_reproduction_reports():
-    """The full matrix (19 arms x 3 fault cases x 4 levels, 15 s; ≈ 120 s on 2 workers,
-    benchmarks/README.md): the measured claims of docs/reproduction.md "Any arm"."""
+@pytest.mark.parametrize("model_error", [0.0, 0.2])
+def test_full_robustness_matrix_holds_what_docs_reproduction_reports(model_error):
+    """The full matrix (19 arms x 3 fault cases x 4 levels, 15 s; 80-300 s on 2 workers,
+    benchmarks/README.md): the measured claims of docs/reproduction.md "Any arm": every
+    case at levels <= 0.02 meets the issue's target (nominal: < 0.02 rad, within the
+    limits, no chatter; 20 % model error: < 0.05 rad), and at 0.05 every run but one
+    (so100, 50 % + δ) reaches its end."""
     from mmctl.study import robustness as rb
-    rows = rb.run_cases(rb.cases(rb.default_arms()), workers=2)
+    rows = rb.run_cases(rb.cases(rb.default_arms(), model_error=model_error), workers=2)
     assert len(rows) == 19 * 3 * 4
     for r in rows:
         if r["status"] == "ok":
             assert r["peak_tau_over_limit"] <= 1.0 + 1e-9, r
-        if r["arm"] != "R-1" and r["fault"] == "none" and r["disturbance"] == 0.0:
-            assert r["status"] == "ok" and r["max_abs_tracking_error_after_Ta"] < 1e-3, r
+        if r["disturbance"] <= rb.TARGET_LEVEL:
+            assert rb.verdict(r) == "ok", r
+            assert r["max_abs_tracking_error_after_Ta"] < 0.02, r
+        if r["fault"] == "none" and r["disturbance"] == 0.0:
+            assert r["max_abs_tracking_error_after_Ta"] < 3e-3, r
             assert r["reversals_per_s"] < 5, r
-    held = sum(rb.verdict(r).startswith("ok") for r in rows)
-    assert held >= 110, held                      # 114 of 228 measured
+    high = [r for r in rows if r["disturbance"] > rb.TARGET_LEVEL]
+    assert sum(r["status"] == "ok" for r in high) >= len(high) - 1

@@ -168,15 +168,46 @@ def test_scaling_within_limits_is_the_command_itself():
     assert not side.any()
 
 
-def test_scale_mode_removes_the_coupling_divergence_of_r1():
-    """R-1 under any-arm.toml: the per-joint clamp turns the acceleration command and
-    the clamped elbow's coupling drives the shoulder away (docs/reproduction.md R-12);
-    scaling the arm's feedback keeps it on course."""
+def test_scale_mode_keeps_the_acceleration_direction_that_the_clamp_turns_on_r1():
+    """R-1 under any-arm.toml (docs/reproduction.md R-12), its limits halved so that the
+    0.2 rad initial error asks more than they give. With the stack's command u = τh
+    (compensation and observer off, nominal plant, no disturbance), scaling gives q̈ = α u with α < 1 on
+    every limited step; the per-joint clamp turns q̈ away from u (the elbow's coupling
+    drives the shoulder against its command). With the full stack the scaled run
+    tracks where the clamped one chatters with a larger error."""
     scen = load_scenario("any-arm").with_overrides({"formation": {"arms": ["R-1"] * 4}})
+    bare = scen.with_overrides({"simulation": {"log_dt": 0.0005},
+                                "actuators": {"effort_scale": 0.5},
+                                "compensation": {"enabled": False},
+                                "disturbance_observer": {"bandwidth": 0.0}})
+    dt = scen.simulation.dt
+    from mmctl.sim.engine import System
+    lim = System(bare).actuators.limit[0]
+    cos = {}
+    for mode in ("scale", "clamp"):
+        r = simulate(bare.with_overrides({"actuators": {"mode": mode}}), duration=0.5,
+                     progress=False)
+        tr = r.traj
+        u, tau = tr["tau_h"][:-1, 0], tr["tau_cmd"][:-1, 0]
+        qdd = np.diff(tr["dq"][:, 0], axis=0) / dt
+        limited = np.any(np.abs(tau) >= lim * (1 - 1e-12), axis=1)
+        assert limited.sum() > 10, mode                     # the limits bind
+        c = np.einsum("ka,ka->k", qdd, u) / (np.linalg.norm(qdd, axis=1)
+                                             * np.linalg.norm(u, axis=1))
+        cos[mode] = c[limited]
+        if mode == "scale":
+            alpha = np.einsum("ka,ka->k", qdd, u) / np.einsum("ka,ka->k", u, u)
+            assert np.all(alpha[limited] < 1.0) and np.all(alpha[limited] > 0.0)
+            np.testing.assert_allclose(qdd[limited], alpha[limited, None] * u[limited],
+                                       rtol=1e-6, atol=1e-6 * np.abs(u).max())
+    assert np.all(cos["scale"] > 1 - 1e-9)                  # the direction kept
+    assert np.min(cos["clamp"]) < 0.5                       # turned by > 60 degrees
     with np.errstate(all="ignore"):
         good = simulate(scen, duration=8.0, progress=False)
         bad = simulate(scen.with_overrides({"actuators": {"mode": "clamp"}}), duration=8.0,
                        progress=False)
     assert good.ok
-    assert np.max(good.integrals["max_abs_tracking_error_after_Ta"]) < 0.005
-    assert not bad.ok or np.max(bad.integrals["max_abs_tracking_error_after_Ta"]) > 0.1
+    e_good = np.max(good.integrals["max_abs_tracking_error_after_Ta"])
+    assert e_good < 0.005
+    assert not bad.ok or (np.max(bad.integrals["max_abs_tracking_error_after_Ta"]) > 5 * e_good
+                          and np.max(bad.integrals["tau_reversals_per_s"]) > 50)

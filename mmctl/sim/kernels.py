@@ -10,9 +10,11 @@ plant's q̈ = q̈_free + M⁻¹ τ_applied, ABA being affine in τ; or, for RK4 
 ``[plant]`` model, everything but the plant, which the engine then integrates).
 Issue 14: with the inverse-dynamics feed-forward the controller sees Ht = 1 and the
 command is M(q) u + C q̇ + G (M u by :func:`~mmctl.control.step_kernels.mass_times` on the
-arm's M⁻¹ block); the actuators' segment (``C_ACT``) clamps the command at the effort
-limits and the controller's :func:`~mmctl.control.step_kernels.controller_antiwindup`
-freezes its integrators on the saturated joints.
+arm's M⁻¹ block), minus the disturbance observer's â when it is on (``C_DOB``, R-11:
+:mod:`mmctl.control.disturbance_observer`); the actuators' segment (``C_ACT``) limits
+the command at the effort limits, per joint or by scaling each arm's feedback (R-12),
+and the controller's :func:`~mmctl.control.step_kernels.controller_antiwindup`
+freezes its integrators on the limited joints.
 
 Data. Every component hands the engine a :class:`~mmctl._kdata.KernelData` segment
 (its parameters, named by slot constants next to its own kernel). The engine's plan
@@ -23,9 +25,11 @@ and never reads inside one. The engine's own layout is named here:
 
 * ``X`` / ``XD`` (rows, m): the integrated states and their derivatives, rows
   ``X_Q, X_DQ`` (plant), ``X_OBS`` .. +3 (observer q̂, v, h), ``X_CTRL`` .. +3 (the
-  controller's rows, :data:`mmctl.control.step_kernels.CX_ROWS`);
+  controller's rows, :data:`mmctl.control.step_kernels.CX_ROWS`), ``X_DOB`` (the
+  disturbance observer's z, R-11);
 * ``S`` (rows, m): the engine's signals ``S_*`` (Ht, commands, the free torque,
-  metric accumulators, the actuators' saturation side and saturated time);
+  metric accumulators, the actuators' saturation side and saturated time, the
+  observer's â and the model's acceleration of the sent command u_eff);
 * ``W``: the controller's workspace (rows ``CW_*``), ``TH, ring, wd, ist, fst``: the
   learner's memory, both owned by the controller's kernel data;
 * ``LOG`` (samples, width): t, β, envelope, q_L, v_0, h_0 (N each), then the 13 logged
