@@ -1,5 +1,6 @@
-"""Issue 14, the readings R-11 (disturbance observer) and R-12 (direction-preserving
-effort limits), each against an oracle of its own:
+"""Issue 14, the readings R-11 (disturbance observer), R-12 (direction-preserving
+effort limits) and R-13 (the rate-bounded adaptive law), each against an oracle of
+its own:
 
 * R-11: the discrete observer is exactly the first-order filter
   â_{k+1} = â_k + K dt (a_k − â_k) of the lumped acceleration a (an identity of its
@@ -7,7 +8,9 @@ effort limits), each against an oracle of its own:
   from the logged torques and Pinocchio's M⁻¹; off changes no bit; the scenario checks;
 * R-12: ``mode = "scale"`` keeps the feedback's direction, stays within the limits and
   is the largest such scaling (Hypothesis), the kernel equals the numpy version, and on
-  R-1 it removes the coupling divergence that the per-joint clamp causes.
+  R-1 it removes the coupling divergence that the per-joint clamp causes;
+* R-13: the normalised γ̂1 law against its closed form, its bound k12 ν / 2, ν = ∞
+  bit-equal to eq. 41, and the one-step jump it removes on so100 at the fault onset.
 """
 from __future__ import annotations
 
@@ -211,3 +214,46 @@ def test_scale_mode_keeps_the_acceleration_direction_that_the_clamp_turns_on_r1(
     assert e_good < 0.005
     assert not bad.ok or (np.max(bad.integrals["max_abs_tracking_error_after_Ta"]) > 5 * e_good
                           and np.max(bad.integrals["tau_reversals_per_s"]) > 50)
+
+
+# ----------------------------------------------------- R-13 the rate-bounded γ̂1 law
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.floats(0.01, 1e4))
+def test_rate_bound_is_the_normalised_law_and_bounds_the_rate(seed, nu):
+    from mmctl.control.compensation import FaultCompensationParams, FaultCompensator
+    rng = np.random.default_rng(seed)
+    shape = (3, 4)
+    sigma, F, alpha = (rng.normal(0, s, shape) for s in (10.0, 3.0, 100.0))
+    g1, g2 = rng.uniform(0, 50, shape), rng.uniform(0, 5, shape)
+    paper = FaultCompensator(FaultCompensationParams(k12=50.0))
+    bounded = FaultCompensator(FaultCompensationParams(k12=50.0, rate_bound=nu))
+    d1p, d2p = paper.derivatives(sigma, F, alpha, 1.0, g1, g2)
+    d1b, d2b = bounded.derivatives(sigma, F, alpha, 1.0, g1, g2)
+    x = F * sigma * alpha
+    np.testing.assert_allclose(d1b, -0.1 * g1 - 50.0 * x / (1 + (x / nu) ** 2), rtol=1e-12,
+                               atol=1e-9)
+    assert np.all(np.abs(d1b + 0.1 * g1) <= 50.0 * nu / 2 * (1 + 1e-12))
+    np.testing.assert_array_equal(d2b, d2p)                    # γ̂2's law untouched
+    np.testing.assert_array_equal(d1p, -0.1 * g1 - 50.0 * F * sigma * alpha)   # eq. 41
+
+
+def test_rate_bound_removes_the_one_step_jump_at_the_fault_onset():
+    """so100 at 5 % of its limits with the 50 % loss + δ on arm 4 (docs/reproduction.md
+    R-13): with the paper's law γ̂1 of the wrist roll jumps by > 100 in one 0.5 ms step
+    after the onset; with ν = 100 no step exceeds k12 ν / 2 dt = 1.25."""
+    from mmctl.study.robustness import scenario_for
+    task = {"arm": "so100", "fault": "loss50_additive_farthest", "disturbance": 0.05,
+            "duration": None, "model_error": 0.0, "scenario": "any-arm"}
+    base = scenario_for(task).with_overrides({"simulation": {"log_dt": 0.0005}})
+    onset = 7.0
+    jumps = {}
+    for nu in (float("inf"), 100.0):
+        sc = base.with_overrides({"compensation": {"rate_bound": nu}})
+        with np.errstate(all="ignore"):
+            r = simulate(sc, duration=onset + 0.01, progress=False)
+        g1 = r.traj["gamma1"][:, 3]
+        t = r.traj["t"]
+        k = (t >= onset - 0.001)
+        jumps[nu] = np.max(np.diff(g1[k], axis=0))
+    assert jumps[float("inf")] > 100.0
+    assert jumps[100.0] <= 50.0 * 100.0 / 2 * 0.0005 * (1 + 1e-9)

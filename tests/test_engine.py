@@ -64,6 +64,7 @@ CASES = {
                            "actuators": {"saturate": True, "effort_scale": 0.05,
                                          "mode": "scale"},
                            "disturbance_observer": {"bandwidth": 200.0}},
+    "compensation-rate-bound": {"compensation": {"rate_bound": 0.05}, **FAULT_ONE_ARM},
     "effort-limit-disturbance": {"disturbance": {"scale": "effort_limit",
                                                  "amplitude": [0.001, 0.002]}},
 }

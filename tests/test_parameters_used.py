@@ -188,6 +188,8 @@ def _value_for(sec, kind, name, value):
         return 0.02 if value is None else None
     if name == "kind" and sec == "feedforward":
         return "nonlinear" if value != "nonlinear" else "gravity"
+    if sec == "compensation" and name == "rate_bound":
+        return 0.05 if value == float("inf") else float("inf")
     if sec == "simulation" and name == "duration":
         return None                                  # the run's horizon: see below
     if sec == "simulation" and name == "log_dt":

@@ -31,6 +31,7 @@ The dynamic state (γ̂1, γ̂2), each (n, N), is owned and integrated by the en
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,12 +59,17 @@ class FaultCompensationParams:
     gamma2_0: float = 0.0
     boundary_floor: float = 0.0
     enabled: bool = True
+    rate_bound: float = math.inf
 
     def __post_init__(self) -> None:
         for name in ("k11", "k12", "k21", "k22"):
             positive("FaultCompensationParams", name, getattr(self, name))
         for name in ("gamma1_0", "gamma2_0", "boundary_floor"):
             nonnegative("FaultCompensationParams", name, getattr(self, name))
+        nu = self.rate_bound
+        if isinstance(nu, bool) or not isinstance(nu, (int, float)) or not nu > 0:
+            raise ParameterError(f"FaultCompensationParams.rate_bound must be a number > 0 "
+                                 f"(inf: the paper's law), got {nu!r}")
         if not isinstance(self.enabled, (bool, np.bool_)):
             raise ParameterError(
                 f"FaultCompensationParams.enabled must be a bool, got {self.enabled!r}")
@@ -88,9 +94,11 @@ class FaultCompensator:
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: ``[k11, k12, k21, k22, floor]``, ``[enabled]`` (``CP_*``/``ICP_*``)."""
+        """Kernel data: ``[k11, k12, k21, k22, floor, ν]``, ``[enabled]``
+        (``CP_*``/``ICP_*``; ν = ``rate_bound``, inf for the paper's law)."""
         p = self.params
-        return KernelData(prm=pack(p.k11, p.k12, p.k21, p.k22, p.boundary_floor),
+        return KernelData(prm=pack(p.k11, p.k12, p.k21, p.k22, p.boundary_floor,
+                                   float(p.rate_bound)),
                           iprm=ipack(int(bool(p.enabled))))
 
     def initial_state(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -115,7 +123,8 @@ class FaultCompensator:
                 for x in (tau_h, sigma, F, alpha, gamma1, gamma2)]
         bnd = self.boundary(t) if t is not None else 0.0
         out = np.empty((2, m))
-        _k.compensation_eval(mode, *args, bnd, float(p.k11), float(p.k12), float(p.k21), out)
+        _k.compensation_eval(mode, *args, bnd, float(p.k11), float(p.k12), float(p.k21), out,
+                             float(p.rate_bound))
         return out.reshape((2,) + tuple(shape))
 
     def robust_term(self, sigma: np.ndarray, t: float) -> np.ndarray:

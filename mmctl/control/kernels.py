@@ -541,13 +541,16 @@ def comp_boundary(t, k22, floor):
 
 
 @njit
-def compensation_eval(mode, tau_h, sigma, F, alpha, g1, g2, bnd, k11, k12, k21, out):
+def compensation_eval(mode, tau_h, sigma, F, alpha, g1, g2, bnd, k11, k12, k21, out,
+                      nu=math.inf):
     """Adaptive fault compensation (eqs. 38-42) into ``out`` (2, m); ρ = sqrt(σ² + bnd),
     σ/ρ = 0 where ρ = 0.
 
     COMP_ROBUST: row 0 = σ/ρ. COMP_COMMAND: α = τh − γ̂2 σ/ρ (38), τγ = (γ̂1 + 1) α (39)
     into rows (τγ, α). COMP_DERIVATIVES: γ̂̇1 = −k11 γ̂1 − k12 F σ α (41),
-    γ̂̇2 = −k21 γ̂2 + F σ²/ρ (42). COMP_PROJECT: max(γ̂1, 0), max(γ̂2, 0) (nan stays nan).
+    γ̂̇2 = −k21 γ̂2 + F σ²/ρ (42); with a finite ``nu`` (``rate_bound``, R-13) the
+    gradient of (41) is normalised, −k12 x / (1 + (x/ν)²) with x = F σ α, so that
+    |γ̂̇1 + k11 γ̂1| <= k12 ν / 2. COMP_PROJECT: max(γ̂1, 0), max(γ̂2, 0) (nan stays nan).
     """
     m = out.shape[1]
     if mode == COMP_PROJECT:
@@ -568,7 +571,12 @@ def compensation_eval(mode, tau_h, sigma, F, alpha, g1, g2, bnd, k11, k12, k21, 
             out[0, j] = (g1[j] + 1.0) * a
             out[1, j] = a
         else:
-            out[0, j] = -k11 * g1[j] - k12 * F[j] * s * alpha[j]
+            if nu == math.inf:
+                out[0, j] = -k11 * g1[j] - k12 * F[j] * s * alpha[j]
+            else:
+                x = F[j] * s * alpha[j]
+                y = x / nu
+                out[0, j] = -k11 * g1[j] - k12 * x / (1.0 + y * y)
             out[1, j] = -k21 * g2[j] + F[j] * s * rt
 
 

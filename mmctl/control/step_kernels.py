@@ -70,7 +70,7 @@ LR_LAM, LR_R, LR_P0, LR_PA = range(4)
 LR_IAC = 4
 ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = range(5)
 # compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor], int [enabled]
-CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR = range(5)
+CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU = range(6)
 ICP_ENABLED = 0
 # controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
 ICT_EFFORT = 0
@@ -180,7 +180,8 @@ def controller_calc(t, qp, sfs, sfi, bss, bsi, lrs, lri, cps, cpi, cti, q, dq, q
         compensation_eval(COMP_COMMAND, tau_h, sigma, F, W[CW_ALPHA], X[CX_G1], X[CX_G2], bnd,
                           cps[CP_K11], cps[CP_K12], cps[CP_K21], W[CW_TAUG:CW_TAUG + 2])
         compensation_eval(COMP_DERIVATIVES, tau_h, sigma, F, W[CW_ALPHA], X[CX_G1], X[CX_G2],
-                          bnd, cps[CP_K11], cps[CP_K12], cps[CP_K21], XD[CX_G1:CX_G1 + 2])
+                          bnd, cps[CP_K11], cps[CP_K12], cps[CP_K21], XD[CX_G1:CX_G1 + 2],
+                          cps[CP_NU])
     else:
         for j in range(m):
             tau_g[j] = tau_h[j]

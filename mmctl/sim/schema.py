@@ -106,11 +106,13 @@ def _fmt(x: float) -> str:
 @dataclasses.dataclass(frozen=True)
 class Number:
     """A finite real number (int or float, never a bool or a string) in a range:
-    ``lo``/``hi`` bounds, ``lo_open``/``hi_open`` for strict ones. Returns a float."""
+    ``lo``/``hi`` bounds, ``lo_open``/``hi_open`` for strict ones; ``inf_ok``: +inf is
+    also accepted (a key whose default is "unbounded"). Returns a float."""
     lo: float | None = None
     hi: float | None = None
     lo_open: bool = False
     hi_open: bool = False
+    inf_ok: bool = False
 
     def describe(self) -> str:
         parts = []
@@ -124,8 +126,11 @@ class Number:
         if not _is_number(v):
             raise Bad(f"must be {self.describe()}, not {_kind(v)}")
         f = float(v)
+        if self.inf_ok and f == math.inf:
+            return f
         if not math.isfinite(f):
-            raise Bad(f"must be a finite number, not {toml_repr(f)}")
+            raise Bad(f"must be a finite number{' or inf' if self.inf_ok else ''}, "
+                      f"not {toml_repr(f)}")
         if abs(f) > MAX_MAGNITUDE:
             raise Bad(f"must be a number of magnitude at most {MAX_MAGNITUDE:g}")
         if self.lo is not None and (f <= self.lo if self.lo_open else f < self.lo):
@@ -457,6 +462,7 @@ SECTION_KEYS: dict[str, dict[str, Callable]] = {
     "plant": {"mass_error": Number(lo=0.0, hi=1.0, hi_open=True), "viscous": _NONNEG,
               "coulomb": _NONNEG, "coulomb_velocity": _POS, "seed": Integer(lo=0)},
     "disturbance_observer": {"bandwidth": Number(lo=0.0, hi=1e6)},
+    "compensation": {"rate_bound": Number(lo=0.0, lo_open=True, inf_ok=True)},
     "qppc": {"edge": Choice(("stop", "saturate")),
              "edge_margin": Number(lo=0.0, hi=1.0, lo_open=True, hi_open=True)},
     # component sections: refinements only
