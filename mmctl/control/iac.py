@@ -53,6 +53,7 @@ from .._checks import nonnegative, positive, positive_int
 from .._jit import flat
 from ..errors import ParameterError
 from . import iac_kernels as _ik
+from . import irl_kernels as _irl
 from . import kernels as _k
 from .basis import PaperBasis
 
@@ -343,7 +344,7 @@ class IdentifierActorCritic:
         from .._kdata import KernelData, ipack, pack
         p = self.params
         return KernelData(prm=pack(p.lam, p.R, 0.0, 0.0, self._prm, self._powers),
-                          iprm=ipack(_k.LAW_CRITIC, _k.LEARN_IAC, self.K, self.K,
+                          iprm=ipack(_k.LAW_CRITIC, _irl.LEARN_IAC, self.K, self.K,
                                      self.n_weights),
                           memory=(self._diag.reshape(1, self.m, _ik.D_SIZE),
                                   np.zeros((1, 1, 1)), self._ist, self._memf))

@@ -6,7 +6,10 @@ The component classes (:mod:`~mmctl.control.qppc`, :mod:`~mmctl.control.surfaces
 inputs, flatten them and call these kernels; the composed control step
 (:mod:`mmctl.control.step_kernels`, called by the fused simulation step
 ``mmctl.sim.kernels.formation_step``) calls the very same kernels on its
-preallocated rows. A law changed here changes both paths.
+preallocated rows. A law changed here changes both paths. The integral-RL window and
+replay stack of the critic learners (eqs. 33-35) have their own module,
+:mod:`mmctl.control.irl_kernels`; the identifier-actor-critic's update is in
+:mod:`mmctl.control.iac_kernels`.
 
 Conventions
 
@@ -25,21 +28,16 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from .._jit import njit
 
 __all__ = [
     "qppc_beta", "qppc_transform", "surface_eval", "basis_eval", "learner_law",
-    "irl_record", "irl_reset", "irl_reset_window", "learner_update", "comp_boundary",
-    "compensation_eval",
+    "comp_boundary", "compensation_eval",
     "fault_delta", "fault_apply",
     "SURF_AGITSMC", "SURF_CASE1", "SURF_CASE2", "SURF_CASE3", "SURF_AGITSMC_GAINS",
     "SURF_CASE1_GAIN",
     "BASIS_PAPER", "BASIS_SIGMA", "LAW_CRITIC", "LAW_FEEDBACK",
-    "LEARN_CNNODP", "LEARN_ACTOR_CRITIC", "COMP_ROBUST", "COMP_COMMAND", "COMP_DERIVATIVES",
-    "COMP_PROJECT", "IW", "FW", "IW_SIZE", "FW_SIZE", "WD_I", "WD_DSIG", "WD_P", "WD_NORM",
-    "WD_DPHI",
+    "COMP_ROBUST", "COMP_COMMAND", "COMP_DERIVATIVES", "COMP_PROJECT",
 ]
 
 TWO_OVER_PI = 2.0 / math.pi
@@ -54,22 +52,8 @@ BASIS_PAPER, BASIS_SIGMA = 0, 1
 BASIS_FEATURES, BASIS_GRAD_SIGMA, BASIS_GRAD_DQ = 1, 2, 4
 # control laws
 LAW_CRITIC, LAW_FEEDBACK = 0, 1
-# learners with an IRL window, and the identifier-actor-critic (mmctl.control.iac)
-LEARN_CNNODP, LEARN_ACTOR_CRITIC, LEARN_IAC = 0, 1, 2
 # compensation modes
 COMP_ROBUST, COMP_COMMAND, COMP_DERIVATIVES, COMP_PROJECT = 0, 1, 2, 3
-
-# IRL window integer state (ist) and float state (fst) layouts
-IW_COUNT, IW_HEAD, IW_READY, IW_RCOUNT, IW_RHEAD, IW_CAP, IW_L, IW_K, IW_STORE = range(9)
-IW_SIZE = 9
-FW_DT, FW_TOL, FW_W, FW_LAM, FW_Q, FW_R, FW_PERIOD, FW_RLAST = range(8)
-FW_SIZE = 8                     # then cap sample times, cap weights, m scratch
-# columns of the window data wd[row, j, :]: ∫, Δσ, residual p, (1 + ΔφᵀΔφ)², Δφ (K)
-WD_I, WD_DSIG, WD_P, WD_NORM, WD_DPHI = range(5)
-IW = dict(count=IW_COUNT, head=IW_HEAD, ready=IW_READY, r_count=IW_RCOUNT, r_head=IW_RHEAD,
-          cap=IW_CAP, L=IW_L, K=IW_K, store=IW_STORE)
-FW = dict(dt=FW_DT, tol=FW_TOL, w=FW_W, lam=FW_LAM, Q=FW_Q, R=FW_R, period=FW_PERIOD,
-          r_last_t=FW_RLAST)
 
 
 # ------------------------------------------------------------------------- helpers
@@ -347,191 +331,6 @@ def learner_law(kind, lam, R, sigma, F, grad, W, off, K, out):
         out[j] = -(lam * F[j] * sigma[j] + 0.5 * F[j] * acc) / R
 
 
-@njit
-def irl_reset_window(ist, fst, wd):
-    """Forget the sampled window (not the replay stack)."""
-    ist[IW_COUNT] = 0
-    ist[IW_HEAD] = -1
-    ist[IW_READY] = 0
-    for j in range(wd.shape[1]):
-        for c in range(wd.shape[2]):
-            wd[0, j, c] = 0.0
-
-
-@njit
-def irl_reset(ist, fst, wd):
-    """Forget the sampled window and the replay stack."""
-    irl_reset_window(ist, fst, wd)
-    ist[IW_RCOUNT] = 0
-    ist[IW_RHEAD] = -1
-    fst[FW_RLAST] = -math.inf
-
-
-@njit
-def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
-    """Record (t, σ, N(σ, τ), φ) in the IRL window ring buffer (eq. 34) and, once the
-    window is full, its residual data (∫, Δσ, Δφ) and the FIFO replay stack (eq. 35).
-
-    ``ring`` (2+K, cap, m): σ, N = Qσ² + Rτ², φ_k per sample (joints contiguous); ``wd`` (1+L, m, 4+K):
-    row 0 the window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ), rows 1.. the replay samples
-    (∫_l, Δσ_l, p_l, (1 + Δφ_lᵀΔφ_l)², Δφ_l); ``ist``/``fst`` the integer / float
-    state (layouts IW_*, FW_*; fst holds the
-    cap sample times from FW_SIZE and cap scratch weights after them).
-
-    Protocol (mmctl.control.learners): a call within tol of the last sample replaces
-    it, one at least dt after it appends, one in between records nothing, one before
-    it restarts the history.
-    """
-    cap = ist[IW_CAP]
-    tol = fst[FW_TOL]
-    push = True
-    if ist[IW_COUNT] != 0:
-        since = t - fst[FW_SIZE + ist[IW_HEAD]]
-        if abs(since) <= tol:
-            push = False
-        elif since >= fst[FW_DT] - tol:
-            push = True
-        elif since > 0.0:
-            return                                   # intermediate stage: no record
-        else:                                        # time went backwards: new run
-            irl_reset(ist, fst, wd)
-    if push:
-        ist[IW_HEAD] = (ist[IW_HEAD] + 1) % cap
-        ist[IW_COUNT] = min(ist[IW_COUNT] + 1, cap)
-    h = ist[IW_HEAD]
-    m = sigma.shape[0]
-    K = ist[IW_K]
-    Q = fst[FW_Q]
-    R = fst[FW_R]
-    fst[FW_SIZE + h] = t
-    for j in range(m):
-        s = sigma[j]
-        u = tau[j]
-        ring[0, h, j] = s
-        ring[1, h, j] = Q * s * s + R * u * u
-        for k in range(K):
-            ring[2 + k, h, j] = phi[j, k]
-    if ist[IW_COUNT] != cap:
-        return
-    # ---- window data (trapezoid rule on the samples, oldest .. newest)
-    o = (h + 1) % cap
-    t1 = fst[FW_SIZE + o]
-    w = fst[FW_W]
-    wts = FW_SIZE + cap
-    idx = o                                          # ring indices without a modulo
-    for i in range(cap):
-        fst[wts + i] = math.exp(-w * (fst[FW_SIZE + idx] - t1))
-        idx += 1
-        if idx == cap:
-            idx = 0
-    disc = fst[wts + cap - 1]                        # e^{−w Tw}
-    lam = fst[FW_LAM]
-    acc = fst[FW_SIZE + 2 * cap:FW_SIZE + 2 * cap + m]   # the window integrals, per joint
-    for j in range(m):
-        acc[j] = 0.0
-    prev = o                                         # ∫ by the trapezoid rule, sample by
-    for i in range(1, cap):                          # sample (each joint sums in order)
-        idx = prev + 1
-        if idx == cap:
-            idx = 0
-        dtm = fst[FW_SIZE + idx] - fst[FW_SIZE + prev]
-        wc = fst[wts + i]
-        wp = fst[wts + i - 1]
-        for j in range(m):
-            acc[j] += dtm * (0.5 * (ring[1, idx, j] * wc + ring[1, prev, j] * wp))
-        prev = idx
-    for j in range(m):
-        wd[0, j, 0] = acc[j]
-        sh = ring[0, h, j]
-        so = ring[0, o, j]
-        wd[0, j, WD_DSIG] = lam * (disc * (sh * sh) - so * so)
-        nd = 0.0
-        for k in range(K):
-            dk = disc * ring[2 + k, h, j] - ring[2 + k, o, j]
-            wd[0, j, WD_DPHI + k] = dk
-            nd += dk * dk
-        wd[0, j, WD_NORM] = (1.0 + nd) * (1.0 + nd)
-    ist[IW_READY] = 1
-    # ---- replay stack: one sample every period (FIFO of L)
-    if ist[IW_STORE] == 0:
-        return
-    L = ist[IW_L]
-    if (not push) and ist[IW_RCOUNT] != 0 and abs(t - fst[FW_RLAST]) <= tol:
-        row = ist[IW_RHEAD]                          # refresh the same sample
-    elif t - fst[FW_RLAST] >= fst[FW_PERIOD] - tol:
-        row = (ist[IW_RHEAD] + 1) % L
-        ist[IW_RHEAD] = row
-        ist[IW_RCOUNT] = min(ist[IW_RCOUNT] + 1, L)
-        fst[FW_RLAST] = t
-    else:
-        return
-    for j in range(m):
-        wd[1 + row, j, WD_I] = wd[0, j, WD_I]
-        wd[1 + row, j, WD_DSIG] = wd[0, j, WD_DSIG]
-        wd[1 + row, j, WD_NORM] = wd[0, j, WD_NORM]
-        for k in range(K):
-            wd[1 + row, j, WD_DPHI + k] = wd[0, j, WD_DPHI + k]
-
-
-@njit
-def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, out):
-    """Record the sample (:func:`irl_record`) and write θ̂̇ into ``out`` (m, n_weights);
-    the Bellman residual p goes to ``wd[0, :, WD_P]`` and the replay residuals p_l to
-    ``wd[1:1+count, :, WD_P]``. Returns 1 once the window is full (θ̂̇ = 0 before).
-
-    LEARN_CNNODP (eqs. 34-35)::
-
-        p = ∫ + Δσ + θ̂ᵀΔφ,  θ̂̇ = −p0 [Δφ p/(1 + ΔφᵀΔφ)² + Σ_l Δφ_l p_l/(1 + Δφ_lᵀΔφ_l)²]
-
-    LEARN_ACTOR_CRITIC (theta = [Ŵc, Ŵa])::
-
-        p = ∫ + Δσ + ŴcᵀΔφ,  dŴc = −p0 Δφ p/(1 + ΔφᵀΔφ)²,  dŴa = −pa (Ŵa − Ŵc)
-    """
-    irl_record(t, sigma, tau, phi, ring, wd, ist, fst)
-    m = sigma.shape[0]
-    nw = theta.shape[1]
-    if ist[IW_READY] == 0:
-        for j in range(m):
-            wd[0, j, WD_P] = 0.0
-            for k in range(nw):
-                out[j, k] = 0.0
-        return 0
-    K = ist[IW_K]
-    c = ist[IW_RCOUNT]
-    D = WD_DPHI
-    for j in range(m):
-        acc = 0.0
-        for k in range(K):
-            acc += theta[j, k] * wd[0, j, D + k]
-        p = wd[0, j, WD_I] + wd[0, j, WD_DSIG] + acc
-        wd[0, j, WD_P] = p
-        ratio = p / wd[0, j, WD_NORM]
-        if kind == LEARN_ACTOR_CRITIC:
-            for k in range(K):
-                out[j, k] = -p0 * wd[0, j, D + k] * ratio
-                out[j, K + k] = -pa * (theta[j, K + k] - theta[j, k])
-            continue
-        if c == 0:
-            for k in range(K):
-                out[j, k] = -p0 * wd[0, j, D + k] * ratio
-            continue
-        for k in range(K):                           # Σ_l Δφ_l p_l/(1 + Δφ_lᵀΔφ_l)²
-            out[j, k] = 0.0
-        for ll in range(c):
-            r = 1 + ll
-            al = 0.0
-            for k in range(K):
-                al += wd[r, j, D + k] * theta[j, k]
-            pl = wd[r, j, WD_I] + wd[r, j, WD_DSIG] + al
-            wd[r, j, WD_P] = pl
-            rl = pl / wd[r, j, WD_NORM]
-            for k in range(K):
-                out[j, k] += wd[r, j, D + k] * rl
-        for k in range(K):
-            out[j, k] = -p0 * wd[0, j, D + k] * ratio - p0 * out[j, k]
-    return 1
-
-
 # -------------------------------------------------------------------- compensation
 @njit
 def comp_boundary(t, k22, floor):
@@ -591,19 +390,3 @@ def fault_apply(t, Phi, bias, amp, omega, onset, mask, tau, out):
     else:
         for j in range(m):
             out[j] = tau[j]
-
-
-def new_window_state(m: int, K: int, cap: int, L: int, store: bool, dt: float, tol: float,
-                     w: float, lam: float, Q: float, R: float, period: float | None):
-    """Allocate the (ring, wd, ist, fst) arrays of an IRL window (see irl_record)."""
-    ring = np.zeros((2 + K, cap, m))
-    wd = np.zeros((1 + max(L, 1), m, WD_DPHI + K))
-    ist = np.zeros(IW_SIZE, dtype=np.int64)
-    ist[IW_CAP], ist[IW_L], ist[IW_K] = cap, L, K
-    ist[IW_STORE] = int(bool(store) and L > 0 and period is not None)
-    fst = np.zeros(FW_SIZE + 2 * cap + m)             # + scratch: the window integrals
-    fst[FW_DT], fst[FW_TOL], fst[FW_W], fst[FW_LAM] = dt, tol, w, lam
-    fst[FW_Q], fst[FW_R] = Q, R
-    fst[FW_PERIOD] = -1.0 if period is None else float(period)
-    irl_reset(ist, fst, wd)
-    return ring, wd, ist, fst

@@ -51,6 +51,7 @@ from .._checks import choice, nonnegative, positive, positive_int
 from .._jit import flat
 from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
+from . import irl_kernels as _irl
 from . import kernels as _k
 from .basis import PaperBasis
 from .iac import IdentifierActorCritic, IdentifierActorCriticParams
@@ -231,7 +232,7 @@ class _LearnerBase:
         self.residual = np.zeros(self.shape)
 
     #: (law, kernel learner kind, policy weight offset as a multiple of K)
-    _kernel_codes = (_k.LAW_CRITIC, _k.LEARN_CNNODP, 0)
+    _kernel_codes = (_k.LAW_CRITIC, _irl.LEARN_CNNODP, 0)
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
@@ -302,7 +303,7 @@ class CNNODP(_LearnerBase):
         theta = np.asarray(theta, dtype=float)
         phi = np.asarray(phi, dtype=float)
         self._check(phi, theta)
-        out = self._win.update(_k.LEARN_CNNODP, t, sigma, tau_h, phi, theta,
+        out = self._win.update(_irl.LEARN_CNNODP, t, sigma, tau_h, phi, theta,
                                self.params.p0, 0.0)
         self._sync_residuals()
         return out
@@ -375,7 +376,7 @@ class ActorCritic(_LearnerBase):
     """
 
     name = "actor_critic"
-    _kernel_codes = (_k.LAW_CRITIC, _k.LEARN_ACTOR_CRITIC, 1)
+    _kernel_codes = (_k.LAW_CRITIC, _irl.LEARN_ACTOR_CRITIC, 1)
 
     def __init__(self, params: ActorCriticParams | CNNODPParams | None, shape, dt: float,
                  basis=None):
@@ -410,7 +411,7 @@ class ActorCritic(_LearnerBase):
         theta = np.asarray(theta, dtype=float)
         phi = np.asarray(phi, dtype=float)
         self._check(phi, theta)
-        out = self._win.update(_k.LEARN_ACTOR_CRITIC, t, sigma, tau_h, phi, theta,
+        out = self._win.update(_irl.LEARN_ACTOR_CRITIC, t, sigma, tau_h, phi, theta,
                                self.params.p0, self.params.pa)
         self._sync_residuals()
         return out
@@ -454,7 +455,7 @@ class NoLearner(_LearnerBase):
         window (the step calls no learner update)."""
         p = self.params
         m = self.shape[0] * self.shape[1]
-        mem = _k.new_window_state(m, 0, 1, 0, False, self.dt, 0.0, 0.0, 0.0, 1.0, 1.0, None)
+        mem = _irl.new_window_state(m, 0, 1, 0, False, self.dt, 0.0, 0.0, 0.0, 1.0, 1.0, None)
         return KernelData(prm=pack(p.lam, p.R, 0.0, 0.0),
                           iprm=ipack(_k.LAW_FEEDBACK, -1, 0, 0, 0), memory=mem)
 

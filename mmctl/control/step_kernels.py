@@ -1,8 +1,8 @@
 """The composed control step: one controller step as numba kernels on kernel data.
 
 :func:`controller_calc` is one step of :class:`mmctl.control.controller.FormationController`
-on flat joints, composed of the per-law kernels of :mod:`mmctl.control.kernels` and
-:mod:`mmctl.control.iac_kernels`: the errors (eqs. 10-11), QPPC (eqs. 13-19), the
+on flat joints, composed of the per-law kernels of :mod:`mmctl.control.kernels`,
+:mod:`mmctl.control.irl_kernels` and :mod:`mmctl.control.iac_kernels`: the errors (eqs. 10-11), QPPC (eqs. 13-19), the
 sliding surface (:func:`surface_calc`: eqs. 20-21 or a comparison case, A-7/A-8),
 the critic basis, the learner's law (eq. 32) and update (eqs. 34-35), the fault
 compensation (eqs. 37-42). The rest of the fused simulation step
@@ -28,16 +28,18 @@ import math
 
 from .. import _jit
 from . import iac_kernels as _iac
+from . import irl_kernels as _irl
 from . import kernels as _ck
 
 # this module's cached machine code embeds the law kernels: recompile when they change
-_jit.cache_depends_on(__file__, _ck.__file__, _iac.__file__)
+_jit.cache_depends_on(__file__, _ck.__file__, _irl.__file__, _iac.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .irl_kernels import LEARN_IAC, learner_update  # noqa: E402
 from .kernels import (BASIS_FEATURES, BASIS_GRAD_SIGMA, COMP_COMMAND,  # noqa: E402
-                      COMP_DERIVATIVES, COMP_PROJECT, LEARN_IAC, SURF_AGITSMC, basis_eval,
+                      COMP_DERIVATIVES, COMP_PROJECT, SURF_AGITSMC, basis_eval,
                       comp_boundary, compensation_eval, fault_apply, learner_law,
-                      learner_update, qppc_beta, qppc_transform, surface_eval)
+                      qppc_beta, qppc_transform, surface_eval)
 
 __all__ = [
     "surface_calc", "controller_calc", "controller_integrate", "faults_calc",

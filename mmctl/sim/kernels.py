@@ -45,14 +45,15 @@ import math
 from .. import _jit
 from ..control import disturbance_observer as _dob
 from ..control import iac_kernels as _iac
+from ..control import irl_kernels as _irl
 from ..control import kernels as _ck
 from ..control import step_kernels as _cs
 from ..multiagent import kernels as _mk
 
 # this module's cached machine code embeds the kernels below (the composed control step
 # and, through it, the law kernels): recompile when any of them changes
-_jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _mk.__file__, _iac.__file__,
-                      _dob.__file__)
+_jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk.__file__,
+                      _iac.__file__, _dob.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
 from ..control.step_kernels import (actuator_saturate, actuator_scale,  # noqa: E402

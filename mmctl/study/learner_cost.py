@@ -54,11 +54,11 @@ def measure_step_cost(fn: Callable[[], Any], *, repeats: int = 21, number: int =
 
 def learner_flops(kind: str, K: int = 7, M: int = 50, L: int = 10) -> dict:
     """Floating-point operations per joint and control step of the learner as
-    implemented (counted by hand from ``mmctl.control.kernels``: ``learner_law``,
-    ``irl_record``, ``learner_update``; plus the Euler update of θ). Every written
-    +, −, ×, ÷, unary minus and ``exp`` counts 1; copies and comparisons count 0; the
-    window weights e^{−w(t−t1)} (cap = M+1 scalars shared by all joints, identical for
-    both learners) are not counted.
+    implemented (counted by hand from ``mmctl.control.kernels.learner_law`` and
+    ``mmctl.control.irl_kernels``: ``irl_record``, ``learner_update``; plus the Euler
+    update of θ). Every written +, −, ×, ÷, unary minus and ``exp`` counts 1; copies
+    and comparisons count 0; the window weights e^{−w(t−t1)} (cap = M+1 scalars shared
+    by all joints, identical for both learners) are not counted.
 
     ``K`` basis size, ``M = round(Tw/dt)`` window intervals, ``L`` replay samples
     (CNNODP; 0 = no replay). Terms:
