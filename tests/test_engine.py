@@ -200,7 +200,7 @@ def test_log_arms_subset_keeps_every_arm_in_the_metrics():
 
 def _has_log_arms() -> bool:
     import dataclasses
-    from mmctl.sim.scenario import SimulationConfig
+    from mmctl.sim.scenario_config import SimulationConfig
     return "log_arms" in {f.name for f in dataclasses.fields(SimulationConfig)}
 
 

@@ -23,7 +23,8 @@ from ..models.table2 import TABLE2
 from .schema import Bad, _kind, toml_repr
 
 if TYPE_CHECKING:  # annotations only (scenario.py imports this module)
-    from .scenario import FormationConfig, Scenario
+    from .scenario import Scenario
+    from .scenario_config import FormationConfig
 
 #: characters a result-folder name may not hold (besides path separators)
 _BAD_NAME_CHARS = re.compile(r"[\x00-\x1f/\\:*?\"<>|]")

@@ -10,7 +10,7 @@ non-finite numbers are rejected everywhere.
 Adding a key
 ------------
 1. add the field (with its default) to the section's dataclass in
-   :mod:`mmctl.sim.scenario` (or to the component's parameter dataclass);
+   :mod:`mmctl.sim.scenario_config` (or to the component's parameter dataclass);
 2. add one line to the section's table in :data:`SECTION_KEYS`, e.g.::
 
        SECTION_KEYS["plant"]["friction"] = Vector(scalar=True)  # a number or one per joint
@@ -20,9 +20,10 @@ Adding a key
    ``[compensation]``, ``[[faults]]``) derive their keys from the parameter
    dataclass's fields; an entry here only refines the check (a range).
 
-Adding a section: add its dataclass to :data:`mmctl.sim.scenario.SECTIONS` (with a
-field of the same name on :class:`~mmctl.sim.scenario.Scenario`, with a default) and
-its key table here.
+Adding a section: define its dataclass (the experiment's own sections are in
+:mod:`mmctl.sim.scenario_config`), add it to :data:`mmctl.sim.scenario.SECTIONS`
+(with a field of the same name on :class:`~mmctl.sim.scenario.Scenario`, with a
+default) and its key table here.
 """
 from __future__ import annotations
 
