@@ -273,8 +273,8 @@ def test_full_robustness_matrix_holds_what_docs_reproduction_reports(model_error
     """The full matrix (19 arms x 3 fault cases x 4 levels, 15 s; 80-300 s on 2 workers,
     benchmarks/README.md): the measured claims of docs/reproduction.md "Any arm": every
     case at levels <= 0.02 meets the issue's target (nominal: < 0.02 rad, within the
-    limits, no chatter; 20 % model error: < 0.05 rad), and at 0.05 every run but one
-    (so100, 50 % + δ) reaches its end."""
+    limits, no chatter; 20 % model error: < 0.05 rad, in fact < 0.02), and at 0.05 every
+    nominal run reaches its end (under 20 % model error all but one: so100, 50 % + δ)."""
     from mmctl.study import robustness as rb
     rows = rb.run_cases(rb.cases(rb.default_arms(), model_error=model_error), workers=2)
     assert len(rows) == 19 * 3 * 4
@@ -288,4 +288,4 @@ def test_full_robustness_matrix_holds_what_docs_reproduction_reports(model_error
             assert r["max_abs_tracking_error_after_Ta"] < 3e-3, r
             assert r["reversals_per_s"] < 5, r
     high = [r for r in rows if r["disturbance"] > rb.TARGET_LEVEL]
-    assert sum(r["status"] == "ok" for r in high) >= len(high) - 1
+    assert sum(r["status"] == "ok" for r in high) >= len(high) - (1 if model_error else 0)

@@ -122,9 +122,16 @@ def _has_nonfinite(v) -> bool:
     return False
 
 
+#: keys whose documented value may be +inf ("unbounded": the paper's law, R-13)
+INF_OK = {"rate_bound"}
+
+
 def _must_fail(key, old, new) -> bool:
-    """The edit that no valid scenario can hold: a non-finite number, or a change of
-    kind (bool / number / string / list / table) other than the documented ones."""
+    """The edit that no valid scenario can hold: a non-finite number (but +inf where
+    documented), or a change of kind (bool / number / string / list / table) other
+    than the documented ones."""
+    if key in INF_OK and isinstance(new, float) and new == math.inf:
+        return False
     if _has_nonfinite(new):
         return True
     a, b = _category(old), _category(new)
@@ -150,6 +157,8 @@ def _all_values_finite_and_typed(obj, where="scenario"):
             ann = str(f.type)
             if ann in ("float", "int") and (isinstance(v, bool) or isinstance(v, str)):
                 raise AssertionError(f"{where}.{f.name} = {v!r} accepted as a number")
+            if f.name in INF_OK and v == math.inf:
+                continue
             _all_values_finite_and_typed(v, f"{where}.{f.name}")
     elif isinstance(obj, float):
         assert math.isfinite(obj), where
