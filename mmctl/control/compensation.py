@@ -9,6 +9,10 @@ docs/equations.md §7, per arm i and joint s::
     γ̂̇1 = −k11 γ̂1 − k12 F σ α                                  (41)
     γ̂̇2 = −k21 γ̂2 + F σ² / ρ                                   (42)
 
+``rate_bound`` ν (R-13 of docs/reproduction.md; ∞ in the paper) normalises the
+gradient of (41): γ̂̇1 = −k11 γ̂1 − k12 x / (1 + (x/ν)²), x = F σ α, so that one spike of σ
+cannot move γ̂1 by more than k12 ν / 2 per second.
+
 ``floor`` (``boundary_floor``, ambiguity A-6) is 0 in the paper: then ρ → |σ| and the
 robust term γ̂2 σ/ρ becomes γ̂2 sign(σ) within a few seconds (k22 e^(−t) ≈ 4e-8 at
 t = 20 s), which chatters under a fixed step. A floor > 0 keeps a boundary layer of

@@ -71,7 +71,7 @@ LR_LAM, LR_R, LR_P0, LR_PA = range(4)
 #: identifier powers; its memory is (diag (1, m, D_SIZE), unused, ist, [fst | ref (m)])
 LR_IAC = 4
 ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = range(5)
-# compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor], int [enabled]
+# compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor, ν], int [enabled]
 CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU = range(6)
 ICP_ENABLED = 0
 # controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
