@@ -1,4 +1,4 @@
-"""Meshcat HTML views (mmctl.viz.meshcat_html, ``mmctl view``).
+"""Meshcat HTML views (mmctl.viz.meshcat_scene, mmctl.viz.meshcat_html, ``mmctl view``).
 
 Unit tests check the HTML itself (self-contained, the animation's frames, atomic
 writes, no meshcat server). The ``browser`` tests load the files in headless Chromium
@@ -20,6 +20,7 @@ import pytest
 
 from mmctl.errors import MmctlError, ParameterError
 from mmctl.viz import meshcat_html as mh
+from mmctl.viz import meshcat_scene as ms
 
 CHROMIUM = "/usr/bin/chromium"
 #: URLs that appear in the page as XML namespace names (never fetched)
@@ -216,19 +217,19 @@ def test_ghost_options(tmp_path):
 
 
 def test_formation_scene_html_api_and_empty_scene():
-    html = mh.formation_scene_html(["R-1", "R-1"], [[0, 0, 0, 0, 0, 0], [3, 0, 0, 0, 0, 1.0]],
+    html = ms.formation_scene_html(["R-1", "R-1"], [[0, 0, 0, 0, 0, 0], [3, 0, 0, 0, 0, 1.0]],
                                    np.zeros((3, 2, 2)), [0.0, 0.5, 1.0], np.zeros((3, 2)))
     # the second R-1 reuses the first one's geometry
     clones = [c for c in commands(html, "mmctl_clone") if "ghost" not in c]
     assert len(clones) == len(commands(html, "set_object")) > 0
-    empty = mh.formation_scene_html([], [], np.zeros((1, 0, 0)), [0.0])
+    empty = ms.formation_scene_html([], [], np.zeros((1, 0, 0)), [0.0])
     assert commands(empty, "set_object") == [] and remote_urls(empty) == []
     with pytest.raises(ParameterError, match="mode"):
-        mh.formation_scene_html([], [], np.zeros((1, 0, 0)), [0.0], mode="movie")
+        ms.formation_scene_html([], [], np.zeros((1, 0, 0)), [0.0], mode="movie")
     with pytest.raises(ParameterError, match="q_frames"):
-        mh.formation_scene_html(["R-1"], [[0] * 6], np.zeros((3, 2, 2)), [0.0, 1, 2])
+        ms.formation_scene_html(["R-1"], [[0] * 6], np.zeros((3, 2, 2)), [0.0, 1, 2])
     with pytest.raises(ParameterError, match="nq=2"):
-        mh.formation_scene_html(["R-1"], [[0] * 6], np.zeros((3, 1, 3)), [0.0, 1, 2])
+        ms.formation_scene_html(["R-1"], [[0] * 6], np.zeros((3, 1, 3)), [0.0, 1, 2])
 
 
 def test_recording_window_static_html_needs_no_server(monkeypatch):
@@ -290,14 +291,14 @@ def test_write_is_atomic(tmp_path, monkeypatch):
         assert Path(src).parent == Path(dst).parent and Path(src).stat().st_size > 0
         raise OSError("disk full (simulated)")
 
-    monkeypatch.setattr(mh.os, "replace", failing_replace)
+    monkeypatch.setattr(os, "replace", failing_replace)
     with pytest.raises(OSError, match="simulated"):
         mh.render_run_html(d)
     assert target.read_text() == "OLD"
     assert calls and calls[0][1] == target
     assert sorted(p.name for p in d.iterdir()) == ["formation.html", "meta.json",
                                                    "trajectory.npz"]
-    monkeypatch.setattr(mh.os, "replace", real_replace)
+    monkeypatch.setattr(os, "replace", real_replace)
     assert mh.render_run_html(d) == target and target.read_text().startswith("<!DOCTYPE html>")
     assert sorted(p.name for p in d.iterdir()) == ["formation.html", "meta.json",
                                                    "trajectory.npz"]
@@ -449,7 +450,7 @@ def test_scene_tree_reproduces_pinocchio_placements(ur5_html):
         q = z["q"][k]
     root = tf["/meshcat/formation"]
     for i in range(2):
-        base = mh.pose_to_matrix(json.loads((d / "meta.json").read_text())["base_poses"][i])
+        base = ms.pose_to_matrix(json.loads((d / "meta.json").read_text())["base_poses"][i])
         pin.forwardKinematics(arm.model, data, q[i])
         pin.updateGeometryPlacements(arm.model, data, arm.visual_model, gdata)
         for g, oMg in zip(arm.visual_model.geometryObjects, gdata.oMg):
@@ -544,9 +545,9 @@ def test_browser_shows_the_arms_offline(chromium, tmp_path):
     page = mh.render_run_html(d, fps=20)
     # the camera the baseline must share: a box around the formation (viewer frame)
     cam = np.array([[-4.0, -1.0, -4.0], [8.0, 1.0, 4.0]])
-    arms_html = mh.formation_scene_html(
+    arms_html = ms.formation_scene_html(
         *_run_inputs(d), mode="snapshot", snapshot_time=0.0, camera_points=cam, title="t")
-    empty_html = mh.formation_scene_html([], [], np.zeros((1, 0, 0)), [0.0],
+    empty_html = ms.formation_scene_html([], [], np.zeros((1, 0, 0)), [0.0],
                                          camera_points=cam, title="t")
     (tmp_path / "arms.html").write_text(arms_html)
     (tmp_path / "empty.html").write_text(empty_html)
@@ -581,9 +582,9 @@ def test_browser_shows_example_robot_data_arms(chromium, tmp_path, ur5_html):
     assert 'data-mmctl-state="ready"' in dom, dom[:300]
     cam = np.array([[-1.0, -1.0, -0.3], [2.2, 1.0, 1.0]])
     d = out.parent
-    (tmp_path / "u.html").write_text(mh.formation_scene_html(
+    (tmp_path / "u.html").write_text(ms.formation_scene_html(
         *_run_inputs(d), mode="snapshot", camera_points=cam, title="t"))
-    (tmp_path / "e.html").write_text(mh.formation_scene_html(
+    (tmp_path / "e.html").write_text(ms.formation_scene_html(
         [], [], np.zeros((1, 0, 0)), [0.0], camera_points=cam, title="t"))
     browse(chromium, tmp_path / "u.html", tmp_path, screenshot=tmp_path / "u.png")
     browse(chromium, tmp_path / "e.html", tmp_path, screenshot=tmp_path / "e.png",

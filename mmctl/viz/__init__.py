@@ -3,7 +3,9 @@
 Public API (imported lazily, so ``import mmctl.viz`` does not load meshcat):
 
 * :func:`formation_scene_html` - arms, base poses and joint trajectories -> HTML string
-* :func:`render_run_html` - a result folder -> ``formation.html`` (written atomically)
+  (:mod:`~mmctl.viz.meshcat_scene`)
+* :func:`render_run_html` - a result folder -> ``formation.html`` (written atomically;
+  :mod:`~mmctl.viz.meshcat_html`)
 * :class:`RecordingWindow` - the server-less meshcat window both are built on
 """
 from __future__ import annotations
@@ -13,6 +15,10 @@ __all__ = ["formation_scene_html", "render_run_html", "RecordingWindow", "Result
 
 
 def __getattr__(name: str):
+    if name == "formation_scene_html":
+        from . import meshcat_scene
+
+        return meshcat_scene.formation_scene_html
     if name in __all__:
         from . import meshcat_html
 

@@ -2,7 +2,7 @@
 server, no socket), the recorded commands packed (msgpack, gzip, base64) with meshcat's
 viewer script into one self-contained HTML file, and readers of such a file (its
 commands, any remote URL it would fetch). The scene itself is built by
-:mod:`mmctl.viz.meshcat_html`."""
+:mod:`mmctl.viz.meshcat_scene`."""
 from __future__ import annotations
 
 import base64
