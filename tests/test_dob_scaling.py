@@ -7,7 +7,7 @@ its own:
   equations); in a run, â tracks M⁻¹(τ_applied − τ_cmd + Γ) computed independently
   from the logged torques and Pinocchio's M⁻¹; off changes no bit; the scenario checks;
 * R-12: ``mode = "scale"`` keeps the feedback's direction, stays within the limits and
-  is the largest such scaling (Hypothesis), the kernel equals the numpy version, and on
+  is the largest such scaling (Hypothesis; the class and a direct kernel call agree), and on
   R-1 it removes the coupling divergence that the per-joint clamp causes;
 * R-13: the normalised γ̂1 law against its closed form, its bound k12 ν / 2, ν = ∞
   bit-equal to eq. 41, and the one-step jump it removes on so100 at the fault onset.

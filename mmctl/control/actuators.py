@@ -26,6 +26,7 @@ import numpy as np
 
 from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
+from . import step_kernels as _cs
 
 __all__ = ["ActuatorParams", "Actuators", "ACTUATOR_MODES"]
 
@@ -80,26 +81,24 @@ class Actuators:
     def apply(self, tau: np.ndarray, ff: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray]:
         """(limited τ, side (+1 / −1: cut upwards / downwards, 0 free)) of a command
-        (n, N); ``ff`` (n, N): its feed-forward part, kept by ``mode = "scale"``."""
+        (n, N); ``ff`` (n, N): its feed-forward part, kept by ``mode = "scale"``. The
+        engine's own kernels (:func:`~mmctl.control.step_kernels.actuator_saturate`,
+        :func:`~mmctl.control.step_kernels.actuator_scale`) on a copy."""
         tau = np.asarray(tau, dtype=float)
         if not self.saturate:
             return tau.copy(), np.zeros_like(tau)
-        lim = self.limit
+        n, N = tau.shape
+        out = np.ascontiguousarray(tau).reshape(-1).copy()
+        side = np.zeros(n * N)
+        kd = self.kernel_data()
         if self.params.mode == "scale":
-            ff = np.zeros_like(tau) if ff is None else np.asarray(ff, dtype=float)
-            fb = tau - ff
-            over = (np.abs(tau) > lim) & (np.abs(ff) < lim)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                aj = np.where(over, (np.sign(fb) * lim - ff) / fb, 1.0)
-            alpha = np.minimum(aj.min(axis=1, keepdims=True), 1.0)
-            scaled = (alpha < 1.0) & (fb != 0.0)
-            tau = np.where(scaled, ff + alpha * fb, tau)
-            side = np.where(scaled, np.sign(fb), 0.0)
+            ffv = np.zeros(n * N) if ff is None else \
+                np.ascontiguousarray(np.broadcast_to(np.asarray(ff, dtype=float), tau.shape)
+                                     ).reshape(-1).copy()
+            _cs.actuator_scale(kd.prm, out, ffv, N, side)
         else:
-            side = np.zeros_like(tau)
-        out = np.clip(tau, -lim, lim)
-        side = np.where(tau > lim, 1.0, np.where(tau < -lim, -1.0, side))
-        return out, side
+            _cs.actuator_saturate(kd.prm, kd.iprm, out, side)
+        return out.reshape(n, N), side.reshape(n, N)
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:

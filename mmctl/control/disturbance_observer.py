@@ -87,7 +87,7 @@ class DisturbanceObserver:
                     dt: float | None = None) -> KernelData:
         """Kernel data: float ``[K]`` (``DOB_K``), int ``[active]`` (``IDOB_ACTIVE``);
         the state z is a row of the engine's integrated states."""
-        return KernelData(prm=pack(np.array([self.K])), iprm=ipack(int(self.active)))
+        return KernelData(prm=pack(self.K), iprm=ipack(int(self.active)))
 
 
 @njit
