@@ -20,6 +20,7 @@ import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -206,6 +207,20 @@ def _is_ours(folder: Path, ours: tuple[str, ...]) -> bool:
             or all(any(fnmatch.fnmatchcase(n, pat) for pat in ours) for n in names))
 
 
+def _stat_or_none(path: Path) -> os.stat_result | None:
+    """``os.stat(path)``, or None where :meth:`Path.exists` would say it is absent."""
+    try:
+        return os.stat(path)
+    except OSError as exc:
+        if exc.errno not in (errno.ENOENT, errno.ENOTDIR, errno.EBADF, errno.ELOOP):
+            raise
+        return None
+
+
+def _same_file(a: os.stat_result | None, b: os.stat_result | None) -> bool:
+    return a is not None and b is not None and (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
 def check_out_dir(target: str | os.PathLike, *, force: bool = False,
                   ours: tuple[str, ...] = RUN_FILES, option: str = "--out") -> Path:
     """Check, before any work, that ``target`` can become a result folder; create its
@@ -219,13 +234,22 @@ def check_out_dir(target: str | os.PathLike, *, force: bool = False,
             or target.resolve() == Path(target.resolve().anchor):
         raise ParameterError(f"{option} {raw}: give a folder of its own (not the working "
                              f"folder, '..' or the root)")
-    if target.exists() and not target.is_dir():
+    # one stat: a concurrent writer may move the folder aside between two checks
+    # (staged_dir), and a folder that vanished meanwhile is simply absent
+    st = _stat_or_none(target)
+    is_dir = None if st is None else stat.S_ISDIR(st.st_mode)
+    if is_dir is False:
         raise ParameterError(f"{option} {raw}: exists and is not a folder")
     _writable_parent(target, f"{option} {raw}")
-    if target.is_dir():
-        if not os.access(target, os.W_OK | os.X_OK) and not force:
+    if is_dir:
+        if not force and not os.access(target, os.W_OK | os.X_OK) \
+                and _same_file(_stat_or_none(target), st):      # not a folder swapped in
             raise ParameterError(f"{option} {raw}: the folder is not writable")
-        if not force and not _is_ours(target, ours):
+        try:
+            theirs = not force and not _is_ours(target, ours)
+        except FileNotFoundError:
+            theirs = False
+        if theirs:
             raise ParameterError(f"{option} {raw}: the folder holds files mmctl did not write; "
                                  f"choose another folder or pass --force to replace it")
     return target
