@@ -49,50 +49,27 @@ from ..control import irl_kernels as _irl
 from ..control import kernels as _ck
 from ..control import step_kernels as _cs
 from ..multiagent import kernels as _mk
+from . import controller_kernels as _ctk
+from . import layout as _layout
 
 # this module's cached machine code embeds the kernels below (the composed control step
 # and, through it, the law kernels): recompile when any of them changes
 _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk.__file__,
-                      _iac.__file__, _dob.__file__)
+                      _iac.__file__, _dob.__file__, _ctk.__file__, _layout.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
-from ..control.step_kernels import (actuator_saturate, actuator_scale,  # noqa: E402
-                                    controller_antiwindup,
-                                    controller_calc, controller_integrate, faults_calc,
-                                    mass_times)
-import numpy as np  # noqa: E402
-from ..control.disturbance_observer import dob_estimate, dob_rate  # noqa: E402
-from ..multiagent.kernels import leader_calc, observer_calc  # noqa: E402
+from ..control.step_kernels import faults_calc  # noqa: E402
+from .controller_kernels import (_iseg, _minv, _seg, control_advance,  # noqa: E402
+                                 control_output)
 
-# ---- the components whose segments the plan places (table at IP[H_TABLE:])
-(C_LEADER, C_OBSERVER, C_QPPC, C_SURFACE, C_BASIS, C_LEARNER, C_COMP, C_CTRL, C_FAULTS,
- C_DIST, C_FF, C_ACT, C_DOB) = range(13)
-N_COMPONENTS = 13
-# ---- IP header
-(H_N, H_NJ, H_STEPS, H_LOG_EVERY, H_LI, H_BAD, H_PLANT_EULER, H_ML, H_KW, H_LOGIDX,
- H_KWLOG) = range(11)
-H_TABLE = 11
-H_SIZE = H_TABLE + 4 * N_COMPONENTS          # then the logged joints' flat indices
-# ---- P header
-P_DT = 0
-P_HEAD = 1
-# ---- rows of X / XD
-X_Q, X_DQ, X_OBS, X_CTRL = 0, 1, 2, 5
-X_DOB = X_CTRL + _cs.CX_ROWS                  # the disturbance observer's z (R-11)
-X_ROWS = X_DOB + 1
-# ---- rows of S
-(S_HT, S_TAUC, S_TAUA, S_FF, S_TAUF, S_G, S_IAE, S_ITAE, S_ISV, S_ISVFB, S_REV, S_PTAU,
- S_PDTAU, S_MAXE, S_MAXTRK, S_PEAK, S_PEAKTA, S_SAT, S_TSAT, S_AHAT, S_UEFF,
- S_SCRATCH) = range(22)
-S_ROWS = S_SCRATCH + 4                        # scratch: the leader signal (4 N <= 4 m), then 2 rows
-# ---- disturbance segment (mmctl.sim.disturbance.Disturbance): [omega, onset, amp (m), bias (m)]
-DS_OMEGA, DS_ONSET, DS_AMP = range(3)
-#: logged per-joint fields, in the results order (mmctl.sim.engine.LOG_KEYS_NN):
-#: q, dq, qhat, v, h, E, e, sigma, tau_h, tau_cmd, tau_applied, gamma1, gamma2
-N_LOGGED = 13
-
-# return codes
-OK, QPPC_DOMAIN, SURFACE_DOMAIN, NON_FINITE = 0, 1, 2, 3
+from .layout import *  # noqa: E402,F401,F403  (the arena layout, named once)
+from .layout import (BLK_W, BLK_X, LOG_BLOCK, LOG_ROW, P_TA,  # noqa: E402
+                     C_DIST, C_FAULTS, DS_AMP,
+                     DS_OMEGA, DS_ONSET, H_KW, H_KWLOG, H_LI, H_LOG_EVERY, H_ML,
+                     H_PLANT_EULER, H_SIZE, H_STEPS, N_LOGGED, NON_FINITE, OK, P_DT,
+                     S_G, S_IAE, S_ISV, S_ISVFB, S_ITAE, S_MAXE, S_MAXTRK, S_PDTAU,
+                     S_PEAK, S_PEAKTA, S_PTAU, S_REV, S_SCRATCH, S_TAUA, S_TAUC, S_TAUF,
+                     X_CTRL, X_DQ, X_OBS, X_Q)
 
 
 @njit
@@ -119,35 +96,15 @@ def disturbance_calc(seg, t, out):
 
 
 @njit
-def _seg(P, IP, c):
-    o = IP[H_TABLE + 4 * c]
-    return P[o:o + IP[H_TABLE + 4 * c + 1]]
-
-
-@njit
-def _iseg(IP, c):
-    o = IP[H_TABLE + 4 * c + 2]
-    return IP[o:o + IP[H_TABLE + 4 * c + 3]]
-
-
-@njit
-def _minv(Minv, j, jb, a, b, N):
-    """M⁻¹ entry (j, jb) of one arm (flat indices j = i N + a, jb = i N + b) from the
-    upper triangle: ``Minv`` is the dense (nv, nv) matrix or the stacked blocks (nv, N)."""
-    if Minv.shape[1] == N:                                      # per-arm blocks
-        if b >= a:
-            return Minv[j, b]
-        return Minv[jb, a]
-    if jb >= j:
-        return Minv[j, jb]
-    return Minv[jb, j]
-
-
-@njit
 def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LOG):
     """One engine step k (t = k dt); returns OK or an error code (IP[H_BAD]: the flat
     index for the domain errors). Leaves the states at step k+1 (unless k is the last
-    step or an error occurred before the integration)."""
+    step or an error occurred before the integration).
+
+    The controller step (:func:`~mmctl.sim.controller_kernels.control_output`, then
+    :func:`~mmctl.sim.controller_kernels.control_advance`: the kernels
+    :class:`~mmctl.sim.io_controller.Controller` runs) around the plant step (actuator
+    faults, semi-implicit Euler), the log and the metrics."""
     n = IP[H_N]
     N = IP[H_NJ]
     m = n * N
@@ -155,101 +112,24 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     t = k * dt
     q = X[X_Q]
     dq = X[X_DQ]
-    Ht = S[S_HT]
-    ffi = _iseg(IP, C_FF)
-    ff_id = ffi[_cs.IFF_ACTIVE] != 0 and ffi[_cs.IFF_KIND] == _cs.FF_INVERSE_DYNAMICS
 
-    # ---- leader and observer (eqs. 6-8)
+    # ---- the controller: the command of this period (after the effort limits)
+    code, beta, env = control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst)
+    if code != OK:
+        return code
     lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
-    leader_calc(_seg(P, IP, C_LEADER), t, lead)
-    observer_calc(_seg(P, IP, C_OBSERVER), _iseg(IP, C_OBSERVER),
-                  X[X_OBS].reshape((n, N)), X[X_OBS + 1].reshape((n, N)),
-                  X[X_OBS + 2].reshape((n, N)), lead, XD[X_OBS].reshape((n, N)),
-                  XD[X_OBS + 1].reshape((n, N)), XD[X_OBS + 2].reshape((n, N)))
-    if ff_id:                                                   # computed torque: the
-        for j in range(m):                                      # stack designs q̈ (R-6)
-            Ht[j] = 1.0
-    else:
-        for i in range(n):
-            for a in range(N):
-                j = i * N + a
-                Ht[j] = _minv(Minv, j, j, a, a, N)              # eq. 3 diagonal
-
-    # ---- the controller (QPPC, surface, basis, learner, compensation)
-    code, bad, beta, env = controller_calc(
-        t, _seg(P, IP, C_QPPC), _seg(P, IP, C_SURFACE), _iseg(IP, C_SURFACE),
-        _seg(P, IP, C_BASIS), _iseg(IP, C_BASIS), _seg(P, IP, C_LEARNER),
-        _iseg(IP, C_LEARNER), _seg(P, IP, C_COMP), _iseg(IP, C_COMP), _iseg(IP, C_CTRL),
-        q, dq, X[X_OBS], XD[X_OBS], X[X_OBS + 1], Ht, X[X_CTRL:X_CTRL + _cs.CX_ROWS],
-        XD[X_CTRL:X_CTRL + _cs.CX_ROWS], W, TH, ring, wd, ist, fst)
-    if code != _cs.CTRL_OK:
-        IP[H_BAD] = bad
-        return QPPC_DOMAIN if code == _cs.CTRL_QPPC_DOMAIN else SURFACE_DOMAIN
     tau_g = W[_cs.CW_TAUG]
-
-    # ---- command (+ feed-forward), actuator faults (eq. 4)
     tau_c = S[S_TAUC]
     tau_a = S[S_TAUA]
-    dob_on = ff_id and _iseg(IP, C_DOB)[_dob.IDOB_ACTIVE] != 0
-    if ff_id:                                                   # τ = M(q) u + C q̇ + G
-        u = tau_g
-        if dob_on:                                              # u − â (R-11)
-            ahat = S[S_AHAT]
-            u = S[S_UEFF]
-            dob_estimate(_seg(P, IP, C_DOB), X[X_DOB], dq, ahat)
-            for j in range(m):
-                u[j] = tau_g[j] - ahat[j]
-        blk = np.empty((N, N))
-        scr = np.empty((N, N))
-        for i in range(n):
-            for a in range(N):
-                for b in range(N):
-                    blk[a, b] = _minv(Minv, i * N + a, i * N + b, a, b, N)
-            mass_times(blk, u[i * N:(i + 1) * N], tau_c[i * N:(i + 1) * N], scr)
-        for j in range(m):
-            tau_c[j] += S[S_FF, j]
-    elif ffi[_cs.IFF_ACTIVE] != 0:
-        for j in range(m):
-            tau_c[j] = tau_g[j] + S[S_FF, j]
-    else:
-        for j in range(m):
-            tau_c[j] = tau_g[j]
-    aci = _iseg(IP, C_ACT)
-    if aci[_cs.IAC_SATURATE] != 0:                              # effort limits (R-7)
-        sat = S[S_SAT]
-        if dob_on:                                              # the unclamped command
-            for j in range(m):
-                tau_a[j] = tau_c[j]
-        if aci[_cs.IAC_MODE] == _cs.AC_MODE_SCALE:
-            nsat = actuator_scale(_seg(P, IP, C_ACT), tau_c, S[S_FF], N, sat)
-        else:
-            nsat = actuator_saturate(_seg(P, IP, C_ACT), aci, tau_c, sat)
-        if nsat > 0:
-            if dob_on:                                          # u_eff += M⁻¹ (τ_clamped − τ)
-                u = S[S_UEFF]
-                for i in range(n):
-                    for a in range(N):
-                        j = i * N + a
-                        acc = 0.0
-                        for b in range(N):
-                            jb = i * N + b
-                            acc += _minv(Minv, j, jb, a, b, N) * (tau_c[jb] - tau_a[jb])
-                        u[j] += acc
-            if aci[_cs.IAC_ANTIWINDUP] != 0:
-                controller_antiwindup(sat, XD[X_CTRL:X_CTRL + _cs.CX_ROWS], TH, IP[H_KW])
-            if k < IP[H_STEPS]:
-                for j in range(m):
-                    if sat[j] != 0.0:
-                        S[S_TSAT, j] += dt
+
+    # ---- the plant's actuators: faults (eq. 4)
     for j in range(m):
         tau_a[j] = tau_c[j]
     faults_calc(_seg(P, IP, C_FAULTS), _iseg(IP, C_FAULTS), t, tau_a)
-    if dob_on:                                                  # ż = −K (â + u_eff)
-        dob_rate(_seg(P, IP, C_DOB), S[S_AHAT], S[S_UEFF], XD[X_DOB])
 
     # ---- full-rate extremes, every step including the last: max |E| and max |q − q_L|
     #      after Ta, peak |τ_cmd| over the run and after Ta (metrics of arms not logged)
-    Ta = _seg(P, IP, C_QPPC)[_cs.QP_TA]
+    Ta = P[P_TA]
     E = W[_cs.CW_E]
     after = t >= Ta
     for i in range(n):
@@ -283,23 +163,14 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
         ml = IP[H_ML]
         idx = IP[H_SIZE:H_SIZE + ml]
         base = 3 + 3 * N
-        for c in range(N_LOGGED):
-            if c < 5:
-                src = X[c]                                      # q, dq, qhat, v, h
-            elif c == 5:
-                src = W[_cs.CW_E]
-            elif c == 6:
-                src = W[_cs.CW_E_VEL]
-            elif c == 7:
-                src = W[_cs.CW_SIGMA]
-            elif c == 8:
-                src = W[_cs.CW_TAUH]
-            elif c == 9:
-                src = tau_c
-            elif c == 10:
-                src = tau_a
+        for c in range(N_LOGGED):                               # layout.LOG_FIELDS
+            blk = LOG_BLOCK[c]
+            if blk == BLK_X:
+                src = X[LOG_ROW[c]]
+            elif blk == BLK_W:
+                src = W[LOG_ROW[c]]
             else:
-                src = X[X_CTRL + _cs.CX_G1 + (c - 11)]
+                src = S[LOG_ROW[c]]
             for p in range(ml):
                 row[base + c * ml + p] = src[idx[p]]
         base += N_LOGGED * ml
@@ -345,18 +216,7 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
                     acc += _minv(Minv, j, jb, a, b, N) * tau_a[jb]
                 dq[j] = dq[j] + dt * acc
                 q[j] = q[j] + dt * dq[j]
-    for r in range(X_OBS, X_OBS + 3):
-        xr = X[r]
-        dr = XD[r]
-        for j in range(m):
-            xr[j] = xr[j] + dt * dr[j]
-    if dob_on:
-        xr = X[X_DOB]
-        dr = XD[X_DOB]
-        for j in range(m):
-            xr[j] = xr[j] + dt * dr[j]
-    controller_integrate(dt, X[X_CTRL:X_CTRL + _cs.CX_ROWS], XD[X_CTRL:X_CTRL + _cs.CX_ROWS],
-                         TH, KW, S[S_SCRATCH + 2:S_SCRATCH + 4])
+    control_advance(P, IP, X, XD, S, TH)
     sigma = W[_cs.CW_SIGMA]
     g1 = X[X_CTRL + _cs.CX_G1]
     g2 = X[X_CTRL + _cs.CX_G2]

@@ -19,10 +19,9 @@ from . import kernels as sk
 
 __all__ = ["Plan", "LOG_KEYS_NN"]
 
-#: the logged per-joint fields (n, N) in the results format (docs/architecture.md)
-LOG_KEYS_NN = ("q", "dq", "qhat", "v", "h", "E", "e", "sigma", "tau_h", "tau_cmd",
-               "tau_applied", "gamma1", "gamma2")
-assert len(LOG_KEYS_NN) == sk.N_LOGGED
+#: the logged per-joint fields (n, N) in the results format (docs/architecture.md),
+#: named with the rows they are read from in mmctl.sim.layout.LOG_FIELDS
+LOG_KEYS_NN = sk.LOG_KEYS_NN
 
 
 class Plan:
@@ -57,7 +56,7 @@ class Plan:
                sk.C_DOB: sysm.dob.kernel_data(n, N, dt)}
         # float arena: [dt | segments]; int arena: [header | logged joints | segments]
         P = Arena(np.float64)
-        P.add("header", np.array([dt]))
+        P.add("header", np.array([dt, float(s.qppc.Ta)]))      # layout.P_DT, P_TA
         IP = np.zeros(sk.H_SIZE, dtype=np.int64)
         ints = Arena(np.int64)
         ints.add("header", IP)
