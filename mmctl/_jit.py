@@ -22,7 +22,7 @@ import os
 import numpy as np
 from numba import njit as _numba_njit
 
-__all__ = ["njit", "cache_depends_on", "flat", "flat_like"]
+__all__ = ["njit", "cache_depends_on", "flat", "flat_like", "entry_point"]
 
 #: absolute source path of a kernel module -> absolute paths of the files it calls into
 _DEPENDENCIES: dict[str, tuple[str, ...]] = {}
@@ -112,3 +112,16 @@ def flat_like(x) -> tuple[np.ndarray, tuple[int, ...]]:
     """(``flat(x, x.shape)``, ``x.shape``)."""
     a = np.asarray(x, dtype=np.float64)
     return flat(a, a.shape), a.shape
+
+
+def entry_point(dispatcher, args: tuple):
+    """``dispatcher`` compiled (or loaded from the cache) for the types of ``args``:
+    (the overload's entry point, which skips the dispatcher's per-call type resolution,
+    and the seconds that took)."""
+    import time
+    from numba import typeof
+    t0 = time.perf_counter()
+    sig = tuple(typeof(a) for a in args)
+    dispatcher.compile(sig)
+    entry = dispatcher.overloads[dispatcher.signatures[dispatcher.signatures.index(sig)]].entry_point
+    return entry, time.perf_counter() - t0

@@ -41,32 +41,21 @@ import sys
 import time as _time
 
 import numpy as np
-import pinocchio as pin
-from numba import typeof
 
-from ..control.actuators import Actuators
-from ..control.basis import make_basis
-from ..control.compensation import FaultCompensator
-from ..control.controller import FormationController
-from ..control.disturbance_observer import DisturbanceObserver
-from ..control.faults import ActuatorFault
-from ..control.feedforward import FeedForward
-from ..control.learners import make_learner
-from ..control.qppc import QPPC
-from ..control.surfaces import make_surface
+from .._jit import entry_point
 from ..errors import DomainError, MmctlError, ParameterError, SimulationError
-from ..models import Formation, load_arm
-from ..models.batch import ArmBatch
-from ..multiagent.leader import SinusoidLeader
-from ..multiagent.observer import DistributedObserver
+from ..models import Formation
 from ..control import step_kernels as cs
 from . import kernels as sk
-from .disturbance import Disturbance
 from .plan import LOG_KEYS_NN, Plan
-from .plant import friction_torque, perturbed_arms
+from .plant import friction_torque
 from .progress import Progress
 from .results import SimulationResult
-from .scenario import Scenario, as_array, joint_vector
+from .scenario import Scenario
+from .stops import check_finite as _check_finite  # noqa: F401 (tests' oracle loop)
+from .stops import check_finite, domain_to_simulation_error, raise_step_error  # noqa: F401
+from .system import (BATCHED_FROM_ARMS, System, _pose_list, default_base_poses,  # noqa: F401
+                     stacked_aba_minv)
 
 __all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", "run_meta",
            "default_base_poses", "default_log_arms", "LOG_ALL_ARMS_UP_TO"]
@@ -76,125 +65,6 @@ __all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", 
 LOG_ALL_ARMS_UP_TO = 64
 #: the number of arms logged by default beyond LOG_ALL_ARMS_UP_TO
 LOG_SUBSET_SIZE = 16
-#: ``[simulation] dynamics = "auto"`` uses the batched per-arm backend (ArmBatch) from
-#: this many arms on (its per-step cost is linear in arms; the combined model's grows
-#: with its dense M⁻¹: the crossover measured in benchmarks/README.md)
-BATCHED_FROM_ARMS = 100
-
-
-class System:
-    """Everything a scenario builds: the dynamics model, graph, observer, leader,
-    controller, faults, disturbance and feed-forward. Exposed so notebooks can poke at
-    the pieces; every piece is a component with ``kernel_data``."""
-
-    def __init__(self, scenario: Scenario):
-        s = scenario
-        self.scenario = s
-        loaded: dict[str, object] = {}          # one model per distinct arm (build linear in arms)
-        for spec in s.formation.arms:
-            if spec not in loaded:
-                loaded[spec] = (load_arm(spec, locked_joints=s.formation.locked_joints)
-                                if s.formation.locked_joints else load_arm(spec))
-        arms = [loaded[spec] for spec in s.formation.arms]
-        if s.formation.base_poses is not None:
-            poses = [_se3(p) for p in s.formation.base_poses]
-        else:
-            poses = default_base_poses(arms, s.formation.spacing)
-        kw = {}
-        if s.formation.paper_gravity is not None:
-            kw["paper_gravity"] = s.formation.paper_gravity
-        backend = s.simulation.dynamics
-        if backend == "auto":
-            backend = "batched" if len(arms) >= BATCHED_FROM_ARMS else "combined"
-
-        def build(arm_list):
-            if backend == "combined":
-                return Formation(arm_list, poses, gravity=s.formation.gravity, **kw)
-            return ArmBatch(arm_list, poses, gravity=s.formation.gravity,
-                            threads=s.simulation.threads, **kw)
-        #: the controller's (nominal) dynamics model; ``formation``: the combined
-        #: Pinocchio model (also what the 3-D views draw), None when the batched
-        #: backend runs the dynamics
-        self.dynamics = build(arms)
-        self.formation = self.dynamics if backend == "combined" else None
-        #: the plant integrated by the engine: the nominal model, or the perturbed
-        #: copy of [plant] (mmctl.sim.plant)
-        self.plant_config = s.plant
-        self.plant = build(perturbed_arms(arms, s.plant)) if s.plant.active else self.dynamics
-        self.n, self.N = self.dynamics.n, self.dynamics.dof
-        n, N = self.n, self.N
-        self.graph = s.comm_graph()
-        self.observer = DistributedObserver(s.observer, self.graph)
-        arm0 = arms[0]
-        self.leader = SinusoidLeader(as_array(s.leader.amplitude, N, "[leader] amplitude"),
-                                     s.leader.omega,
-                                     joint_vector(s.leader.offset, N, "[leader] offset", arm0))
-        self.qppc = QPPC(s.qppc)
-        surface = make_surface(s.surface.kind, s.surface.params)
-        basis = make_basis(s.learner.options.get("basis", "paper"),
-                           **dict(s.learner.options.get("basis_options", {})))
-        learner = make_learner(s.learner.kind, s.learner.params, (n, N), s.simulation.dt, basis)
-        compensator = FaultCompensator(s.compensation)
-        self.controller = FormationController(self.qppc, surface, basis, learner, compensator,
-                                              effort=s.learner.options.get("effort", "torque"))
-        self.faults = [ActuatorFault(f, (n, N)) for f in s.faults]
-        self.disturbance = Disturbance.from_config(
-            s.disturbance, n, N, lambda v, what: as_array(v, N, what))
-        effort_limit = np.stack([a.effort_limit for a in arms])
-        if s.disturbance.scale == "effort_limit":       # fractions of each joint's limit
-            d = self.disturbance
-            self.disturbance = Disturbance(d.amplitude * effort_limit, d.omega,
-                                           d.bias * effort_limit, d.onset, d.phase)
-        self.feedforward = FeedForward(s.feedforward.kind, s.feedforward.scale)
-        self.actuators = Actuators(s.actuators, effort_limit)
-        self.dob = DisturbanceObserver(s.disturbance_observer)
-
-    def apply_faults(self, tau_cmd: np.ndarray, t: float) -> np.ndarray:
-        """The torque reaching the joints (eq. 4, every fault in turn)."""
-        tau = tau_cmd
-        for f in self.faults:
-            tau = f.apply(tau, t)
-        return tau
-
-    def initial_state(self) -> dict:
-        """The states at t = 0 (the scenario's [initial] per joint; controller states
-        from its components), each (n, N) (theta (n, N, n_weights))."""
-        s, n, N = self.scenario, self.n, self.N
-        ones = np.ones((n, 1))
-        arm0 = self.dynamics.arms[0]
-        qL0 = self.leader(0.0).q
-        st = {k: ones * joint_vector(getattr(s.initial, k), N, f"[initial] {k}", arm0, qL0)
-              for k in ("q", "dq", "qhat", "v", "h")}
-        st["q"] = st["q"] + as_array(s.initial.q_error, N, "[initial] q_error")
-        ctrl = self.controller
-        st["surface"] = np.zeros((n, N))
-        st["theta"] = ctrl.learner.initial_theta()
-        st["gamma1"], st["gamma2"] = ctrl.compensator.initial_state((n, N))
-        return st
-
-
-def default_base_poses(arms, spacing: float | None = None) -> list:
-    """Bases in a row along world x, spaced by the largest reach (link-length sum)."""
-    if spacing is None:
-        reach = max(_reach(a) for a in arms)
-        spacing = 1.25 * reach if reach > 0 else 1.0
-    return [pin.SE3(np.eye(3), np.array([k * spacing, 0.0, 0.0])) for k in range(len(arms))]
-
-
-def _reach(arm) -> float:
-    m = arm.model
-    return float(sum(np.linalg.norm(m.jointPlacements[j].translation) for j in range(1, m.njoints))) \
-        + 1.0
-
-
-def _se3(p) -> pin.SE3:
-    x, y, z, r, pi_, yw = (float(v) for v in p)
-    return pin.SE3(pin.rpy.rpyToMatrix(r, pi_, yw), np.array([x, y, z]))
-
-
-def _pose_list(se3) -> list[float]:
-    rpy = pin.rpy.matrixToRpy(se3.rotation)
-    return [float(v) for v in se3.translation] + [float(v) for v in rpy]
 
 
 def default_log_arms(n: int) -> np.ndarray:
@@ -214,28 +84,12 @@ def _log_arms(s: Scenario, n: int) -> np.ndarray:
     return np.asarray(sorted({int(a) - 1 for a in sel}), dtype=np.int64)
 
 
-def domain_to_simulation_error(exc: DomainError, t: float) -> SimulationError:
-    """The SimulationError that stops a run on a DomainError at time t."""
-    arm = exc.arm if exc.arm is not None else -1
-    jnt = exc.joint if exc.joint is not None else -1
-    return SimulationError(f"t = {t:.4f} s: arm {arm + 1}, joint {jnt + 1}: {exc}",
-                           time=t, arm=exc.arm, joint=exc.joint, quantity=exc.quantity or "E",
-                           value=exc.value)
-
-
 def _compiled(plan: Plan):
     """The fused step compiled (first run) or loaded from numba's cache for this plan's
-    argument types, and the seconds that took. Returns the overload's entry point (it
-    skips the dispatcher's per-call type resolution)."""
-    t0 = _time.perf_counter()
+    argument types: (its entry point, the seconds that took)."""
     nv = plan.m
     Minv0 = np.zeros((nv, nv) if plan.sysm.formation is not None else (nv, plan.N))
-    args = plan.args(0, np.zeros(nv), Minv0)
-    sig = tuple(typeof(a) for a in args)
-    sk.formation_step.compile(sig)
-    entry = sk.formation_step.overloads[sk.formation_step.signatures[
-        sk.formation_step.signatures.index(sig)]].entry_point
-    return entry, _time.perf_counter() - t0
+    return entry_point(sk.formation_step, plan.args(0, np.zeros(nv), Minv0))
 
 
 class StepView:
@@ -328,7 +182,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     qf, dqf, tauf = X[sk.X_Q], X[sk.X_DQ], S[sk.S_TAUF]
     ffrow = S[sk.S_FF]
     ff, ff_dyn = sysm.feedforward, plan.ff_dynamic
-    aba_minv = _stacked(dyn)
+    aba_minv = stacked_aba_minv(dyn)
     P, IP, XD, W, TH = plan.P, plan.IP, plan.XD, plan.W, plan.TH
     ring, wd, ist, fst, LOG = plan.ring, plan.wd, plan.ist, plan.fst, plan.LOG
     log_every = plan.log_every
@@ -346,7 +200,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                 ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
             code = step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LOG)
             if code:
-                _raise(plan, code, k)
+                raise_step_error(plan, code, k)
             if monitor is not None:
                 monitor(k, k * dt, view)
             if py_plant is not None and k < steps:
@@ -386,23 +240,6 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                             status=status, wall_time_s=wall, error=err)
 
 
-def _stacked(dyn):
-    """``dyn.aba_minv`` with M⁻¹ as the fused step reads it: the dense (nv, nv) matrix
-    of the combined model, or the per-arm blocks stacked (nv, N) (a view of the batched
-    backend's buffer, made once)."""
-    if isinstance(dyn, Formation):
-        return dyn.aba_minv
-    nv = dyn.n * dyn.dof
-    last = [None, None]                 # the backend's buffer and its (nv, N) view
-
-    def aba_minv(q, dq, tau):
-        ddq, Minv = dyn.aba_minv(q, dq, tau)
-        if Minv is not last[0]:
-            last[0], last[1] = Minv, Minv.reshape(nv, dyn.dof)
-        return ddq, last[1]
-    return aba_minv
-
-
 def _euler_plant(plan: Plan, t: float, dt: float) -> None:
     """Semi-implicit Euler of the [plant] model over [t, t + dt] under the held
     τ_applied, the disturbance and the plant's friction (one ABA call), in place on
@@ -414,7 +251,7 @@ def _euler_plant(plan: Plan, t: float, dt: float) -> None:
     tau = tau_app + sysm.disturbance(t) + friction_torque(sysm.plant_config, dq)
     dqn = dq + dt * sysm.plant.forward_dynamics(q, dq, tau)
     qn = q + dt * dqn
-    _check_finite(t + dt, q=qn, dq=dqn)
+    check_finite(t + dt, q=qn, dq=dqn)
     plan.X[sk.X_Q] = qn.reshape(-1)
     plan.X[sk.X_DQ] = dqn.reshape(-1)
 
@@ -438,55 +275,9 @@ def _rk4_plant(plan: Plan, t: float, dt: float) -> None:
     k4q, k4v = f(t + dt, q + dt * k3q, dq + dt * k3v)
     qn = q + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
     dqn = dq + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-    _check_finite(t + dt, q=qn, dq=dqn)
+    check_finite(t + dt, q=qn, dq=dqn)
     plan.X[sk.X_Q] = qn.reshape(-1)
     plan.X[sk.X_DQ] = dqn.reshape(-1)
-
-
-def _check_finite(t: float, context=None, **arrays) -> None:
-    for name, a in arrays.items():
-        if not np.isfinite(a).all():
-            bad = np.argwhere(~np.isfinite(a))[0]
-            arm = int(bad[0]) if a.ndim >= 1 else None
-            jnt = int(bad[1]) if a.ndim >= 2 else None
-            where = f"arm {arm + 1}" + (f", joint {jnt + 1}" if jnt is not None else "")
-            hint = ""
-            if context is not None:
-                E, tau = context
-                with np.errstate(invalid="ignore"):
-                    hint = (f"; the step before: max |E| = {np.nanmax(np.abs(E)):.4g} rad, "
-                            f"max |tau_cmd| = {np.nanmax(np.abs(tau)):.4g} N*m")
-            raise SimulationError(f"t = {t:.4f} s: {name} went non-finite at {where} "
-                                  f"(value {float(a[tuple(bad)])!r}){hint}", time=t, arm=arm,
-                                  joint=jnt, quantity=name, value=float(a[tuple(bad)]))
-
-
-def _raise(plan: Plan, code: int, k: int) -> None:
-    """Turn a fused-step error code into the SimulationError that names the time, arm,
-    joint and quantity."""
-    sysm = plan.sysm
-    t = k * plan.dt
-    v = plan.nn
-    X, XD, S, W = plan.X, plan.XD, plan.S, plan.W
-    if code == sk.NON_FINITE:
-        _check_finite(t + plan.dt, q=v(X[sk.X_Q]), dq=v(X[sk.X_DQ]), theta=plan.theta(),
-                      gamma1=v(X[sk.X_CTRL + cs.CX_G1]), gamma2=v(X[sk.X_CTRL + cs.CX_G2]),
-                      sigma=v(W[cs.CW_SIGMA]), context=(v(W[cs.CW_E]), v(S[sk.S_TAUC])))
-        raise SimulationError(f"t = {t + plan.dt:.4f} s: a state went non-finite", time=t)
-    # a domain error: the controller class on the same state raises the same error
-    bad = int(plan.IP[sk.H_BAD])
-    arm, jnt = divmod(bad, plan.N)
-    try:
-        sysm.controller.compute(t, v(X[sk.X_Q]), v(X[sk.X_DQ]), v(X[sk.X_OBS]), v(XD[sk.X_OBS]),
-                                v(X[sk.X_OBS + 1]), v(S[sk.S_HT]),
-                                v(X[sk.X_CTRL + cs.CX_SURF]), plan.theta(),
-                                v(X[sk.X_CTRL + cs.CX_G1]), v(X[sk.X_CTRL + cs.CX_G2]))
-    except DomainError as exc:
-        raise domain_to_simulation_error(exc, t) from None
-    what = "QPPC transform" if code == sk.QPPC_DOMAIN else "sliding surface"
-    raise SimulationError(f"t = {t:.4f} s: arm {arm + 1}, joint {jnt + 1}: the {what} left "
-                          f"its domain", time=t, arm=arm, joint=jnt, quantity="E",
-                          value=float(v(W[cs.CW_E])[arm, jnt]))
 
 
 def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: float) -> dict:
