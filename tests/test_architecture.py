@@ -10,8 +10,8 @@ ROOT = Path(__file__).resolve().parents[1] / "mmctl"
 
 #: top-level subpackage / module -> layer (a lower layer never imports a higher one)
 LAYERS = {"errors": 0, "_checks": 0, "_io": 0, "_jit": 0, "_kdata": 0,
-          "models": 1, "multiagent": 2, "control": 3, "sim": 4, "analysis": 5, "viz": 5,
-          "campaign": 6, "study": 7, "cli": 8, "__main__": 9}
+          "models": 1, "multiagent": 2, "control": 3, "plants": 3.5, "sim": 4, "analysis": 5,
+          "viz": 5, "campaign": 6, "study": 7, "cli": 8, "__main__": 9}
 
 
 def _module_name(path: Path) -> str:
