@@ -230,3 +230,28 @@ def test_missing_simulator_names_the_extra(monkeypatch, module, cls, extra):
         getattr(plants, cls)(["R-1"])
     assert isinstance(exc.value, MmctlError)
     assert str(exc.value) == f"{module} is not installed: pip install 'mmctl[{extra}]'"
+
+
+def test_factory_builds_the_scenarios_plant_in_each_simulator():
+    """make_plant(paper): the same 7 arms, joints, faults and Γ in every simulator; one
+    step from the scenario's initial state agrees to 1e-12."""
+    from mmctl.sim.engine import System
+    from mmctl.sim.plants_factory import make_plant
+    from mmctl.sim.scenario import load_scenario
+    s = load_scenario("paper").with_overrides({"faults": [{"Phi": 0.5, "onset": 0.0}]})
+    sysm = System(s)
+    plants = [make_plant(s, k, system=sysm) for k in ("pinocchio", "mujoco", "drake")]
+    st = sysm.initial_state()
+    tau = np.linspace(-1, 1, 14).reshape(7, 2)
+    out = []
+    for p in plants:
+        assert (p.n, p.N, p.dt) == (7, 2, 0.001)
+        p.check_joint_names(sysm.dynamics.joint_names)
+        p.reset(st["q"], st["dq"])
+        for _ in range(10):
+            q, dq = p.step(tau)
+        out.append(dq)
+    assert np.abs(out[1] - out[0]).max() <= 1e-12 and np.abs(out[2] - out[0]).max() <= 1e-12
+    assert np.abs(out[0] - st["dq"]).max() > 1e-3
+    with pytest.raises(ParameterError, match="plant kind must be one of"):
+        make_plant(s, "bullet", system=sysm)

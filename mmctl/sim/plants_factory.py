@@ -1,0 +1,39 @@
+"""A scenario's plant as a :class:`mmctl.plants.Plant`: the same arms, base poses,
+gravity mode, dt, faults and disturbance the engine would integrate
+(:class:`mmctl.sim.engine.System` builds them), for a controller run outside the
+engine on PinocchioPlant, MujocoPlant or DrakePlant.
+
+A scenario with ``[plant]`` active (perturbed masses, joint friction) has no
+counterpart here yet: the factory refuses it rather than build a different plant.
+"""
+from __future__ import annotations
+
+from ..errors import ParameterError
+from ..plants import DrakePlant, MujocoPlant, PinocchioPlant
+
+__all__ = ["make_plant", "PLANT_KINDS"]
+
+PLANT_KINDS = {"pinocchio": PinocchioPlant, "mujoco": MujocoPlant, "drake": DrakePlant}
+
+
+def make_plant(scenario, kind: str = "pinocchio", *, system=None, **options):
+    """The plant of ``scenario`` (a :class:`~mmctl.sim.scenario.Scenario`) in ``kind``
+    (``"pinocchio" | "mujoco" | "drake"``); ``system``: a built System to reuse;
+    ``options``: extra keyword arguments of the plant (``dynamics="urdf"``...)."""
+    from .engine import System
+    if kind not in PLANT_KINDS:
+        raise ParameterError(f"plant kind must be one of {', '.join(PLANT_KINDS)}, "
+                             f"got {kind!r}")
+    sysm = system or System(scenario)
+    if sysm.plant_config.active:
+        raise ParameterError("[plant] (model error, friction) is not available on an "
+                             "outside plant yet: remove the section")
+    dyn = sysm.dynamics
+    s = sysm.scenario
+    integrator = options.pop("integrator", s.simulation.integrator)
+    kw = dict(gravity=s.formation.gravity, dt=s.simulation.dt, faults=sysm.faults,
+              disturbance=sysm.disturbance, integrator=integrator,
+              world_gravity=getattr(dyn, "world_gravity", None))
+    if s.formation.gravity == "paper":
+        kw["paper_gravity"] = dyn.paper_gravity
+    return PLANT_KINDS[kind](dyn.arms, dyn.base_poses, **kw, **options)
