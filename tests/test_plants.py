@@ -210,6 +210,9 @@ def test_a_urdf_drake_cannot_parse_names_file_and_joint(tmp_path):
 def test_joint_names_differing_from_the_controllers_are_one_line():
     arm = _arm("R-1")
     plant = MujocoPlant([arm, arm], POSES)
+    with pytest.raises(ParameterError, match=r"step\(\) before reset"):
+        plant.step(np.zeros((2, 2)))
+    plant.reset(np.zeros((2, 2)), np.zeros((2, 2)))
     plant.check_joint_names(["joint1", "joint2"])
     plant.check_joint_names([["joint1", "joint2"]] * 2)
     for bad in (["joint2", "joint1"], ["joint1", "joint2", "joint3"]):

@@ -100,8 +100,9 @@ class Plant(abc.ABC):
         #: the constant torque of the paper mode (−G), zeros in the other modes
         self.gravity_torque = (-np.asarray(self.formation.paper_gravity, dtype=float)
                                if gravity == "paper" else self._zeros.copy())
-        self._t = 0.0
+        self._t = self._t0 = 0.0
         self._k = 0
+        self._ready = False
         self.tau_applied = self._zeros.copy()
 
     # ------------------------------------------------------------------ protocol
@@ -133,10 +134,13 @@ class Plant(abc.ABC):
         self._t, self._k, self._t0 = float(t), 0, float(t)
         self.tau_applied = self._zeros.copy()
         self._reset(q0, dq0)
+        self._ready = True
 
     def step(self, tau: Any) -> tuple[np.ndarray, np.ndarray]:
         """Advance one period dt under the held commanded torque ``tau`` (n, N); return
         the new (q, q̇), each (n, N) (fresh arrays)."""
+        if not self._ready:
+            raise ParameterError(f"{type(self).__name__}: step() before reset(q0, dq0)")
         tau = self._check(tau, "tau")
         t = self._t
         tau_a = tau
