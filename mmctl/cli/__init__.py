@@ -34,6 +34,35 @@ def finite_number(text: str) -> float:
     return x
 
 
+def plant_spec(text: str) -> dict:
+    """argparse type of ``--plant ENGINE[:DYNAMICS]`` (``mujoco``, ``drake:urdf``...): the
+    ``[plant]`` keys it sets."""
+    engine, _, dynamics = text.partition(":")
+    if engine not in ("pinocchio", "mujoco", "drake"):
+        raise argparse.ArgumentTypeError(f"expected pinocchio, mujoco or drake (optionally "
+                                         f":rigid or :urdf), got {text!r}")
+    if dynamics not in ("", "rigid", "urdf"):
+        raise argparse.ArgumentTypeError(f"the dynamics after ':' must be rigid or urdf, "
+                                         f"got {text!r}")
+    if engine == "pinocchio" and dynamics == "urdf":
+        raise argparse.ArgumentTypeError("pinocchio:urdf: mmctl's own plant has no URDF "
+                                         "damping or friction (use mujoco:urdf or drake:urdf)")
+    return {"engine": engine, "dynamics": dynamics or "rigid"}
+
+
+def require_plant(spec: dict) -> None:
+    """Refuse, in one line naming the extra, an outside simulator that is not installed
+    (before any work)."""
+    if spec["engine"] != "pinocchio":
+        from ..plants.base import require
+        require({"mujoco": "mujoco", "drake": "pydrake"}[spec["engine"]], spec["engine"])
+
+
+PLANT_HELP = ("integrate the plant with ENGINE: pinocchio (mmctl's own, the default), mujoco "
+              "or drake; :urdf keeps the URDF's joint damping and friction, which the "
+              "controller does not know (default :rigid)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mmctl",

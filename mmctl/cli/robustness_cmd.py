@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from ..errors import ScenarioError
-from . import finite_number
+from . import PLANT_HELP, finite_number, plant_spec, require_plant
 
 
 def add_parser(sub) -> None:
@@ -29,6 +29,7 @@ def add_parser(sub) -> None:
                    help="[plant] mass_error of the simulated plant (controller nominal)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
     p.add_argument("--scenario", default="any-arm", help="the gain set (default any-arm)")
+    p.add_argument("--plant", type=plant_spec, metavar="ENGINE[:DYNAMICS]", help=PLANT_HELP)
     p.set_defaults(func=run)
 
 
@@ -49,15 +50,18 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers {args.workers}: must be >= 1")
     workers = args.workers or os.cpu_count() or 1
+    if args.plant is not None:                          # checked once, before any run
+        require_plant(args.plant)
+        scen.with_overrides({"plant": args.plant, "formation": {"arms": [arms[0]] * 4}})
     tasks = rb.cases(arms, duration=args.duration, model_error=args.model_error,
-                     scenario=args.scenario)
+                     scenario=args.scenario, plant=args.plant)
     tty = sys.stderr.isatty() and not args.json
     t0 = time.perf_counter()
     rows = rb.run_cases(tasks, workers=workers,
                         progress=(lambda line: print(line, file=sys.stderr)) if tty else None)
     wall = time.perf_counter() - t0
     meta = {"scenario": args.scenario, "duration": args.duration or scen.simulation.duration,
-            "model_error": args.model_error, "wall_s": wall, "workers": workers}
+            "model_error": args.model_error, "plant": args.plant or {"engine": "pinocchio"}, "wall_s": wall, "workers": workers}
     rb.write_outputs(rows, Path(args.out), meta)
     if args.json:
         keys = ("arm", "fault", "disturbance", "status", "max_abs_tracking_error_after_Ta",

@@ -9,7 +9,7 @@ import numpy as np
 from .._io import MARKER
 from ..analysis.pipeline import run_and_save
 from ..sim.scenario import horizon_steps, load_scenario
-from . import finite_number
+from . import PLANT_HELP, finite_number, plant_spec, require_plant
 
 
 def add_parser(sub) -> None:
@@ -29,11 +29,15 @@ def add_parser(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--html", action="store_true", help="also write formation.html (Meshcat)")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+    p.add_argument("--plant", type=plant_spec, metavar="ENGINE[:DYNAMICS]", help=PLANT_HELP)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     scen = load_scenario(args.scenario)
+    if args.plant is not None:
+        require_plant(args.plant)
+        scen = scen.with_overrides({"plant": args.plant})
     if args.duration is not None:
         horizon_steps(scen, args.duration)
     res, metrics, out = run_and_save(scen, args.out, duration=args.duration,

@@ -152,6 +152,25 @@ class Plant(abc.ABC):
         self._t = self._t0 + self._k * self._dt
         return q, dq
 
+    #: whether the plant takes the engine's fast path (:meth:`step_total`): its
+    #: simulator holds one total generalized force over the step
+    supports_total = False
+
+    def step_total(self, total: np.ndarray, q_out: np.ndarray, dq_out: np.ndarray) -> None:
+        """The engine's fast path: advance one period under the total generalized force
+        ``total`` (n N,) = τ_applied + Γ(t) (− G in the paper mode), already summed by
+        the engine's compiled step (the same fault and disturbance kernels), and write
+        the new q, q̇ into ``q_out``, ``dq_out`` (n N,). Same numbers as :meth:`step`
+        for a plant that holds Γ(t) over the step (``supports_total``)."""
+        if not self._ready:
+            raise ParameterError(f"{type(self).__name__}: step_total() before reset(q0, dq0)")
+        self._advance_total(total, q_out, dq_out)
+        self._k += 1
+        self._t = self._t0 + self._k * self._dt
+
+    def _advance_total(self, total, q_out, dq_out) -> None:
+        raise NotImplementedError(f"{type(self).__name__} has no step_total fast path")
+
     @property
     def q(self) -> np.ndarray:
         return self.state()[0]

@@ -114,13 +114,23 @@ class DrakePlant(Plant):
         return (x[self._qadr].reshape(self._shape).copy(),
                 x[self._nq + self._vadr].reshape(self._shape).copy())
 
+    supports_total = True
+
     def _advance(self, t, tau_a):
-        self._tau[self._vadr] = (tau_a + self.gamma(t) + self.gravity_torque).reshape(-1)
+        total = (tau_a + self.gamma(t) + self.gravity_torque).reshape(-1)
+        q, dq = np.empty(total.size), np.empty(total.size)
+        self._advance_total(total, q, dq)
+        return q.reshape(self._shape), dq.reshape(self._shape)
+
+    def _advance_total(self, total, q_out, dq_out):
+        self._tau[self._vadr] = total
         self._port.FixValue(self.context, self._tau)
         nxt = self.plant.EvalUniquePeriodicDiscreteUpdate(self.context)
         self.context.SetDiscreteState(nxt.get_vector().value())
-        self.context.SetTime(t + self.dt)
-        return self.state()
+        self.context.SetTime(self._t + self.dt)
+        x = self.plant.GetPositionsAndVelocities(self.context)
+        np.take(x, self._qadr, out=q_out)
+        np.take(x, self._nq + self._vadr, out=dq_out)
 
     # ------------------------------------------------------------------ checks
     def mass_matrix(self, q) -> np.ndarray:

@@ -121,17 +121,37 @@ class MujocoPlant(Plant):
         d.qvel[self._vadr] = dq0.reshape(-1)
         d.time = self._t
         self._mj.mj_forward(self.model, d)
+        # the step's arrays, fetched once (each attribute access makes a new view); the
+        # joints in mmctl's order are usually MuJoCo's own: then plain slices
+        self._qpos, self._qvel, self._qfrc = d.qpos, d.qvel, d.qfrc_applied
+        ident = np.arange(self._qadr.size)
+        self._identity = bool(np.array_equal(self._qadr, ident)
+                              and np.array_equal(self._vadr, ident))
 
     def state(self):
         d = self.data
         return (d.qpos[self._qadr].reshape(self._shape).copy(),
                 d.qvel[self._vadr].reshape(self._shape).copy())
 
+    supports_total = True
+
     def _advance(self, t, tau_a):
-        d = self.data
-        d.qfrc_applied[self._vadr] = (tau_a + self.gamma(t) + self.gravity_torque).reshape(-1)
-        self._mj.mj_step(self.model, d)
-        return self.state()
+        total = (tau_a + self.gamma(t) + self.gravity_torque).reshape(-1)
+        q, dq = np.empty(total.size), np.empty(total.size)
+        self._advance_total(total, q, dq)
+        return q.reshape(self._shape), dq.reshape(self._shape)
+
+    def _advance_total(self, total, q_out, dq_out):
+        if self._identity:
+            self._qfrc[:] = total
+            self._mj.mj_step(self.model, self.data)
+            q_out[:] = self._qpos
+            dq_out[:] = self._qvel
+            return
+        self._qfrc[self._vadr] = total
+        self._mj.mj_step(self.model, self.data)
+        np.take(self._qpos, self._qadr, out=q_out)
+        np.take(self._qvel, self._vadr, out=dq_out)
 
     # ------------------------------------------------------------------ checks
     def mass_matrix(self, q) -> np.ndarray:

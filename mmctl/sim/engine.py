@@ -154,14 +154,17 @@ class StepView:
 
 
 def simulate(scenario: Scenario, *, duration: float | None = None, progress: bool | None = None,
-             system: System | None = None, monitor=None) -> SimulationResult:
+             system: System | None = None, monitor=None, plant=None) -> SimulationResult:
     """Run a scenario; never raises on a blow-up (the result says ``status``).
 
     ``duration`` overrides the scenario's horizon (s); ``progress`` shows a progress
     bar (None: on a terminal only); ``system`` reuses a built :class:`System`;
     ``monitor(k, t, view)``, if given, is called after every step with a
     :class:`StepView` of that step's signals (it slows the loop down: for studies and
-    notebooks, not for long runs)."""
+    notebooks, not for long runs). ``plant``: an outside :class:`mmctl.plants.Plant`
+    to integrate instead of the engine's own (default: the scenario's ``[plant] engine``,
+    ``"pinocchio"``: the engine's own). On an outside plant the step is the same
+    controller step, then the plant's step under the commanded torque."""
     sysm = system or System(scenario)
     s = scenario
     dt = s.simulation.dt
@@ -180,6 +183,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     py_plant = _rk4_plant if rk4 else (_euler_plant if sysm.plant is not dyn else None)
     X, S = plan.X, plan.S
     qf, dqf, tauf = X[sk.X_Q], X[sk.X_DQ], S[sk.S_TAUF]
+    ext, hold = _outside_plant(plant, plan), None
+    if ext is not None:                 # the controller step, then the outside plant's
+        plan.IP[sk.H_PLANT_EULER] = 0
+        py_plant, hold = _outside_step(ext, plan)
     ffrow = S[sk.S_FF]
     ff, ff_dyn = sysm.feedforward, plan.ff_dynamic
     aba_minv = stacked_aba_minv(dyn)
@@ -195,6 +202,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     c0 = _time.thread_time()
     try:
         for k in range(steps + 1):
+            if hold is not None:
+                hold[:] = tauf                                  # Γ(t) − G of this step
             ddq0, Minv = aba_minv(qf, dqf, tauf)
             if ff_dyn:
                 ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
@@ -221,6 +230,9 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     t_end = (k * dt) if status != "ok" else steps * dt
     meta = run_meta(sysm, duration=T, status=status, t_end=t_end, wall=wall)
     meta["jit_load_s"] = jit_s
+    if ext is not None:
+        meta["plant"]["engine"] = _PLANT_NAMES.get(type(ext).__name__, type(ext).__name__)
+        meta["plant"]["dynamics"] = getattr(ext, "dynamics", "rigid")
     meta["cpu_time_s"] = cpu
     meta["effort_limit"] = sysm.actuators.limit.tolist()      # (n, N), N*m
     if sysm.actuators.saturate:                                # seconds at the bound
@@ -238,6 +250,61 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
 
     return SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
                             status=status, wall_time_s=wall, error=err)
+
+
+_PLANT_NAMES = {"PinocchioPlant": "pinocchio", "MujocoPlant": "mujoco", "DrakePlant": "drake"}
+
+
+def _outside_plant(plant, plan: Plan):
+    """The outside plant of this run (the argument, or the scenario's ``[plant] engine``
+    built by :func:`mmctl.sim.plants_factory.make_plant`), checked against the
+    controller (arms, joints by name, dt) and reset to the initial state; or None."""
+    sysm = plan.sysm
+    s = sysm.scenario
+    if plant is None and not s.plant.external:
+        return None
+    if plant is None:
+        from .plants_factory import make_plant
+        plant = make_plant(s, s.plant.engine, system=sysm, dynamics=s.plant.dynamics)
+    name = type(plant).__name__
+    if (plant.n, plant.N) != (plan.n, plan.N):
+        raise ParameterError(f"{name}: {plant.n} arms x {plant.N} joints, the controller has "
+                             f"{plan.n} x {plan.N}")
+    if abs(plant.dt - plan.dt) > 1e-12 * plan.dt:
+        raise ParameterError(f"{name}: dt = {plant.dt:g} s, the controller's period is "
+                             f"{plan.dt:g} s")
+    plant.check_joint_names([list(a.joint_names) for a in sysm.dynamics.arms])
+    plant.reset(plan.nn(plan.X[sk.X_Q]).copy(), plan.nn(plan.X[sk.X_DQ]).copy())
+    return plant
+
+
+def _outside_step(plant, plan: Plan):
+    """(the engine's plant hook for an outside plant, the buffer the loop fills with
+    Γ(t) − G before each step). On the fast path the plant integrates τ_applied (the
+    step's fault kernels) + Γ(t) − G held over the step; otherwise its own
+    ``step(τ_cmd)`` applies the faults and Γ."""
+    X, S = plan.X, plan.S
+    qf, dqf = X[sk.X_Q], X[sk.X_DQ]
+    tau_a, tau_c = S[sk.S_TAUA], S[sk.S_TAUC]
+    hold = np.empty(plan.m)
+    total = np.empty(plan.m)
+    assert sk.X_DQ == sk.X_Q + 1
+    qdq = X[sk.X_Q:sk.X_DQ + 1].reshape(-1)          # q and q̇: one contiguous view
+    n, N = plan.n, plan.N
+
+    if plant.supports_total:
+        def advance(plan_, t, dt):
+            np.add(tau_a, hold, out=total)
+            plant.step_total(total, qf, dqf)
+            if not math.isfinite(qdq @ qdq):                    # one dot product a step
+                check_finite(t + dt, q=plan.nn(qf), dq=plan.nn(dqf))
+    else:
+        def advance(plan_, t, dt):
+            q, dq = plant.step(tau_c.reshape(n, N))
+            check_finite(t + dt, q=q, dq=dq)
+            qf[:] = q.reshape(-1)
+            dqf[:] = dq.reshape(-1)
+    return advance, hold
 
 
 def _euler_plant(plan: Plan, t: float, dt: float) -> None:

@@ -40,6 +40,12 @@ class PlantConfig:
     coulomb: float = 0.0
     coulomb_velocity: float = 0.05
     seed: int = 0
+    #: who integrates the plant: mmctl's own engine (Pinocchio) or an outside
+    #: simulator (mmctl.plants: MuJoCo, Drake), driven by the same controller step
+    engine: str = "pinocchio"
+    #: outside simulators: "rigid" strips the URDF's <dynamics> damping and friction (a
+    #: like-for-like check), "urdf" keeps them (dynamics the controller does not know)
+    dynamics: str = "rigid"
 
     def __post_init__(self):
         if not (isinstance(self.mass_error, (int, float)) and 0.0 <= self.mass_error < 1.0):
@@ -55,7 +61,13 @@ class PlantConfig:
 
     @property
     def active(self) -> bool:
+        """Whether the engine's own plant is a perturbed copy (model error, friction)."""
         return self.mass_error > 0.0 or self.viscous > 0.0 or self.coulomb > 0.0
+
+    @property
+    def external(self) -> bool:
+        """Whether an outside simulator integrates the plant."""
+        return self.engine != "pinocchio"
 
 
 def perturbed_model(model: pin.Model, rng: np.random.Generator, err: float) -> pin.Model:

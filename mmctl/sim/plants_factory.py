@@ -20,7 +20,7 @@ def make_plant(scenario, kind: str = "pinocchio", *, system=None, **options):
     """The plant of ``scenario`` (a :class:`~mmctl.sim.scenario.Scenario`) in ``kind``
     (``"pinocchio" | "mujoco" | "drake"``); ``system``: a built System to reuse;
     ``options``: extra keyword arguments of the plant (``dynamics="urdf"``...)."""
-    from .engine import System
+    from .system import System
     if kind not in PLANT_KINDS:
         raise ParameterError(f"plant kind must be one of {', '.join(PLANT_KINDS)}, "
                              f"got {kind!r}")

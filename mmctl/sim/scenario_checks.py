@@ -158,6 +158,16 @@ def check_cross(s: Scenario, N: int | None) -> None:
             raise ScenarioError(f"[disturbance_observer] bandwidth = {toml_repr(K)}: times "
                                 f"[simulation] dt (= {sim.dt:g}) is {K * sim.dt:.3g}, must be "
                                 f"<= {MAX_BANDWIDTH_DT:g} (the sampled filter)")
+    pl = s.plant
+    if pl.external and pl.active:
+        raise ScenarioError(f"[plant] engine = {toml_repr(pl.engine)}: an outside simulator "
+                            f"integrates the URDF's own model; mass_error, viscous and "
+                            f"coulomb perturb mmctl's engine only (set them to 0, or use "
+                            f"dynamics = \"urdf\" for the URDF's damping and friction)")
+    if pl.engine == "drake" and sim.integrator == "rk4":
+        raise ScenarioError("[plant] engine = \"drake\": the Drake plant integrates by "
+                            "semi-implicit Euler only; [simulation] integrator = \"rk4\" "
+                            "is not available on it")
     lp = s.learner.params
     if lp is not None:
         if lp.Tw < sim.dt * (1.0 - 1e-9):

@@ -63,10 +63,13 @@ def default_arms() -> list[str]:
     return list(EXAMPLE_ROBOTS) + ["R-1"]
 
 
-def cases(arms, levels=LEVELS, duration=None, model_error=0.0, scenario="any-arm") -> list[dict]:
-    """The matrix as picklable task dicts."""
+def cases(arms, levels=LEVELS, duration=None, model_error=0.0, scenario="any-arm",
+          plant=None) -> list[dict]:
+    """The matrix as picklable task dicts. ``plant``: ``[plant]`` keys of an outside
+    simulator (``{"engine": "mujoco", "dynamics": "urdf"}``), or None (mmctl's own)."""
     return [{"arm": a, "fault": f, "disturbance": float(d), "duration": duration,
-             "model_error": float(model_error), "scenario": scenario}
+             "model_error": float(model_error), "scenario": scenario,
+             "plant": dict(plant) if plant else None}
             for a in arms for f in FAULT_CASES for d in levels]
 
 
@@ -81,6 +84,8 @@ def scenario_for(task: dict):
         over["faults"] = faults
     if task["model_error"] > 0:
         over["plant"] = {"mass_error": task["model_error"], "seed": 1}
+    if task.get("plant"):
+        over.setdefault("plant", {}).update(task["plant"])
     return base.with_overrides(over)
 
 

@@ -1,0 +1,104 @@
+"""``simulate`` on an outside plant (issue 19): the same controller step, then MuJoCo's or
+Drake's step. The oracle is mmctl's own engine, whose plant is Pinocchio's ABA: two
+independent rigid-body codes integrating the same URDF by the same scheme must give
+the same closed loop to rounding."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mmctl import load_scenario, simulate
+from mmctl.errors import MmctlError
+
+pytest.importorskip("mujoco")
+pytest.importorskip("pydrake")
+
+
+def _gap(scen, engine, duration, **plant):
+    a = simulate(scen, duration=duration)
+    b = simulate(scen.with_overrides({"plant": {"engine": engine, **plant}}), duration=duration)
+    assert a.status == "ok" and b.status == "ok", (a.status, b.status)
+    assert b.meta["plant"]["engine"] == engine
+    return float(np.abs(a.traj["q"] - b.traj["q"]).max()), a, b
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "drake"])
+def test_paper_on_a_rigid_outside_plant_matches_the_engine(engine):
+    gap, a, b = _gap(load_scenario("paper"), engine, 20.0)
+    assert gap <= 1e-10
+    # and the metrics the engine accumulates in the same step
+    for key in ("IAE", "max_abs_tracking_error_after_Ta"):
+        np.testing.assert_allclose(b.integrals[key], a.integrals[key], rtol=1e-9, atol=1e-12)
+
+
+def _any_arm(arm):
+    return load_scenario("any-arm").with_overrides({
+        "formation": {"arms": [arm] * 4},
+        "disturbance": {"amplitude": 0.01, "bias": 0.005, "onset": 6.0},
+        "faults": [{"arms": [2], "joints": [1, 2], "Phi": 0.8, "onset": 8.0}]})
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "drake"])
+@pytest.mark.parametrize("arm", ["ur5", "panda", "z1"])
+def test_any_arm_on_a_rigid_outside_plant_matches_the_engine(arm, engine):
+    gap, _, _ = _gap(_any_arm(arm), engine, 15.0)
+    assert gap <= 1e-10
+
+
+def test_rk4_on_both_sides_without_a_disturbance():
+    scen = _any_arm("ur5").with_overrides({"simulation": {"integrator": "rk4"},
+                                            "disturbance": {"amplitude": 0.0, "bias": 0.0}})
+    gap, _, _ = _gap(scen, "mujoco", 8.0)
+    assert gap <= 1e-10
+
+
+def test_urdf_dynamics_are_unmodelled_and_measurably_different():
+    # z1's URDF declares joint damping and friction: the controller does not know them
+    scen = _any_arm("z1")
+    gap, a, b = _gap(scen, "mujoco", 8.0, dynamics="urdf")
+    assert gap > 1e-6
+    assert b.meta["plant"]["dynamics"] == "urdf"
+    # and the controller still holds the formation on it
+    assert float(np.max(b.integrals["max_abs_tracking_error_after_Ta"])) < 0.02
+
+
+def test_a_plant_object_and_a_joint_mismatch():
+    from mmctl.plants import MujocoPlant
+    from mmctl.sim.system import System
+    scen = _any_arm("ur5")
+    sysm = System(scen)
+    other = MujocoPlant(["panda"] * 4, sysm.dynamics.base_poses, gravity="physical",
+                        dt=scen.simulation.dt)
+    with pytest.raises(MmctlError, match="joint names differ|joints"):
+        simulate(scen, duration=0.01, system=sysm, plant=other)
+
+
+def test_outside_plant_refuses_model_error_at_load():
+    with pytest.raises(MmctlError, match=r"\[plant\] engine = \"mujoco\""):
+        load_scenario("any-arm").with_overrides({"plant": {"engine": "mujoco",
+                                                           "mass_error": 0.1}})
+    with pytest.raises(MmctlError, match=r"\[plant\] engine = \"bullet\""):
+        load_scenario("any-arm").with_overrides({"plant": {"engine": "bullet"}})
+
+
+def test_cli_run_on_mujoco_records_the_plant(tmp_path):
+    out = tmp_path / "r"
+    p = subprocess.run([sys.executable, "-m", "mmctl", "run", "paper", "--plant", "mujoco",
+                        "--duration", "1", "--out", str(out), "--no-figures", "--quiet"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    import json
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["plant"]["engine"] == "mujoco" and meta["plant"]["dynamics"] == "rigid"
+    p = subprocess.run([sys.executable, "-m", "mmctl", "run", "--plant", "mujoco:soft"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "rigid or urdf" in p.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.slow
+def test_full_paper_run_on_mujoco_matches_the_engine():
+    gap, _, _ = _gap(load_scenario("paper"), "mujoco", 350.0)
+    assert gap <= 1e-9
