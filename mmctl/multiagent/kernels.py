@@ -13,7 +13,8 @@ import math
 
 from .._jit import njit
 
-__all__ = ["leader_signal", "leader_calc", "observer_calc"]
+__all__ = ["leader_signal", "leader_calc", "observer_calc", "observer_agent_calc",
+           "observer_step"]
 
 # ---- the leader's kernel-data segment (SinusoidLeader.kernel_data): [A (N), w (N), c (N)]
 # ---- the observer's segments (DistributedObserver.kernel_data), the information
@@ -22,6 +23,9 @@ __all__ = ["leader_signal", "leader_calc", "observer_calc"]
 #      int:   [n, coupled, nnz, row pointers (n+1), column indices (nnz), pivots (n)]
 OB_G1, OB_G2, OB_G3, OB_G4, OB_B = range(5)
 IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = range(4)
+#: the last int of the segment selects the law: the whole formation (observer_calc) or
+#: one agent whose neighbours' states arrive as messages (observer_agent_calc)
+OBS_FORMATION, OBS_AGENT = 0, 1
 
 
 @njit
@@ -111,3 +115,52 @@ def observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot):
                 for j in range(i + 1, n):
                     acc -= lu[i, j] * h_dot[j, s]
                 h_dot[i, s] = acc / lu[i, i]
+
+
+@njit
+def observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot):
+    """Eqs. 6-8 (resolved ḣ) for one follower i whose in-neighbours' q̂_j, v_j arrive as
+    messages: ``nbr`` (2 K, N), rows 2c and 2c + 1 the q̂ and v of message slot c.
+
+    The segment is the formation's row i of 𝓗 (layout as :func:`observer_calc`, with
+    n = 1): the row's entries in the formation's column order, a column index c >= 0
+    naming message slot c and −1 the follower itself. The sums therefore run in the
+    same order as row i of :func:`observer_calc`: the same numbers, bit for bit."""
+    nnz = iseg[IOB_NNZ]
+    col = iseg[IOB_PTR + 2:IOB_PTR + 2 + nnz]
+    g1 = seg[OB_G1]
+    g2 = seg[OB_G2]
+    g3 = seg[OB_G3]
+    g4 = seg[OB_G4]
+    b = seg[OB_B]
+    val = seg[OB_B + 1:OB_B + 1 + nnz]
+    N = qhat.shape[1]
+    for s in range(N):
+        qL = leader[0, s]
+        v0 = leader[1, s]
+        h0 = leader[2, s]
+        j0 = leader[3, s]
+        sq = 0.0
+        sv = 0.0
+        for p in range(nnz):
+            c = col[p]
+            if c < 0:
+                sq += val[p] * qhat[0, s]
+                sv += val[p] * v[0, s]
+            else:
+                sq += val[p] * nbr[2 * c, s]
+                sv += val[p] * nbr[2 * c + 1, s]
+        dq = sq - b * qL
+        dv = sv - b * v0
+        qhat_dot[0, s] = v[0, s] - g1 * dq                             # eq. 6
+        v_dot[0, s] = h[0, s] - g2 * dq - g3 * dv                      # eq. 7
+        h_dot[0, s] = j0 - g4 * (h[0, s] - h0)                         # eq. 8, resolved
+
+
+@njit
+def observer_step(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot):
+    """The observer's rates by the law its segment selects (its last int: OBS_*)."""
+    if iseg[iseg.shape[0] - 1] == OBS_AGENT:
+        observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot)
+    else:
+        observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot)

@@ -44,7 +44,7 @@ from .._checks import choice, positive
 from ..errors import ParameterError
 from .graph import CommGraph
 from .._kdata import KernelData, ipack, pack
-from .kernels import observer_calc
+from .kernels import OBS_FORMATION, observer_calc
 from .leader import LeaderSignal
 
 __all__ = ["ObserverParams", "DistributedObserver"]
@@ -109,7 +109,7 @@ class DistributedObserver:
         else:
             lu_flat, piv = np.zeros(0), np.arange(n, dtype=np.int64)
         prm = pack(p.g1, p.g2, p.g3, p.g4, self._b[:, 0], H[rows, cols], lu_flat)
-        iprm = ipack(n, int(self._lu is not None), rows.size, ptr, cols, piv)
+        iprm = ipack(n, int(self._lu is not None), rows.size, ptr, cols, piv, OBS_FORMATION)
         return KernelData(prm=prm, iprm=iprm)
 
     @property

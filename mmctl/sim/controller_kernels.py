@@ -42,7 +42,7 @@ from ..control.disturbance_observer import dob_estimate, dob_rate  # noqa: E402
 from ..control.step_kernels import (actuator_saturate, actuator_scale,  # noqa: E402
                                     controller_antiwindup, controller_calc,
                                     controller_integrate, mass_times)
-from ..multiagent.kernels import leader_calc, observer_calc  # noqa: E402
+from ..multiagent.kernels import leader_calc, observer_step  # noqa: E402
 from .layout import (BAD_INPUT, C_ACT, C_BASIS, C_COMP, C_CTRL, C_DOB,  # noqa: E402
                      C_FF, C_LEADER, C_LEARNER, C_OBSERVER, C_QPPC, C_SURFACE, H_BAD,
                      H_KW, H_N, H_NJ, H_STEPS, H_TABLE, I_BETA, I_ENV, I_LEADER,
@@ -84,10 +84,11 @@ def _dob_on(IP):
 
 
 @njit
-def control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst):
+def control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr):
     """The command of period k (t = k dt) into ``S[S_TAUC]`` (after the effort limits,
     before any actuator fault), the controller's state rates into ``XD`` / ``TH``, the
-    leader signal into the scratch rows of ``S``. Returns (code, β, envelope); on a
+    leader signal into the scratch rows of ``S``. ``nbr``: the neighbours' observer
+    states of a per-agent controller (``observer_agent_calc``), (0, N) otherwise. Returns (code, β, envelope); on a
     domain error ``IP[H_BAD]`` holds the flat index. ``S[S_TAUA]`` is left as scratch."""
     n = IP[H_N]
     N = IP[H_NJ]
@@ -103,9 +104,9 @@ def control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst):
     # ---- leader and observer (eqs. 6-8)
     lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
     leader_calc(_seg(P, IP, C_LEADER), t, lead)
-    observer_calc(_seg(P, IP, C_OBSERVER), _iseg(IP, C_OBSERVER),
+    observer_step(_seg(P, IP, C_OBSERVER), _iseg(IP, C_OBSERVER),
                   X[X_OBS].reshape((n, N)), X[X_OBS + 1].reshape((n, N)),
-                  X[X_OBS + 2].reshape((n, N)), lead, XD[X_OBS].reshape((n, N)),
+                  X[X_OBS + 2].reshape((n, N)), nbr, lead, XD[X_OBS].reshape((n, N)),
                   XD[X_OBS + 1].reshape((n, N)), XD[X_OBS + 2].reshape((n, N)))
     if ff_id:                                                   # computed torque: the
         for j in range(m):                                      # stack designs q̈ (R-6)
@@ -227,7 +228,7 @@ def controller_finite(IP, X, W, TH):
 
 
 @njit
-def controller_update(k, P, IP, Minv, q, dq, X, XD, S, W, TH, ring, wd, ist, fst, info):
+def controller_update(k, P, IP, Minv, q, dq, X, XD, S, W, TH, ring, wd, ist, fst, nbr, info):
     """One call of :meth:`mmctl.sim.io_controller.Controller.update`: the measured
     ``q, dq`` (flat, m) in, the command of period k in ``S[S_TAUC]``, the controller's
     states advanced to period k + 1. ``info`` receives β, the envelope and the leader
@@ -248,7 +249,8 @@ def controller_update(k, P, IP, Minv, q, dq, X, XD, S, W, TH, ring, wd, ist, fst
     for j in range(m):
         xq[j] = q[j]
         xdq[j] = dq[j]
-    code, beta, env = control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst)
+    code, beta, env = control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst,
+                                     nbr)
     info[I_BETA] = beta
     info[I_ENV] = env
     if code != OK:

@@ -192,6 +192,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     aba_minv = stacked_aba_minv(dyn)
     P, IP, XD, W, TH = plan.P, plan.IP, plan.XD, plan.W, plan.TH
     ring, wd, ist, fst, LOG = plan.ring, plan.wd, plan.ist, plan.fst, plan.LOG
+    NBR = plan.NBR
     log_every = plan.log_every
     view = StepView(plan) if monitor is not None else None
     bar = Progress(steps, enabled=progress, label=s.name)       # the clock starts after the JIT
@@ -207,7 +208,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
             ddq0, Minv = aba_minv(qf, dqf, tauf)
             if ff_dyn:
                 ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
-            code = step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LOG)
+            code = step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, NBR, LOG)
             if code:
                 raise_step_error(plan, code, k)
             if monitor is not None:

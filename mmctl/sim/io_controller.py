@@ -173,7 +173,7 @@ class Controller:
         m = self.n * self.N
         Minv0 = np.zeros((m, m) if self.system.formation is not None else (m, self.N))
         args = (0, p.P, p.IP, Minv0, np.zeros(m), np.zeros(m), p.X, p.XD, p.S, p.W, p.TH,
-                p.ring, p.wd, p.ist, p.fst, self._info)
+                p.ring, p.wd, p.ist, p.fst, p.NBR, self._info)
         self._update, s1 = entry_point(controller_update, args)
         self._advance, s2 = entry_point(control_advance, (p.P, p.IP, p.X, p.XD, p.S, p.TH))
         self._jit_s += s1 + s2
@@ -199,7 +199,7 @@ class Controller:
             p.S[L.S_FF] = self._ff.torque(self.system.dynamics, qf.reshape(self.n, self.N),
                                           dqf.reshape(self.n, self.N)).reshape(-1)
         code = self._update(k, p.P, p.IP, Minv, qf, dqf, p.X, p.XD, p.S, p.W, p.TH, p.ring,
-                            p.wd, p.ist, p.fst, self._info)
+                            p.wd, p.ist, p.fst, p.NBR, self._info)
         if code:
             self._stop(code, k)
         self._k = k
@@ -207,6 +207,13 @@ class Controller:
         tau = p.S[L.S_TAUC].reshape(self.n, self.N).copy()
         self._tau = tau
         return tau
+
+    def agents(self) -> list:
+        """One :class:`~mmctl.sim.agents.AgentController` per follower: this law run as
+        one controller per arm, exchanging observer messages over the graph
+        (:mod:`mmctl.sim.agents`)."""
+        from .agents import agent_controllers
+        return agent_controllers(self)
 
     # ------------------------------------------------------------------ checkpoints
     def snapshot(self) -> dict:
@@ -335,7 +342,7 @@ class Controller:
 
 
 #: the controller's arrays a snapshot copies (the learner's window included)
-_STATE_ARRAYS = ("X", "XD", "S", "W", "TH", "ring", "wd", "ist", "fst", "IP")
+_STATE_ARRAYS = ("X", "XD", "S", "W", "TH", "ring", "wd", "ist", "fst", "IP", "NBR")
 
 
 class _PlanForStop:

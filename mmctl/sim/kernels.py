@@ -96,7 +96,7 @@ def disturbance_calc(seg, t, out):
 
 
 @njit
-def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LOG):
+def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr, LOG):
     """One engine step k (t = k dt); returns OK or an error code (IP[H_BAD]: the flat
     index for the domain errors). Leaves the states at step k+1 (unless k is the last
     step or an error occurred before the integration).
@@ -114,7 +114,8 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, LO
     dq = X[X_DQ]
 
     # ---- the controller: the command of this period (after the effort limits)
-    code, beta, env = control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst)
+    code, beta, env = control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst,
+                                     nbr)
     if code != OK:
         return code
     lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))

@@ -105,12 +105,15 @@ class Plan:
         self.W = np.zeros((cs.CW_ROWS, m))
         self.W[cs.CW_ONES] = 1.0
         self.TH, self.ring, self.wd, self.ist, self.fst = ctrl_kd.memory
+        #: the neighbours' observer states of a per-agent controller (its inbox, rows
+        #: q̂, v per message slot: mmctl.multiagent.kernels.observer_agent_calc)
+        self.NBR = np.zeros((2 * int(getattr(sysm.observer, "n_messages", 0)), N))
         self.LW = 3 + 3 * N + sk.N_LOGGED * ml + ml * self.KWLOG
         self.LOG, self.log_on_disk = _log_buffer(steps // self.log_every + 1, self.LW)
 
     def args(self, k: int, ddq0, Minv) -> tuple:
         return (k, self.P, self.IP, ddq0, Minv, self.X, self.XD, self.S, self.W, self.TH,
-                self.ring, self.wd, self.ist, self.fst, self.LOG)
+                self.ring, self.wd, self.ist, self.fst, self.NBR, self.LOG)
 
     def nn(self, a: np.ndarray) -> np.ndarray:
         return a.reshape(self.n, self.N)

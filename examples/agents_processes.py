@@ -1,0 +1,156 @@
+"""One controller per robot, each in its own OS process, and the plant in another.
+
+    python examples/agents_processes.py --followers 3 --duration 2 --out run.npz
+
+Every agent (``mmctl.Controller(...).agents()[i]``) runs in its own process and talks
+to the plant process over a localhost TCP socket (``multiprocessing.connection``,
+authenticated with a random key). The plant process is also the message router: in
+lockstep, per period k it sends each agent its measurement (q_i, q̇_i) and the
+messages of its in-neighbours for step k; each agent answers with its torque and its
+own message of step k + 1; when every torque is in, the plant steps (``PinocchioPlant``:
+the scenario's faults and disturbance) and routes the messages. With every message
+delivered (perfect communication) the run equals the in-process composition of the
+agents (``tests/test_agents.py``: ≤ 1e-12 rad).
+
+The formation is the scenario's first ``--followers`` arms on a chain graph (follower 1
+pinned), so that any count of processes is a valid formation.
+"""
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import secrets
+import sys
+import time
+from multiprocessing.connection import Client, Listener
+
+import numpy as np
+
+
+def formation(scenario: str, followers: int, duration: float):
+    """The scenario, cut to its first ``followers`` arms on a chain graph."""
+    from mmctl import load_scenario
+    base = load_scenario(scenario)
+    arms = list(base.formation.arms)
+    if not 1 <= followers <= len(arms):
+        raise SystemExit(f"agents_processes: --followers {followers}: the scenario has "
+                         f"{len(arms)} arms")
+    over = {"formation": {"arms": arms[:followers]},
+            "graph": {"edges": [[i, i + 1] for i in range(1, followers)], "pinned": [1]},
+            "simulation": {"duration": duration}}
+    if base.formation.base_poses is not None:
+        over["formation"]["base_poses"] = [list(p) for p in base.formation.base_poses[:followers]]
+    over["faults"] = [_fault_dict(f) for f in base.faults
+                      if f.arms is None or max(f.arms) < followers]
+    return base.with_overrides(over)
+
+
+def _fault_dict(f) -> dict:
+    """A fault of the scenario as its [[faults]] table (arms and joints 1-based)."""
+    import dataclasses
+    d = dataclasses.asdict(f)
+    for key in ("arms", "joints"):
+        d[key] = "all" if d[key] is None else [int(x) + 1 for x in d[key]]
+    return d
+
+
+def agent_main(address, authkey, args, i: int) -> None:
+    """Agent i (0-based): connect, announce, then answer every step until told to stop."""
+    from mmctl import Controller
+    scen = formation(args["scenario"], args["followers"], args["duration"])
+    agent = Controller(scen).agents()[i]
+    with Client(address, authkey=authkey) as conn:
+        conn.send(("hello", agent.id, agent.initial_message()))
+        while True:
+            msg = conn.recv()
+            if msg[0] == "stop":
+                return
+            _, k, t, q_i, dq_i, inbox = msg
+            tau, out = agent.update(t, q_i, dq_i, inbox)
+            conn.send(("tau", agent.id, k, tau, out))
+
+
+def plant_main(address_q, authkey, args, result_q) -> None:
+    """The plant and the router: listens, steps the plant in lockstep with the agents."""
+    from mmctl import Controller
+    from mmctl.sim.plants_factory import make_plant
+    scen = formation(args["scenario"], args["followers"], args["duration"])
+    ctrl = Controller(scen)
+    plant = make_plant(scen, "pinocchio", system=ctrl.system)
+    q, dq = ctrl.initial_state()
+    plant.reset(q, dq)
+    n = ctrl.n
+    graph_in = [a.in_neighbours for a in ctrl.agents()]
+    with Listener(("127.0.0.1", 0), authkey=authkey) as listener:
+        address_q.put(listener.address)
+        conns, inbox = {}, {}
+        for _ in range(n):
+            c = listener.accept()
+            kind, aid, first = c.recv()
+            conns[aid], inbox[aid] = c, first
+        steps = int(round(args["duration"] / ctrl.dt))
+        qs = [q.copy()]
+        t0 = time.perf_counter()
+        for k in range(steps):
+            t = k * ctrl.dt
+            for aid, c in conns.items():
+                c.send(("step", k, t, q[aid - 1], dq[aid - 1],
+                        {j: inbox[j] for j in graph_in[aid - 1]}))
+            tau = np.zeros_like(q)
+            nxt = {}
+            for aid, c in conns.items():
+                _, sender, kk, tau_i, out = c.recv()
+                assert sender == aid and kk == k, (sender, aid, kk, k)
+                tau[aid - 1] = tau_i
+                nxt[aid] = out
+            inbox = nxt
+            q, dq = plant.step(tau)
+            qs.append(q.copy())
+        wall = time.perf_counter() - t0
+        for c in conns.values():
+            c.send(("stop",))
+            c.close()
+    result_q.put({"q": np.array(qs), "wall_s": wall, "steps": steps})
+
+
+def run(scenario="paper", followers=3, duration=2.0, timeout=600.0) -> dict:
+    """Start the plant and one process per agent; return {"q": (steps + 1, n, N), ...}."""
+    ctx = mp.get_context("spawn")
+    authkey = secrets.token_bytes(16)
+    args = {"scenario": scenario, "followers": followers, "duration": duration}
+    address_q, result_q = ctx.Queue(), ctx.Queue()
+    plant = ctx.Process(target=plant_main, args=(address_q, authkey, args, result_q))
+    plant.start()
+    procs = [plant]
+    try:
+        address = address_q.get(timeout=timeout)
+        for i in range(followers):
+            p = ctx.Process(target=agent_main, args=(address, authkey, args, i))
+            p.start()
+            procs.append(p)
+        out = result_q.get(timeout=timeout)
+    finally:
+        for p in procs:
+            p.join(timeout=30)
+            if p.is_alive():
+                p.terminate()
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", default="paper")
+    ap.add_argument("--followers", type=int, default=3)
+    ap.add_argument("--duration", type=float, default=2.0)
+    ap.add_argument("--out", help="save q (steps + 1, n, N) to this .npz")
+    a = ap.parse_args(argv)
+    out = run(a.scenario, a.followers, a.duration)
+    if a.out:
+        np.savez(a.out, q=out["q"])
+    print(f"{a.followers} agent processes + 1 plant process: {out['steps']} steps in "
+          f"{out['wall_s']:.2f} s ({1e6 * out['wall_s'] / max(out['steps'], 1):.0f} µs a step)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
