@@ -37,6 +37,7 @@ import numpy as np
 from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
 from ..multiagent.kernels import OBS_AGENT
+from .layout import X_OBS
 from .system import System, _pose_list
 
 __all__ = ["AgentController", "AgentMessage", "AgentObserver", "agent_controllers"]
@@ -91,7 +92,7 @@ class AgentController:
     :class:`~mmctl.sim.io_controller.Controller`."""
 
     def __init__(self, formation_ctrl, i: int):
-        from .io_controller import Controller
+        Controller = type(formation_ctrl)           # the formation's class, for one arm
         full = formation_ctrl.system
         s = full.scenario
         self.id = i + 1
@@ -130,7 +131,6 @@ class AgentController:
 
     def _message(self, step: int) -> AgentMessage:
         X = self.controller._plan.X
-        from .layout import X_OBS
         return AgentMessage(self.id, int(step), X[X_OBS].copy(), X[X_OBS + 1].copy())
 
     def update(self, t: float, q_i, dq_i, inbox: dict) -> tuple[np.ndarray, AgentMessage]:
