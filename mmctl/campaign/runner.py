@@ -62,16 +62,18 @@ class Campaign:
         self.spec = spec
 
     @classmethod
-    def load(cls, path: str | os.PathLike, *, duration: float | None = None) -> "Campaign":
-        """Read and validate a campaign file (every run resolved and checked)."""
-        return cls(load_campaign(path, duration=duration))
+    def load(cls, path: str | os.PathLike, *, duration: float | None = None,
+             sets=()) -> "Campaign":
+        """Read and validate a campaign file (every run resolved and checked);
+        ``sets``: ``--set SECTION.KEY=VALUE`` options for its base scenario."""
+        return cls(load_campaign(path, duration=duration, sets=sets))
 
     @classmethod
     def from_dict(cls, raw: dict, *, path: str = "<campaign>",
-                  duration: float | None = None) -> "Campaign":
+                  duration: float | None = None, sets=()) -> "Campaign":
         """A campaign from an already parsed TOML dict (``path`` names it in errors and
         resolves a relative ``scenario`` path)."""
-        return cls(parse_campaign(raw, path=path, duration=duration))
+        return cls(parse_campaign(raw, path=path, duration=duration, sets=sets))
 
     def __len__(self) -> int:
         return len(self.spec.runs)
@@ -87,7 +89,8 @@ class Campaign:
 
     def with_duration(self, duration: float) -> "Campaign":
         """The same campaign on another horizon (new run ids)."""
-        return Campaign(parse_campaign(self.spec.raw, path=self.spec.path, duration=duration))
+        return Campaign(parse_campaign(self.spec.raw, path=self.spec.path, duration=duration,
+                                       sets=self.spec.sets))
 
     def tasks(self, *, keep_trajectories: bool = False) -> list[Task]:
         """One :class:`~mmctl.campaign.executor.Task` per run (the resolved scenario

@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MmctlError
-from ..sim.scenario import BUILTIN, Scenario, load_scenario, scenario_from_dict
+from ..sim.scenario import BUILTIN, Scenario, apply_sets, load_scenario, scenario_from_dict
 from .keys import CampaignError, parse_key, set_key
 
 __all__ = ["CampaignError", "CampaignSpec", "Axis", "Point", "RunPlan", "load_campaign",
@@ -122,6 +122,8 @@ class CampaignSpec:
     axes: tuple[Axis, ...]
     runs: list[RunPlan]
     dof: int = 0
+    #: ``--set SECTION.KEY=VALUE`` options applied to the base scenario
+    sets: tuple[str, ...] = ()
 
     @property
     def columns(self) -> list[str]:
@@ -131,7 +133,7 @@ class CampaignSpec:
         """The campaign for campaign.json: file contents, base scenario, axes with their
         points (random draws included) and seeds."""
         return {"path": self.path, "name": self.name, "description": self.description,
-                "file": self.raw, "scenario": self.scenario_spec,
+                "file": self.raw, "scenario": self.scenario_spec, "set": list(self.sets),
                 "scenario_source": self.base.source, "duration": self.duration,
                 "seed": self.seed, "runs": len(self.runs), "dof": self.dof,
                 "axes": [{"index": a.index, "kind": a.kind, "key": a.key, "points": len(a.points),
@@ -143,8 +145,10 @@ class CampaignSpec:
 
 
 # --------------------------------------------------------------------------- loading
-def load_campaign(path: str | Path, *, duration: float | None = None) -> CampaignSpec:
-    """Read, expand and validate a campaign file (``duration`` overrides the file's)."""
+def load_campaign(path: str | Path, *, duration: float | None = None,
+                  sets=()) -> CampaignSpec:
+    """Read, expand and validate a campaign file (``duration`` overrides the file's;
+    ``sets``: ``--set SECTION.KEY=VALUE`` options for the base scenario)."""
     if not str(path).strip():
         raise CampaignError("the campaign file name is empty")
     p = Path(path)
@@ -158,11 +162,11 @@ def load_campaign(path: str | Path, *, duration: float | None = None) -> Campaig
         raise CampaignError(f"{p}: invalid TOML: {exc}") from None
     except UnicodeDecodeError as exc:
         raise CampaignError(f"{p}: not UTF-8 text: {exc}") from None
-    return parse_campaign(raw, path=str(p), duration=duration)
+    return parse_campaign(raw, path=str(p), duration=duration, sets=sets)
 
 
 def parse_campaign(raw: dict, *, path: str = "<campaign>",
-                   duration: float | None = None) -> CampaignSpec:
+                   duration: float | None = None, sets=()) -> CampaignSpec:
     """:func:`load_campaign` on an already parsed TOML dict."""
     def fail(msg: str):
         raise CampaignError(f"{path}: {msg}")
@@ -182,6 +186,7 @@ def parse_campaign(raw: dict, *, path: str = "<campaign>",
         base = load_scenario(spec)
     except MmctlError as exc:
         fail(f"scenario = {raw.get('scenario')!r}: {exc}")
+    base = apply_sets(base, sets)        # a bad --set: its own one line
     T = raw.get("duration") if duration is None else duration
     what = "--duration" if duration is not None else "duration"
     if T is None:
@@ -208,7 +213,7 @@ def parse_campaign(raw: dict, *, path: str = "<campaign>",
     return CampaignSpec(path=path, name=str(raw.get("name", Path(path).stem)),
                         description=str(raw.get("description", "")), raw=raw,
                         scenario_spec=spec, base=base, duration=float(T), seed=seed,
-                        axes=axes, runs=runs, dof=_dof(base, fail))
+                        axes=axes, runs=runs, dof=_dof(base, fail), sets=tuple(sets or ()))
 
 
 def run_id_of(raw: dict, duration: float) -> str:

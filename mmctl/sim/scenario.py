@@ -5,8 +5,10 @@ arms, where, which gravity), the communication graph, the leader trajectory, the
 initial states, the disturbance, the observer / QPPC / sliding-surface / learner /
 fault-compensation parameters, the actuator faults and the step size. The package
 ships ``paper.toml`` (our defended reading of Tables 2-3), ``paper-literal.toml``
-(Tables 2-3 exactly as printed) and ``ur5-formation.toml`` (example-robot-data arms).
-Copy one, edit it, and run ``mmctl run my.toml``.
+(Tables 2-3 exactly as printed), ``ur5-formation.toml`` (example-robot-data arms) and
+``any-arm.toml`` (one gain set for any arm). A file of your own starts with
+``extends = "any-arm"`` and holds only what differs; ``--set qppc.Ta=10`` changes one
+key from the command line (:mod:`mmctl.sim.scenario_merge`).
 
 Every section maps onto a dataclass (the experiment's own sections onto those of
 :mod:`mmctl.sim.scenario_config`, importable from here too; the components' sections
@@ -23,9 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -64,9 +64,17 @@ from .scenario_config import (
     SimulationConfig,
 )
 from .schema import Bad, toml_repr
-
-#: scenarios shipped with the package (``mmctl run NAME``)
-BUILTIN = ("paper", "paper-literal", "ur5-formation", "any-arm")
+from .scenario_merge import (  # noqa: F401 (API)
+    BUILTIN,
+    EXTENDS,
+    blame_set,
+    builtin_path,
+    merge_tables,
+    parse_sets,
+    read_toml,
+    resolve_extends,
+    shipped_scenarios,
+)
 
 #: per-joint vectors derived from the arm (see :func:`joint_vector`)
 ARM_DERIVED = ("neutral", "mid_limits")
@@ -96,6 +104,8 @@ class Scenario:
     plant: PlantConfig = field(default_factory=PlantConfig)
     disturbance_observer: DisturbanceObserverParams = field(
         default_factory=DisturbanceObserverParams)
+    #: the files this one extends, nearest first (``extends``; empty if none)
+    extends: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -109,17 +119,12 @@ class Scenario:
     def with_overrides(self, overrides: dict) -> "Scenario":
         """A copy built from this scenario's TOML with ``{section: {key: value}}``
         merged in (validated like a file)."""
-        raw = _deep_merge(self.raw, overrides)
-        return scenario_from_dict(raw, source=self.source + " (+overrides)", name=self.name)
+        raw = merge_tables(self.raw, overrides)
+        return scenario_from_dict(raw, source=self.source + " (+overrides)", name=self.name,
+                                  bases=self.extends)
 
 
 # --------------------------------------------------------------------------- loading
-def builtin_path(name: str) -> Path:
-    """Path of a scenario shipped in the package."""
-    ref = resources.files("mmctl.scenarios").joinpath(f"{name}.toml")
-    return Path(str(ref))
-
-
 def resolve_scenario_path(spec: str | Path | None) -> Path:
     """A built-in name (``paper``), a path to a .toml file, or None (= ``paper``)."""
     if spec is None:
@@ -141,28 +146,32 @@ def resolve_scenario_path(spec: str | Path | None) -> Path:
                         f"{', '.join(BUILTIN)}")
 
 
-def read_toml(path: Path) -> dict:
-    """Parse a TOML file that must be UTF-8 text (a leading byte-order mark is fine)."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a UTF-8 text file (byte 0x{data[exc.start]:02x} at "
-                            f"offset {exc.start})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
-
-
-def load_scenario(spec: str | Path | None = None) -> Scenario:
-    """Load and validate a scenario (built-in name or TOML path)."""
+def load_scenario(spec: str | Path | None = None, *, sets=None) -> Scenario:
+    """Load and validate a scenario (built-in name or TOML path). A file's ``extends``
+    chain is merged in first (:mod:`mmctl.sim.scenario_merge`); ``sets`` are
+    ``--set SECTION.KEY=VALUE`` strings applied on top. What is validated, and kept
+    as ``raw``, is the merged result; a problem at a key a ``--set`` gave is reported
+    with that option instead of the file."""
     path = resolve_scenario_path(spec)
-    raw = read_toml(path)
-    return scenario_from_dict(raw, source=str(path), name=raw.get("name", path.stem))
+    raw, bases = resolve_extends(read_toml(path), path)
+    name = raw.get("name", path.stem)
+    scen = scenario_from_dict(raw, source=str(path), name=name, bases=bases)
+    return apply_sets(scen, sets) if sets else scen
+
+
+def apply_sets(scen: Scenario, sets) -> Scenario:
+    """``scen`` with ``--set SECTION.KEY=VALUE`` strings merged over its ``raw`` and
+    validated again (the one-line message names the option when the problem is at a
+    key it set; :func:`mmctl.sim.scenario_merge.blame_set`)."""
+    if not sets:
+        return scen
+    over, parsed = parse_sets(sets, _TOP_KEYS)
+    merged = merge_tables(scen.raw, over)
+    try:
+        return scenario_from_dict(merged, source=scen.source,
+                                  name=merged.get("name", scen.name), bases=scen.extends)
+    except ScenarioError as exc:
+        raise ScenarioError(blame_set(str(exc), scen.source, parsed)) from None
 
 
 _TOP_KEYS = ("name", "description", "simulation", "formation", "graph", "leader", "initial",
@@ -184,10 +193,16 @@ COMPONENTS: dict[str, tuple[dict, str, dict]] = {
 }
 sc.add_key("formation", "gravity", sc.Choice(GRAVITY_MODES))
 
-def scenario_from_dict(raw: dict, *, source: str = "<dict>", name: str | None = None) -> Scenario:
-    """Validate a scenario given as a dict (the parsed TOML)."""
+def scenario_from_dict(raw: dict, *, source: str = "<dict>", name: str | None = None,
+                       bases: tuple = ()) -> Scenario:
+    """Validate a scenario given as a dict (the parsed TOML). An ``extends`` key is
+    resolved against the folder of ``source`` (the current folder for ``"<dict>"``);
+    ``bases``: the files an already resolved dict extended (recorded only)."""
     try:
-        return _scenario_from_dict(raw, source, name)
+        if isinstance(raw, dict) and EXTENDS in raw:
+            here = Path(source) if Path(source).suffix == ".toml" else Path("<dict>.toml")
+            raw, bases = resolve_extends(raw, here)
+        return _scenario_from_dict(raw, source, name, tuple(str(b) for b in bases))
     except ScenarioError as exc:
         msg = str(exc)
         if not msg.startswith(source):
@@ -365,7 +380,7 @@ def _faults(raw: dict, n: int, N: int | None) -> tuple[FaultParams, ...]:
     return tuple(out)
 
 
-def _scenario_from_dict(raw: dict, source: str, name: str | None) -> Scenario:
+def _scenario_from_dict(raw: dict, source: str, name: str | None, bases: tuple) -> Scenario:
     if not isinstance(raw, dict):
         raise ScenarioError("a scenario must be a TOML table")
     unknown = sorted(set(raw) - set(_TOP_KEYS))
@@ -387,19 +402,9 @@ def _scenario_from_dict(raw: dict, source: str, name: str | None) -> Scenario:
     N = check_dims(secs)
     faults = _faults(raw, n, N)
     scen = Scenario(name=name, description=description, source=source, faults=faults,
-                    raw=raw, **secs, **comps)
+                    raw=raw, extends=bases, **secs, **comps)
     check_cross(scen, N)
     return scen
-
-
-def _deep_merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _deep_merge(out[k], v)
-        else:
-            out[k] = v
-    return out
 
 
 def arm_vector(arm, kind: str) -> np.ndarray:

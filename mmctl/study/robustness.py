@@ -63,16 +63,18 @@ def default_arms() -> list[str]:
     return list(EXAMPLE_ROBOTS) + ["R-1"]
 
 
-def cases(arms, levels=LEVELS, duration=None, model_error=0.0, scenario="any-arm") -> list[dict]:
-    """The matrix as picklable task dicts."""
+def cases(arms, levels=LEVELS, duration=None, model_error=0.0, scenario="any-arm",
+          sets=()) -> list[dict]:
+    """The matrix as picklable task dicts (``sets``: ``--set SECTION.KEY=VALUE``
+    options applied to the scenario before each case's own changes)."""
     return [{"arm": a, "fault": f, "disturbance": float(d), "duration": duration,
-             "model_error": float(model_error), "scenario": scenario}
+             "model_error": float(model_error), "scenario": scenario, "sets": list(sets)}
             for a in arms for f in FAULT_CASES for d in levels]
 
 
 def scenario_for(task: dict):
     from ..sim.scenario import load_scenario
-    base = load_scenario(task["scenario"])
+    base = load_scenario(task["scenario"], sets=task.get("sets"))
     Ta = base.qppc.Ta
     over = {"formation": {"arms": [task["arm"]] * 4},
             "disturbance": {"scale": "effort_limit", "amplitude": task["disturbance"]}}
