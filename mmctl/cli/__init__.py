@@ -1,8 +1,11 @@
 """The ``mmctl`` command line.
 
 Each sub-command lives in its own module ``mmctl.cli.<name>_cmd`` exposing
-``add_parser(subparsers)`` (which registers the sub-parser and sets ``func``) and the
-function it points to, ``run(args) -> int``. Errors that mmctl raises on purpose
+``add_parser(subparsers)`` (which registers the sub-parser with :func:`command`: a
+description in plain words, the paper's symbols in parentheses, and 2-3 examples at
+the end of ``--help``; and sets ``func``) and the function it points to,
+``run(args) -> int``. Metavars are the same everywhere: SCENARIO, DIR (a folder), S
+(seconds), N (a count), ARMS (comma-separated arm names), SEED. Errors that mmctl raises on purpose
 (:class:`mmctl.errors.MmctlError`) are printed as one line on stderr with exit code 2
 (as are argparse's usage errors: an unknown option, a missing COMMAND); Ctrl-C exits
 130 with "interrupted"; a closed pipe (``mmctl model ur5 | head -1``) exits 141
@@ -15,12 +18,57 @@ import importlib
 import math
 import os
 import sys
+import textwrap
 
 from ..errors import MmctlError
 
 #: sub-command modules, in the order ``mmctl --help`` lists them
-COMMANDS = ("urdf", "validate", "model", "run", "bench", "compare", "sweep", "view",
-            "robustness")
+COMMANDS = ("scenarios", "urdf", "validate", "model", "run", "bench", "compare", "sweep",
+            "view", "robustness")
+
+#: width the descriptions are wrapped to (argparse does not rewrap them)
+WIDTH = 78
+
+
+def version() -> str:
+    """mmctl's version, from the installed package's metadata (else the module's)."""
+    from importlib import metadata
+    try:
+        return metadata.version("mmctl")
+    except metadata.PackageNotFoundError:          # pragma: no cover - not installed
+        from .. import __version__
+        return __version__
+
+
+def scenario_help(default: str | None = "paper") -> str:
+    """The help of a SCENARIO argument: the shipped names, and the file form."""
+    from ..sim.scenario_merge import BUILTIN
+    tail = f" (default {default})" if default else ""
+    return (f"a shipped scenario ({', '.join(BUILTIN)}; see mmctl scenarios) or a .toml "
+            f"file{tail}")
+
+
+def command(sub, name: str, *, help: str, description: str, examples: list[str]):
+    """Register sub-command ``name``: ``description`` wrapped here (paragraphs split on
+    blank lines), ``examples`` listed at the end of its ``--help`` unwrapped."""
+    paras = [textwrap.fill(" ".join(par.split()), WIDTH) for par in description.split("\n\n")]
+    width = max(len(e.split("#")[0].rstrip()) for e in examples) + 2
+    lines = []
+    for e in examples:
+        cmd, _, note = e.partition("#")
+        lines.append(f"  {cmd.rstrip():<{width}}# {note.strip()}" if note else f"  {cmd}")
+    return sub.add_parser(name, help=help, description="\n\n".join(paras),
+                          epilog="examples:\n" + "\n".join(lines),
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def add_set_option(p) -> None:
+    """``--set SECTION.KEY=VALUE`` (repeatable): change one scenario key."""
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   dest="sets",
+                   help="change one scenario key, e.g. --set qppc.Ta=10 or --set "
+                        "formation.arms='[\"my.urdf\"]*4' (VALUE is TOML; LIST*n repeats a "
+                        "list; repeatable)")
 
 
 def finite_number(text: str) -> float:
@@ -37,7 +85,13 @@ def finite_number(text: str) -> float:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mmctl",
-        description="Model-driven fault-tolerant cooperative control of multiple robot arms.")
+        description="Fault-tolerant cooperative control of several robot arms, after Zhang "
+                    "et al., Sensors 2025 (run mmctl COMMAND --help for one command).",
+        epilog="examples:\n  mmctl scenarios               # the shipped scenarios\n"
+               "  mmctl run any-arm --set formation.arms='[\"my.urdf\"]*4'\n"
+               "  mmctl run --help",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"mmctl {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = False          # checked in main(), after unknown options
     for name in COMMANDS:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from ..errors import ParameterError
-from . import finite_number
+from . import command, finite_number, scenario_help
 
 #: the keys of ``--json`` (issue 10), then the extra ones
 JSON_KEYS = ("arms", "steps", "build_s", "engine_wall_s", "floor_wall_s", "ratio",
@@ -17,22 +17,28 @@ EXTRA_KEYS = ("scenario", "simulated_s", "engine_cpu_s", "floor_cpu_s", "ratio_c
 
 def add_parser(sub) -> None:
     from ..sim.bench import GRAPHS
-    p = sub.add_parser("bench", help="time the engine against its Pinocchio floor",
-                       description="Build and run a scenario (default: paper, full horizon) and "
-                                   "a loop of only the Pinocchio calls the engine makes per "
-                                   "step; report build time, wall and CPU times, their ratio, "
-                                   "the cost per arm-step and the peak memory. --arms N tiles "
-                                   "the Table-2 arms R-1..R-7 over N arms on a --graph.")
-    p.add_argument("scenario", nargs="?", default="paper")
-    p.add_argument("--duration", type=finite_number, metavar="S", help="simulated seconds")
+    p = command(
+        sub, "bench", help="time the engine against its Pinocchio floor",
+        description="Build and run a scenario (default: paper, full horizon) and a loop of "
+                    "only the rigid-body calls the engine makes per step (Pinocchio's "
+                    "forward dynamics ABA and the inverse mass matrix M^-1); report the build "
+                    "time, wall and CPU times, their ratio, the cost per arm-step and the peak "
+                    "memory. --arms N tiles the paper's Table-2 arms R-1..R-7 over N arms "
+                    "on a --graph.",
+        examples=["mmctl bench                                   # paper, 350 s",
+                  "mmctl bench any-arm --duration 2",
+                  "mmctl bench --arms 2000 --duration 1 --threads 2 --json"])
+    p.add_argument("scenario", nargs="?", default="paper", metavar="SCENARIO",
+                   help=scenario_help())
+    p.add_argument("--duration", type=finite_number, metavar="S",
+                   help="simulated seconds (default: the scenario's)")
     p.add_argument("--arms", type=int, metavar="N", help="tile the Table-2 arms over N arms")
     p.add_argument("--graph", default="chain", choices=GRAPHS,
                    help="graph of the tiled formation (default chain; leader pinned to arm 1)")
-    p.add_argument("--threads", type=int, default=1, metavar="T",
+    p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="threads of the batched dynamics (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
-
 
 def run(args) -> int:
     from ..sim.bench import bench, tiled_scenario

@@ -9,32 +9,39 @@ from __future__ import annotations
 import os
 
 from ..errors import ParameterError
-from . import finite_number
+from . import command, finite_number, scenario_help
 
 def add_parser(sub) -> None:
     from ..study.montecarlo import MC_DEFAULT_N
     from ..study.strategies import LITERAL_SCENARIO, STRATEGIES
-    p = sub.add_parser(
-        "compare", help="the comparative study of Section 4.3 (Table 5, claims, Figures 10-19)",
-        description="Run the four sliding surfaces (AGITSMC, Case 1-3, learner CNNODP) and the "
-                    "actor-critic and identifier-actor-critic baselines (AGITSMC surface) in "
-                    f"parallel, on SCENARIO and (unless --no-literal) on {LITERAL_SCENARIO}; "
-                    "write table5.csv/.md, claims.json, fig10-fig19, report.md and the run "
-                    "folders into DIR. A strategy that diverges is reported as stopped (when "
-                    "and why), not retried or tuned. With --monte-carlo N, every strategy also "
-                    "runs on N paired seeded draws of SCENARIO: Table 5 with 95 % intervals "
-                    "(table5_mc.csv), each claim's fraction of draws with a Wilson interval, "
-                    "the ranking frequencies (montecarlo.json, report.md).")
-    p.add_argument("scenario", nargs="?", default="paper",
-                   help="built-in name (paper, paper-literal, ...) or a .toml file (default: paper)")
+    p = command(
+        sub, "compare", help="the paper's comparative study (Section 4.3, Table 5, Figures 10-19)",
+        description="Run the four sliding surfaces (the paper's adaptive-gain integral "
+                    "terminal surface AGITSMC and the comparison Cases 1-3, each with the "
+                    "critic-only learner CNNODP) and two learner baselines (actor-critic and "
+                    "identifier-actor-critic, on the AGITSMC surface) in parallel, on "
+                    f"SCENARIO and (unless --no-literal) on {LITERAL_SCENARIO}. Write "
+                    "table5.csv/.md, claims.json, fig10-fig19, report.md and the run folders "
+                    "into DIR. A strategy that diverges is reported as stopped (when and why), "
+                    "not retried or tuned.\n\n"
+                    "With --monte-carlo N every strategy also runs on N paired random draws "
+                    "of SCENARIO (initial state, disturbance, fault onset, severity and arm): "
+                    "Table 5 with 95 % intervals (table5_mc.csv), the fraction of draws in "
+                    "which each claim holds, with a Wilson interval, and how often each "
+                    "strategy takes each rank (montecarlo.json, report.md).",
+        examples=["mmctl compare                                # the whole study, 350 s runs",
+                  "mmctl compare --duration 60 --strategies agitsmc,case1 --no-literal",
+                  "mmctl compare --monte-carlo 50 --seed 1"])
+    p.add_argument("scenario", nargs="?", default="paper", metavar="SCENARIO",
+                   help=scenario_help())
     p.add_argument("--out", metavar="DIR", default="results/compare",
                    help="output folder (default results/compare/)")
     p.add_argument("--force", action="store_true",
                    help="replace DIR even if it holds files mmctl did not write")
     p.add_argument("--duration", type=finite_number, metavar="S",
                    help="simulated seconds per run (default: the scenario's, 350 s)")
-    p.add_argument("--strategies", metavar="a,b,...",
-                   help=f"comma-separated subset of {','.join(STRATEGIES)} (default: all)")
+    p.add_argument("--strategies", metavar="LIST",
+                   help=f"comma-separated subset of {', '.join(STRATEGIES)} (default: all)")
     p.add_argument("--workers", type=int, metavar="N",
                    help=f"parallel processes (default: the number of CPUs, {os.cpu_count()})")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -47,11 +54,10 @@ def add_parser(sub) -> None:
                    help=f"also run every strategy on N paired random draws of SCENARIO "
                         f"(initial state, disturbance amplitude and phase, fault onset, "
                         f"severity and arm; default N = {MC_DEFAULT_N})")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
+    p.add_argument("--seed", type=int, default=0, metavar="SEED",
                    help="seed of the Monte-Carlo draws (default 0; recorded)")
     p.add_argument("--quiet", action="store_true", help="no progress lines and no summary")
     p.set_defaults(func=run)
-
 
 def run(args) -> int:
     from .._io import check_out_dir

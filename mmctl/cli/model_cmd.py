@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..models.robot import ModelWarning, load_arm
+from . import command
 
 _AXES = {"RX": "revolute x", "RY": "revolute y", "RZ": "revolute z",
          "PX": "prismatic x", "PY": "prismatic y", "PZ": "prismatic z",
@@ -18,12 +19,17 @@ _AXES = {"RX": "revolute x", "RY": "revolute y", "RZ": "revolute z",
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "model", help="describe a robot model (Table-2 name, URDF path, example-robot-data)",
-        description="Print the joints, DOF, total mass and the mass matrix at the neutral "
-                    "configuration of ROBOT: a Table-2 name (R-1..R-7), a URDF path, or an "
-                    "example-robot-data arm (ur5, panda, double_pendulum, ...).")
-    p.add_argument("robot", metavar="ROBOT")
+    p = command(
+        subparsers, "model", help="describe a robot model (Table-2 name, URDF path, example-robot-data)",
+        description="Print the joints (type, position, effort and velocity limits), the "
+                    "number of joints (DOF), the total mass and the mass matrix M at the "
+                    "neutral configuration of ROBOT: a Table-2 name (R-1..R-7), a URDF path, "
+                    "or an example-robot-data arm (ur5, panda, double_pendulum, ...).",
+        examples=["mmctl model R-5",
+                  "mmctl model my.urdf --json",
+                  "mmctl model panda --all-joints          # keep the finger joints"])
+    p.add_argument("robot", metavar="ROBOT", help="Table-2 name, URDF path or "
+                                                  "example-robot-data name")
     p.add_argument("--json", action="store_true",
                    help='print {"name", "nq", "nv", "joint_names", "mass_matrix_neutral", '
                         '"total_mass", "locked_joints", "effort_limit", '
@@ -37,7 +43,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                        help="lock nothing (keep the gripper/finger joints)")
     p.set_defaults(func=run)
     return p
-
 
 def _locks(items: list[str] | None, all_joints: bool = False) -> dict[str, float] | None:
     """--lock items as a mapping; None (the default rule) when there are none."""

@@ -9,33 +9,45 @@ import time
 from pathlib import Path
 
 from ..errors import ScenarioError
-from . import finite_number
+from . import add_set_option, command, finite_number, scenario_help
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser(
-        "robustness", help="one gain set (any-arm.toml) on every arm x faults x disturbances",
-        description="Run any-arm.toml on a 4-arm formation of each arm over {no fault, 20 % "
-                    "loss on the pinned arm, 50 % loss + additive fault on the farthest arm} x "
-                    "disturbance levels {0, 0.01, 0.02, 0.05} x each joint's effort limit; "
-                    "write robustness.csv, robustness.md and robustness.png.")
-    p.add_argument("--arms", help="comma-separated arms (default: every example-robot-data "
-                                  "arm and R-1)")
-    p.add_argument("--duration", type=finite_number, default=None,
+    p = command(
+        sub, "robustness", help="one gain set on every arm, under faults and disturbances",
+        description="Run one scenario (default any-arm: one set of gains for any arm) on "
+                    "a formation of four copies of each arm in ARMS, under three actuator "
+                    "fault cases (none; 20 % lost effectiveness on the arm that hears the "
+                    "leader; 50 % lost plus an additive fault on the farthest arm) and four "
+                    "disturbance levels (0, 1, 2 and 5 % of each joint's effort limit). "
+                    "Write robustness.csv, robustness.md and robustness.png into DIR.",
+        examples=["mmctl robustness --arms ur3,panda --duration 10",
+                  "mmctl robustness --arms my.urdf --set qppc.Ta=8    # your arm, one change",
+                  "mmctl robustness --model-error 0.1 --out results/rob10"])
+    p.add_argument("--arms", metavar="ARMS",
+                   help="comma-separated arm names or URDF paths (default: every "
+                        "example-robot-data arm and R-1)")
+    p.add_argument("--scenario", default="any-arm", metavar="SCENARIO",
+                   help=scenario_help("any-arm"))
+    add_set_option(p)
+    p.add_argument("--duration", type=finite_number, default=None, metavar="S",
                    help="simulated seconds per case (default: the scenario's)")
-    p.add_argument("--out", default="results/robustness", help="output folder")
+    p.add_argument("--out", default="results/robustness", metavar="DIR",
+                   help="output folder (default results/robustness/)")
+    p.add_argument("--model-error", type=finite_number, default=0.0, metavar="FRACTION",
+                   help="error of the simulated arms' masses and inertias, in [0, 1) "
+                        "([plant] mass_error; the controller keeps the nominal model; "
+                        "default 0)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="parallel processes (default: the number of cores)")
     p.add_argument("--json", action="store_true", help="print the cases as one JSON object")
-    p.add_argument("--model-error", type=finite_number, default=0.0,
-                   help="[plant] mass_error of the simulated plant (controller nominal)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
-    p.add_argument("--scenario", default="any-arm", help="the gain set (default any-arm)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from ..sim.scenario import load_scenario
     from ..study import robustness as rb
-    scen = load_scenario(args.scenario)                 # bad file: one line, exit 2
+    scen = load_scenario(args.scenario, sets=args.sets)   # bad file/--set: one line, exit 2
     arms = [a.strip() for a in args.arms.split(",")] if args.arms else rb.default_arms()
     if not arms or any(not a for a in arms):
         raise ScenarioError(f"--arms {args.arms!r}: give comma-separated arm names")
@@ -50,13 +62,13 @@ def run(args) -> int:
         raise ScenarioError(f"--workers {args.workers}: must be >= 1")
     workers = args.workers or os.cpu_count() or 1
     tasks = rb.cases(arms, duration=args.duration, model_error=args.model_error,
-                     scenario=args.scenario)
+                     scenario=args.scenario, sets=args.sets)
     tty = sys.stderr.isatty() and not args.json
     t0 = time.perf_counter()
     rows = rb.run_cases(tasks, workers=workers,
                         progress=(lambda line: print(line, file=sys.stderr)) if tty else None)
     wall = time.perf_counter() - t0
-    meta = {"scenario": args.scenario, "duration": args.duration or scen.simulation.duration,
+    meta = {"scenario": args.scenario, "set": list(args.sets), "duration": args.duration or scen.simulation.duration,
             "model_error": args.model_error, "wall_s": wall, "workers": workers}
     rb.write_outputs(rows, Path(args.out), meta)
     if args.json:

@@ -1,4 +1,5 @@
-"""``mmctl run [SCENARIO] [--out DIR] [--duration S]``: the paper's experiment."""
+"""``mmctl run [SCENARIO] [--set SECTION.KEY=VALUE] [--out DIR] [--duration S]``: one
+scenario (default: the paper's experiment) and its result folder."""
 from __future__ import annotations
 
 import json
@@ -9,22 +10,32 @@ import numpy as np
 from .._io import MARKER
 from ..analysis.pipeline import run_and_save
 from ..sim.scenario import horizon_steps, load_scenario
-from . import finite_number
+from . import add_set_option, command, finite_number, scenario_help
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("run", help="run a scenario (default: the paper's) and save its results",
-                       description="Simulate a scenario and write trajectory.npz, metrics.json, "
-                                   "meta.json and the figures into DIR (default results/<name>/).")
-    p.add_argument("scenario", nargs="?", default="paper",
-                   help="built-in name (paper, paper-literal, ur5-formation) or a .toml file")
-    p.add_argument("--out", metavar="DIR", help="result folder (default results/<scenario>/); "
+    p = command(
+        sub, "run", help="run one scenario and save its results",
+        description="Simulate one scenario (default: the paper's experiment) and write "
+                    "its result folder DIR (default results/<name>/): trajectory.npz "
+                    "(the time series; about 59 MB for the 350 s paper run, see "
+                    "[simulation] log_dt and log_arms to shrink it), meta.json, "
+                    "metrics.json (the integrated tracking error and control effort per "
+                    "joint (IAE, ITAE, ISV), the largest errors once the performance "
+                    "funnel has settled (after Ta), the peak torque) and the figures. The first run compiles the numba kernels once and says so.",
+        examples=["mmctl run                                   # the paper's experiment, 350 s",
+                  "mmctl run any-arm --set qppc.Ta=10 --duration 15",
+                  "mmctl run my.toml --out results/try1 --no-figures"])
+    p.add_argument("scenario", nargs="?", default="paper", metavar="SCENARIO",
+                   help=scenario_help())
+    add_set_option(p)
+    p.add_argument("--out", metavar="DIR", help="result folder (default results/<name>/); "
                                                 "replaced as a whole when the run is saved")
     p.add_argument("--force", action="store_true",
                    help="replace DIR even if it holds files mmctl did not write (they are "
                         "deleted)")
     p.add_argument("--duration", type=finite_number, metavar="S",
-                   help="simulated seconds (default: the file's)")
+                   help="simulated seconds (default: the scenario's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--html", action="store_true", help="also write formation.html (Meshcat)")
@@ -33,7 +44,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    scen = load_scenario(args.scenario)
+    scen = load_scenario(args.scenario, sets=args.sets)
     if args.duration is not None:
         horizon_steps(scen, args.duration)
     res, metrics, out = run_and_save(scen, args.out, duration=args.duration,

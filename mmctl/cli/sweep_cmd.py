@@ -5,18 +5,26 @@ import os
 import sys
 
 from ..errors import ParameterError
+from . import add_set_option, command, scenario_help
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser(
-        "sweep", help="run a campaign (grid, random and fault axes) on Dask distributed",
-        description="Expand CAMPAIGN.toml (a base scenario plus axes, docs/campaigns.md), "
-                    "validate every run, run them on an embedded Dask LocalCluster (or an "
-                    "existing scheduler) and write runs.parquet, runs.csv, campaign.json, "
-                    "runs/<id>/metrics.json, plots and report.md into DIR. Rerunning into "
-                    "the same DIR skips the runs already complete.")
+    p = command(
+        sub, "sweep", help="run a campaign: a scenario over parameter grids, random draws, faults",
+        description="Expand CAMPAIGN.toml (a base scenario plus the values to sweep, "
+                    "docs/campaigns.md), check every run before starting, run them on an "
+                    "embedded Dask cluster (or an existing scheduler) and write runs.parquet, "
+                    "runs.csv, campaign.json, runs/<id>/metrics.json, plots and report.md "
+                    "into DIR (default results/campaigns/<name>/). Running the same command "
+                    "again skips the runs already complete. --set changes the base "
+                    "scenario (" + scenario_help(None) + ") before the sweep.",
+        examples=["mmctl sweep my-campaign.toml",
+                  "mmctl sweep my-campaign.toml --set qppc.Ta=10 --duration 30",
+                  "mmctl sweep my-campaign.toml --scheduler tcp://HOST:8786   # more machines"])
     p.add_argument("campaign", metavar="CAMPAIGN.toml", help="the campaign file")
-    p.add_argument("--out", metavar="DIR", help="result folder (default results/campaigns/<name>/)")
+    add_set_option(p)
+    p.add_argument("--out", metavar="DIR",
+                   help="result folder (default results/campaigns/<name>/)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="submit to an existing Dask scheduler, e.g. tcp://HOST:8786 "
                         "(default: start an embedded LocalCluster)")
@@ -43,7 +51,7 @@ def run(args) -> int:
         raise ParameterError("--workers sizes the embedded cluster; with --scheduler the "
                              "cluster's own workers run the campaign")
     from ..campaign import Campaign
-    camp = Campaign.load(args.campaign, duration=args.duration)
+    camp = Campaign.load(args.campaign, duration=args.duration, sets=args.sets)
     where = (args.scheduler if args.scheduler else "one process (no Dask)" if args.workers == 0 else
              f"an embedded LocalCluster ({args.workers or os.cpu_count()} workers)")
     if not args.quiet:

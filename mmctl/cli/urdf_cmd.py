@@ -7,22 +7,25 @@ from pathlib import Path
 from .._io import check_folder
 from ..models.table2 import TABLE2
 from ..models.urdf import package_urdf_dir, table2_urdf_string, write_table2_urdfs
+from . import command
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "urdf", help="regenerate the Table-2 URDFs (R-1..R-7)",
-        description="Write urdf/R-1.urdf .. urdf/R-7.urdf from Table 2 of the paper "
-                    "(yourdfpy generator; deterministic output).")
+    p = command(
+        subparsers, "urdf", help="regenerate the Table-2 URDFs (R-1..R-7)",
+        description="Write R-1.urdf .. R-7.urdf, the paper's seven planar 2-link arms of "
+                    "Table 2, into DIR (yourdfpy generator; the same bytes every time).",
+        examples=["mmctl urdf                      # into ./urdf/",
+                  "mmctl urdf --out /tmp/arms",
+                  "mmctl urdf --check             # exit 1 if ./urdf/ differs"])
     p.add_argument("--out", metavar="DIR", default="urdf",
-                   help="output directory (default: ./urdf)")
+                   help="output folder (default urdf/)")
     p.add_argument("--package", action="store_true",
                    help="also refresh the copies shipped in the mmctl package (mmctl/urdf/)")
     p.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 if a file in DIR differs from the generator")
     p.set_defaults(func=run)
     return p
-
 
 def _stale(directory: Path) -> list[Path]:
     stale = []

@@ -16,20 +16,26 @@ from ..models.table2 import TABLE2
 from ..models.validate import (DEFAULT_TOLERANCE, MAX_STATES, check_planar_two_link,
                                check_sizes, load_params_file, validate_closed_form,
                                validate_table2)
+from . import command
 from .model_cmd import load_with_warnings
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "validate", help="check a robot model: rigid-body identities, eq. 64",
-        description="Without ARM: compare M, C, ddq, M^-1 and G from Pinocchio with eq. 64 "
-                    "for every Table-2 arm at random and edge-case states. With ARM (a URDF "
-                    "path, an example-robot-data name or a Table-2 name): check the "
-                    "identities every rigid-body model obeys (M symmetric positive "
-                    "definite, Mdot - 2C skew, C from the Christoffel symbols of M, ABA = "
-                    "M^-1 (tau - C dq - G), energy balance) at random states, and with "
-                    "--params (a TOML file with J1 J2 m1 m2 r1 r2 ra1 ra2) a 2-link planar "
-                    "arm against eq. 64 with that table. Exit 1 if a check fails.")
+    p = command(
+        subparsers, "validate", help="check a robot model: rigid-body identities, eq. 64",
+        description="Without ARM: compare the mass matrix M, Coriolis matrix C, "
+                    "accelerations ddq, M^-1 and gravity G from Pinocchio with the paper's "
+                    "closed-form 2-link model (eq. 64) for every Table-2 arm, at random and "
+                    "edge-case states.\n\n"
+                    "With ARM (a URDF path, an example-robot-data name or a Table-2 name): "
+                    "check the identities every rigid-body model obeys (M symmetric positive "
+                    "definite, Mdot - 2C skew, C from the Christoffel symbols of M, forward "
+                    "dynamics ABA = M^-1 (tau - C dq - G), energy balance) at random states, "
+                    "and with --params (a TOML file with J1 J2 m1 m2 r1 r2 ra1 ra2) a 2-link "
+                    "planar arm against eq. 64 with that table. Exit 1 if a check fails.",
+        examples=["mmctl validate                          # all seven Table-2 arms",
+                  "mmctl validate my.urdf --states 200",
+                  "mmctl validate my.urdf --params my-table.toml --json"])
     p.add_argument("arm", nargs="?", metavar="ARM",
                    help="URDF path, example-robot-data name or Table-2 name")
     p.add_argument("--params", metavar="FILE.toml",
@@ -39,13 +45,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--states", default="1000", metavar="N",
                    help=f"random states (per arm), besides the edge cases (default 1000, "
                         f"at most {MAX_STATES})")
-    p.add_argument("--seed", type=int, default=0, help="random seed >= 0 (default 0)")
-    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
+    p.add_argument("--seed", type=int, default=0, metavar="SEED",
+                   help="random seed >= 0 (default 0)")
+    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE, metavar="TOL",
                    help=f"tolerance (default {DEFAULT_TOLERANCE:g}): absolute without ARM, "
                         f"relative for the exact identities and eq. 64 with ARM")
     p.set_defaults(func=run)
     return p
-
 
 def _states(raw: str) -> int:
     """``--states`` as an integer (``1e4`` accepted), bounded before any work."""

@@ -9,31 +9,34 @@ from pathlib import Path
 
 from .._io import MARKER, check_out_file
 from ..errors import ParameterError
+from . import command
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser(
-        "view", help="write a saved run as a self-contained Meshcat HTML animation",
+    p = command(
+        sub, "view", help="write a saved run as a self-contained Meshcat HTML animation",
         description="Turn a result folder (meta.json + trajectory.npz) into ONE HTML file "
                     "holding a Meshcat animation of the whole run (or, with --snapshot, a "
                     "still scene): every script and mesh inlined, playable offline from "
-                    "file:// with no server and no network. The leader's reference q_L is "
-                    "drawn as a translucent ghost of the first arm.")
-    p.add_argument("result_dir", metavar="RESULT_DIR", help="a result folder written by mmctl run")
+                    "file:// with no server and no network. The leader's reference (q_L) is "
+                    "drawn as a translucent ghost of the first arm.",
+        examples=["mmctl view results/paper",
+                  "mmctl view results/paper --fps 10 --out paper.html",
+                  "mmctl view results/paper --snapshot 120      # one still scene at t = 120 s"])
+    p.add_argument("result_dir", metavar="DIR", help="a result folder written by mmctl run")
     p.add_argument("--out", metavar="FILE.html",
-                   help="output file (default RESULT_DIR/formation.html, or "
-                        "RESULT_DIR/formation_t<T>s.html with --snapshot)")
+                   help="output file (default DIR/formation.html, or "
+                        "DIR/formation_t<T>s.html with --snapshot)")
     p.add_argument("--fps", type=_number, default=20.0, metavar="N",
                    help="animation frames per second of run time (default 20; the logged "
                         "samples nearest to each frame time are used)")
-    p.add_argument("--snapshot", type=_number, default=None, metavar="T",
-                   help="write a still scene at run time T (s) instead of the animation")
+    p.add_argument("--snapshot", type=_number, default=None, metavar="S",
+                   help="write a still scene at run time S (seconds) instead of the animation")
     p.add_argument("--ghost", choices=("first", "all", "none"), default="first",
                    help="where the leader's ghost arm is drawn: at the first arm's base "
                         "(default), at every base, or not at all")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=run)
-
 
 def _number(text: str) -> float:
     """argparse type: a float (range checks, with their own messages, come later)."""
