@@ -24,11 +24,13 @@ def default_out_dir(scenario: Scenario) -> Path:
 
 def save_result(res: SimulationResult, out_dir: Path, *, figures: bool = True,
                 html: bool = False, force: bool = False) -> dict:
-    """Write ``res`` into ``out_dir`` as one unit (staged folder, swapped in at the
-    end); returns the metrics dict. ``force``: replace a folder holding files mmctl
+    """Write ``res`` (a :func:`~mmctl.sim.engine.simulate` result) into ``out_dir`` as
+    one unit (staged folder, swapped in at the end): trajectory.npz, meta.json,
+    metrics.json (``res.metrics``), the figures; returns the metrics dict. ``force``: replace a folder holding files mmctl
     did not write."""
     meta = dict(res.meta)
-    metrics = compute_metrics(res.traj, meta, Ta=res.scenario.qppc.Ta, integrals=res.integrals)
+    metrics = res.metrics or compute_metrics(res.traj, meta, Ta=res.scenario.qppc.Ta,
+                                             integrals=res.integrals)
     with staged_dir(out_dir, force=force) as out:
         atomic_save_npz(out / "trajectory.npz", res.traj)
         atomic_write_json(out / "meta.json", meta)

@@ -194,8 +194,8 @@ def run_task(task: Task) -> dict:
             # a diverging run overflows before the engine stops it; its status says so
             warnings.simplefilter("ignore", RuntimeWarning)
             res = simulate(scen, duration=task.duration, progress=False)
-            metrics = compute_metrics(res.traj, res.meta, Ta=scen.qppc.Ta,
-                                      integrals=res.integrals)
+            metrics = res.metrics or compute_metrics(res.traj, res.meta, Ta=scen.qppc.Ta,
+                                                     integrals=res.integrals)
     except MmctlError as exc:
         return {**base, "status": f"failed: {exc}", "ok": False, "complete": False,
                 "metrics": None, "meta": None, "traj": None, "sim_wall_time_s": None,

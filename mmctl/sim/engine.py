@@ -62,6 +62,7 @@ from ..multiagent.observer import DistributedObserver
 from ..control import step_kernels as cs
 from . import kernels as sk
 from .disturbance import Disturbance
+from .metrics import run_metrics
 from .plan import LOG_KEYS_NN, Plan
 from .plant import friction_torque, perturbed_arms
 from .progress import Progress
@@ -382,8 +383,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                  "peak_abs_tau": v(S[sk.S_PEAK]).copy(),
                  "peak_abs_tau_after_Ta": v(S[sk.S_PEAKTA]).copy()}
 
-    return SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
-                            status=status, wall_time_s=wall, error=err)
+    res = SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
+                           status=status, wall_time_s=wall, error=err)
+    res.metrics = run_metrics(res)              # the dict metrics.json holds
+    return res
 
 
 def _stacked(dyn):
