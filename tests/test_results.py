@@ -183,3 +183,94 @@ def test_the_viewer_draws_the_logged_arms_at_their_own_bases(tmp_path):
     bases = sorted(p for p in tf if p.count("/") == 3 and p.startswith("/meshcat/formation/arm"))
     assert bases == ["/meshcat/formation/arm0_R-1", "/meshcat/formation/arm1_R-3"]
     assert np.allclose(tf[bases[1]][:3, 3], [16.0, 0, 0])      # arm 3's base, not arm 2's
+
+
+# ------------------------------------------------- issue 21: the result object's API
+def _random_result(T=7, n=6, N=3, K=4, logged=(2, 5, 6), seed=0):
+    rng = np.random.default_rng(seed)
+    traj, ig, meta = synthetic(T=T, n=n, N=N, K=K, logged=logged)
+    traj = {k: (a if k == "t" else rng.normal(size=a.shape)) for k, a in traj.items()}
+    traj["q"][3, 1, 2] = np.nan                      # a non-finite sample survives as is
+    return SimulationResult(scenario=None, traj=traj, integrals=ig, meta=meta)
+
+
+def test_to_dataframe_pivots_back_to_the_arrays_exactly():
+    r = _random_result()
+    df = r.to_dataframe()
+    assert list(df.columns) == ["t", "arm", "joint", "signal", "value"]
+    t = r.traj["t"]
+    expected_rows = sum(a.size for k, a in r.traj.items() if k != "t")
+    assert len(df) == expected_rows
+    for name, a in r.traj.items():
+        if name == "t":
+            continue
+        parts = [(f"theta_{k + 1}", a[..., k]) for k in range(a.shape[-1])] \
+            if name == "theta" else [(name, a)]
+        for label, arr in parts:
+            sub = df[df["signal"] == label]
+            it = np.searchsorted(t, sub["t"].to_numpy())
+            assert np.array_equal(t[it], sub["t"].to_numpy())
+            back = np.full(arr.shape, -1e300)
+            if arr.ndim == 3:                           # arm numbers are 1-based, logged ones
+                pos = {a_id: p for p, a_id in enumerate(r.logged_arm_ids)}
+                ia = np.array([pos[a_id] for a_id in sub["arm"]])
+                back[it, ia, sub["joint"].to_numpy() - 1] = sub["value"].to_numpy()
+            elif arr.ndim == 2:
+                assert (sub["arm"] == 0).all()
+                back[it, sub["joint"].to_numpy() - 1] = sub["value"].to_numpy()
+            else:
+                assert (sub["arm"] == 0).all() and (sub["joint"] == 0).all()
+                back[it] = sub["value"].to_numpy()
+            np.testing.assert_array_equal(back, arr)    # every cell, nan where nan
+    assert set(df.loc[df["signal"] == "q", "arm"]) == {2, 5, 6}
+
+
+def test_to_dataframe_filters_signals_and_names_an_unknown_one():
+    r = _random_result()
+    df = r.to_dataframe(["E", "theta"])
+    assert set(df["signal"].unique()) == {"E", "theta_1", "theta_2", "theta_3", "theta_4"}
+    assert len(df) == r.traj["E"].size + r.traj["theta"].size
+    one = r.to_dataframe("tau_cmd")
+    np.testing.assert_array_equal(one["value"].to_numpy(), r.traj["tau_cmd"].reshape(-1))
+    assert len(r.to_dataframe(["theta_2"])) == r.traj["theta"][..., 1].size
+    with pytest.raises(ResultError, match="unknown signal 'tau'"):
+        r.to_dataframe(["tau"])
+
+
+def test_logged_arm_ids_are_one_based_and_match_meta():
+    r = _random_result(logged=(2, 5, 6))
+    assert list(r.logged_arm_ids) == [2, 5, 6] == r.meta["log_arms"]
+    assert list(r.logged_arms) == [1, 4, 5]             # 0-based positions, for indexing
+    traj, ig, meta = synthetic(n=4)
+    full = SimulationResult(scenario=None, traj=traj, integrals=ig, meta=meta)
+    assert list(full.logged_arm_ids) == [1, 2, 3, 4]
+
+
+def test_repr_is_short_and_says_what_the_result_is():
+    r = _random_result()
+    text = repr(r)
+    assert len(text) <= 400, len(text)
+    for part in ("scenario='synthetic'", "status='ok'", "t_end=1.0", "13 arrays (7, 3, 3)",
+                 "theta (7, 3, 3, 4)"):
+        assert part in text, (part, text)
+    long = SimulationResult(scenario=None, traj=r.traj, integrals={}, meta=r.meta,
+                            status="t = 3.0 s: " + "x" * 500)
+    assert len(repr(long)) <= 400
+
+
+def test_simulate_fills_the_metrics_that_metrics_json_holds(tmp_path):
+    from mmctl.analysis.pipeline import save_result
+    from mmctl.sim.engine import simulate
+    from mmctl.sim.scenario import load_scenario
+    scen = load_scenario("paper", sets=["simulation.log_dt=0.005"])
+    res = simulate(scen, duration=0.05, progress=False)
+    assert res.metrics and res.metrics["status"] == "ok" and res.metrics["arms"] == 7
+    # the same dict compute_metrics gives, and the very content of metrics.json
+    assert res.metrics == M.compute_metrics(res.traj, res.meta, Ta=scen.qppc.Ta,
+                                            integrals=res.integrals)
+    save_result(res, tmp_path / "r", figures=False)
+    on_disk = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert json.loads(_io.dumps_json(res.metrics)) == on_disk
+    back = rio.load_result(tmp_path / "r")
+    assert json.loads(_io.dumps_json(back.metrics)) == on_disk
+    assert len(repr(res)) <= 400 and "scenario='paper'" in repr(res)

@@ -17,7 +17,8 @@ None) may hold a subset, but always ``t``.
 ``metrics.json`` into a SimulationResult with ``scenario=None``, ``integrals={}`` (the
 folder keeps the integrals inside ``metrics.json``: ``result.metrics["per_arm"]``),
 ``status``/``wall_time_s`` from meta.json, ``error=None``, ``folder`` set and
-``metrics`` the parsed metrics.json (``{}`` if absent). JSON is read back with
+``metrics`` the parsed metrics.json (``{}`` if absent) -- the same dict ``simulate``
+puts into its result's ``metrics``. JSON is read back with
 :func:`mmctl._io.from_jsonable` (``"inf"`` -> inf), the converter pair every JSON file
 of mmctl uses. Every problem is one :class:`ResultFolderError` line naming the file.
 
@@ -160,8 +161,13 @@ class SimulationResult:
     the full-rate accumulators (:data:`INTEGRAL_SHAPES`; ``{}`` when loaded);
     ``meta``: the meta.json dict; ``status``: "ok" or why the run stopped;
     ``wall_time_s``; ``error``: the :class:`~mmctl.errors.SimulationError` of a stop
-    (None when loaded); ``folder``: where it was loaded from; ``metrics``: the folder's
-    metrics.json (``{}`` otherwise)."""
+    (None when loaded); ``folder``: where it was loaded from; ``metrics``: the run's
+    metrics, the dict ``metrics.json`` holds (filled by ``simulate``, read back by
+    :func:`load_result`; :mod:`mmctl.sim.metrics`).
+
+    Arms are numbered from 1 in the public API, as in a scenario file:
+    :attr:`logged_arm_ids` (``meta["log_arms"]``, the metrics, :meth:`to_dataframe`).
+    :attr:`logged_arms` is the same list 0-based, for numpy indexing only."""
 
     scenario: "Scenario | None"
     traj: dict
@@ -221,9 +227,34 @@ class SimulationResult:
             return float(t)
         return float(self.traj["t"][-1]) if self.T else None
 
+    def __repr__(self) -> str:
+        name = (self.scenario.name if self.scenario is not None
+                else self.meta.get("scenario", "?"))
+        status = self.status if len(self.status) <= 60 else self.status[:57] + "..."
+        groups: dict[tuple, list[str]] = {}
+        for k, a in self.traj.items():
+            groups.setdefault(tuple(a.shape), []).append(k)
+        shapes = ", ".join(
+            f"{ks[0]} {shape}" if len(ks) == 1 else f"{len(ks)} arrays {shape}"
+            for shape, ks in groups.items())
+        t_end = self.t_end
+        where = f", folder={str(self.folder)!r}" if self.folder is not None else ""
+        return (f"SimulationResult(scenario={name!r}, status={status!r}, "
+                f"t_end={t_end if t_end is None else round(t_end, 6)}, "
+                f"arms={len(self.logged_arms)} logged, dof={self.meta.get('dof')}, "
+                f"traj: {shapes}; metrics: {len(self.metrics)} keys{where})")
+
+    @property
+    def logged_arm_ids(self) -> np.ndarray:
+        """1-based numbers of the arms the (T, n, N) arrays hold, in the order of their
+        arm axis (``meta["log_arms"]``; every arm when the run logged them all)."""
+        return self.logged_arms + 1
+
     @property
     def logged_arms(self) -> np.ndarray:
-        """0-based indices of the arms the (T, n, N) arrays hold (all arms if not a subset)."""
+        """**0-based** positions of the arms the (T, n, N) arrays hold (all arms if not
+        a subset), for indexing per-arm arrays (``res.integrals["IAE"][res.logged_arms]``);
+        the arm numbers a user sees are :attr:`logged_arm_ids` (1-based)."""
         sel = logged_arm_indices(self.meta)
         if sel is not None:
             return sel
@@ -231,6 +262,71 @@ class SimulationResult:
             if TRAJ_SHAPES[k][:2] == ("T", "n"):
                 return np.arange(a.shape[1])
         return np.arange(_arm_count(self.meta, self.scenario) or 0)
+
+    def to_dataframe(self, signals: Iterable[str] | None = None):
+        """The logged arrays as one long pandas DataFrame with the columns ``t``,
+        ``arm``, ``joint``, ``signal``, ``value``: one row per sample, arm, joint and
+        signal. ``arm`` and ``joint`` are 1-based, as in a scenario file; the leader's
+        signals (``q_L``, ``v_0``, ``h_0``) have ``arm = 0`` (the paper's agent 0) and
+        the scalar ones (``beta``, ``envelope``) ``arm = joint = 0``; the critic
+        weights ``theta`` (T, n, N, K) are the signals ``theta_1`` .. ``theta_K``.
+        ``signals``: the names to keep (default: every logged array). The paper run
+        logs about 6.4 million rows; pick the signals you need."""
+        import pandas as pd
+        names = [k for k in self.traj if k != "t"]
+        known = names + [f"theta_{k + 1}" for k in range(self.traj["theta"].shape[-1])] \
+            if "theta" in self.traj else names
+        if signals is None:
+            wanted = None
+        else:
+            wanted = [signals] if isinstance(signals, str) else list(signals)
+            bad = [w for w in wanted if w not in known]
+            if bad:
+                raise ResultError(f"to_dataframe: unknown signal {bad[0]!r} (logged: "
+                                  f"{', '.join(names)}; theta_k for one critic weight)")
+        t = np.asarray(self.traj["t"], dtype=float)
+        ids = self.logged_arm_ids.astype(np.int64)
+        cols: dict[str, list] = {"t": [], "arm": [], "joint": [], "signal": [], "value": []}
+        labels: list[str] = []
+
+        def add(label: str, a: np.ndarray) -> None:
+            if wanted is not None and label not in wanted and not (
+                    label.startswith("theta_") and "theta" in wanted):
+                return
+            a = np.asarray(a, dtype=float)
+            T = a.shape[0]
+            if a.ndim == 3:
+                n, N = a.shape[1:]
+                arm = np.tile(np.repeat(ids[:n], N), T)
+                joint = np.tile(np.arange(1, N + 1), T * n)
+            elif a.ndim == 2:
+                N = a.shape[1]
+                arm = np.zeros(T * N, dtype=np.int64)
+                joint = np.tile(np.arange(1, N + 1), T)
+            else:
+                arm = joint = np.zeros(T, dtype=np.int64)
+            size = a.size
+            cols["t"].append(np.repeat(t, size // T if T else 0))
+            cols["arm"].append(arm)
+            cols["joint"].append(joint.astype(np.int64))
+            cols["signal"].append(np.full(size, len(labels), dtype=np.int32))
+            cols["value"].append(a.reshape(-1))
+            labels.append(label)
+
+        for k in names:
+            a = self.traj[k]
+            if k == "theta":
+                for j in range(a.shape[-1]):
+                    add(f"theta_{j + 1}", a[..., j])
+            else:
+                add(k, a)
+        cat = lambda parts, dt: np.concatenate(parts) if parts else np.zeros(0, dt)  # noqa: E731
+        return pd.DataFrame({
+            "t": cat(cols["t"], float), "arm": cat(cols["arm"], np.int64),
+            "joint": cat(cols["joint"], np.int64),
+            "signal": pd.Categorical.from_codes(cat(cols["signal"], np.int32),
+                                                categories=labels or ["-"]),
+            "value": cat(cols["value"], float)})
 
     def require(self, *names: str) -> SimulationResult:
         """Raise :class:`ResultFolderError`/:class:`ResultError` unless every named
