@@ -10,19 +10,23 @@
   kernels) registers those files here, *before* defining its functions; its cache
   entries are then stamped with the content hashes of all of them, so editing a
   dependency recompiles the caller instead of silently running stale code.
+* :func:`on_compile` calls a function once when numba starts *compiling* inside a
+  block (its ``numba:compile`` event: a cache miss), not when it loads a function from
+  its cache: how ``simulate`` knows to say "compiling kernels" on a cold cache only.
 * :func:`flat` is the array adapter the component classes use to call a kernel with
   numpy broadcasting semantics: every kernel takes C-contiguous float64 1-D arrays (one
   compiled specialisation per kernel, whatever the caller's shapes).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 
 import numpy as np
 from numba import njit as _numba_njit
 
-__all__ = ["njit", "cache_depends_on", "flat", "flat_like"]
+__all__ = ["njit", "cache_depends_on", "flat", "flat_like", "on_compile"]
 
 #: absolute source path of a kernel module -> absolute paths of the files it calls into
 _DEPENDENCIES: dict[str, tuple[str, ...]] = {}
@@ -95,6 +99,31 @@ def _install_locators() -> None:
 
 
 _install_locators()
+
+
+@contextlib.contextmanager
+def on_compile(callback):
+    """Inside the block, call ``callback()`` once, as numba starts compiling a function
+    (not when it loads one from the cache). Without numba's event API: never."""
+    try:
+        from numba.core import event as ev
+    except ImportError:  # pragma: no cover - other numba layout
+        yield
+        return
+
+    class _First(ev.Listener):
+        fired = False
+
+        def on_start(self, event):
+            if not self.fired:
+                self.fired = True
+                callback()
+
+        def on_end(self, event):
+            pass
+
+    with ev.install_listener("numba:compile", _First()):
+        yield
 
 
 def flat(x, shape: tuple[int, ...]) -> np.ndarray:

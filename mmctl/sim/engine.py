@@ -42,7 +42,6 @@ import time as _time
 
 import numpy as np
 import pinocchio as pin
-from numba import typeof
 
 from ..control.actuators import Actuators
 from ..control.basis import make_basis
@@ -63,6 +62,7 @@ from ..control import step_kernels as cs
 from . import kernels as sk
 from .disturbance import Disturbance
 from .metrics import run_metrics
+from .jit_step import compiled_step
 from .plan import LOG_KEYS_NN, Plan
 from .plant import friction_torque, perturbed_arms
 from .progress import Progress
@@ -224,21 +224,6 @@ def domain_to_simulation_error(exc: DomainError, t: float) -> SimulationError:
                            value=exc.value)
 
 
-def _compiled(plan: Plan):
-    """The fused step compiled (first run) or loaded from numba's cache for this plan's
-    argument types, and the seconds that took. Returns the overload's entry point (it
-    skips the dispatcher's per-call type resolution)."""
-    t0 = _time.perf_counter()
-    nv = plan.m
-    Minv0 = np.zeros((nv, nv) if plan.sysm.formation is not None else (nv, plan.N))
-    args = plan.args(0, np.zeros(nv), Minv0)
-    sig = tuple(typeof(a) for a in args)
-    sk.formation_step.compile(sig)
-    entry = sk.formation_step.overloads[sk.formation_step.signatures[
-        sk.formation_step.signatures.index(sig)]].entry_point
-    return entry, _time.perf_counter() - t0
-
-
 class StepView:
     """Read-only access to the signals of the step just taken, for a ``monitor``
     (:func:`simulate`): named by the paper's symbols, each an (n, N) copy."""
@@ -305,7 +290,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     """Run a scenario; never raises on a blow-up (the result says ``status``).
 
     ``duration`` overrides the scenario's horizon (s); ``progress`` shows a progress
-    bar (None: on a terminal only); ``system`` reuses a built :class:`System`;
+    bar (None: on a terminal only; unless False, a cold numba cache is announced by one
+    "compiling kernels" line on stderr); ``system`` reuses a built :class:`System`;
     ``monitor(k, t, view)``, if given, is called after every step with a
     :class:`StepView` of that step's signals (it slows the loop down: for studies and
     notebooks, not for long runs)."""
@@ -319,7 +305,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     T = float(T)
     steps = int(round(T / dt))
     plan = Plan(sysm, steps, _log_arms(s, sysm.n))
-    step, jit_s = _compiled(plan)
+    step, jit_s = compiled_step(plan, announce=progress is not False)
     dyn = sysm.dynamics
     n, N = plan.n, plan.N
     rk4 = s.simulation.integrator == "rk4"
