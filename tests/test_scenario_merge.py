@@ -208,3 +208,20 @@ def test_every_help_that_takes_a_scenario_lists_the_shipped_ones(cmd):
     assert p.returncode == 0
     flat = " ".join(p.stdout.split())
     assert all(name in flat for name in BUILTIN), (cmd, p.stdout)
+
+
+def test_the_run_records_the_resolved_scenario_and_it_reloads_to_the_same(tmp_path):
+    from mmctl.analysis.pipeline import run_and_save
+    from mmctl._io import read_json
+    from mmctl.sim.scenario import scenario_from_dict
+    (tmp_path / "short.toml").write_text('extends = "paper"\n[qppc]\nTa = 12.0\n')
+    scen = load_scenario(tmp_path / "short.toml", sets=["simulation.log_dt=0.005"])
+    res, _, out = run_and_save(scen, tmp_path / "r", duration=0.02, progress=False,
+                               figures=False)
+    meta = read_json(out / "meta.json")            # the JSON converter: "inf" -> inf
+    assert meta["extends"] == [str(builtin_path("paper"))]
+    again = scenario_from_dict(meta["resolved_scenario"], source="meta.json",
+                               name=meta["scenario"])
+    _same_experiment(again, scen)
+    assert again.qppc.Ta == 12.0 and again.simulation.log_dt == 0.005
+    assert "extends" not in meta["resolved_scenario"]

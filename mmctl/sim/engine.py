@@ -482,7 +482,8 @@ def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: 
     s = sysm.scenario
     g = sysm.graph
     return {
-        "scenario": s.name, "source": s.source, "status": status, "partial": status != "ok",
+        "scenario": s.name, "source": s.source, "extends": list(s.extends),
+        "status": status, "partial": status != "ok",
         "t_end": t_end, "arms": list(s.formation.arms),
         "arm_names": [a.name for a in sysm.dynamics.arms],
         "base_poses": [_pose_list(p) for p in sysm.dynamics.base_poses],
@@ -503,6 +504,8 @@ def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: 
         "faults": [dataclass_dict(f) for f in s.faults],
         "disturbance": dataclass_dict(s.disturbance),
         "wall_time_s": wall, "engine": "fused", "python": sys.version.split()[0],
+        # the scenario as run: its extends chain and any --set merged in, validated
+        "resolved_scenario": s.raw,
     }
 
 
