@@ -407,6 +407,10 @@ def _scenario_from_dict(raw: dict, source: str, name: str | None, bases: tuple) 
     return scen
 
 
+#: the old name of :func:`mmctl.sim.scenario_merge.merge_tables`
+_deep_merge = merge_tables
+
+
 def arm_vector(arm, kind: str) -> np.ndarray:
     """(N,) per-joint values derived from an arm: ``"neutral"`` (its neutral
     configuration) or ``"mid_limits"`` (the middle of each joint's position limits;
