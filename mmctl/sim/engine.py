@@ -47,6 +47,8 @@ from ..errors import DomainError, MmctlError, ParameterError, SimulationError
 from ..models import Formation
 from ..control import step_kernels as cs
 from . import kernels as sk
+from .metrics import run_metrics
+from .jit_step import compiled_step
 from .plan import LOG_KEYS_NN, Plan
 from .plant import friction_torque
 from .progress import Progress
@@ -84,12 +86,6 @@ def _log_arms(s: Scenario, n: int) -> np.ndarray:
     return np.asarray(sorted({int(a) - 1 for a in sel}), dtype=np.int64)
 
 
-def _compiled(plan: Plan):
-    """The fused step compiled (first run) or loaded from numba's cache for this plan's
-    argument types: (its entry point, the seconds that took)."""
-    nv = plan.m
-    Minv0 = np.zeros((nv, nv) if plan.sysm.formation is not None else (nv, plan.N))
-    return entry_point(sk.formation_step, plan.args(0, np.zeros(nv), Minv0))
 
 
 class StepView:
@@ -158,7 +154,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     """Run a scenario; never raises on a blow-up (the result says ``status``).
 
     ``duration`` overrides the scenario's horizon (s); ``progress`` shows a progress
-    bar (None: on a terminal only); ``system`` reuses a built :class:`System`;
+    bar (None: on a terminal only; unless False, a cold numba cache is announced by one
+    "compiling kernels" line on stderr); ``system`` reuses a built :class:`System`;
     ``monitor(k, t, view)``, if given, is called after every step with a
     :class:`StepView` of that step's signals (it slows the loop down: for studies and
     notebooks, not for long runs). ``plant``: an outside :class:`mmctl.plants.Plant`
@@ -175,7 +172,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     T = float(T)
     steps = int(round(T / dt))
     plan = Plan(sysm, steps, _log_arms(s, sysm.n))
-    step, jit_s = _compiled(plan)
+    step, jit_s = compiled_step(plan, announce=progress is not False)
     dyn = sysm.dynamics
     n, N = plan.n, plan.N
     rk4 = s.simulation.integrator == "rk4"
@@ -249,8 +246,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                  "peak_abs_tau": v(S[sk.S_PEAK]).copy(),
                  "peak_abs_tau_after_Ta": v(S[sk.S_PEAKTA]).copy()}
 
-    return SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
-                            status=status, wall_time_s=wall, error=err)
+    res = SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
+                           status=status, wall_time_s=wall, error=err)
+    res.metrics = run_metrics(res)              # the dict metrics.json holds
+    return res
 
 
 _PLANT_NAMES = {"PinocchioPlant": "pinocchio", "MujocoPlant": "mujoco", "DrakePlant": "drake"}
@@ -352,7 +351,8 @@ def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: 
     s = sysm.scenario
     g = sysm.graph
     return {
-        "scenario": s.name, "source": s.source, "status": status, "partial": status != "ok",
+        "scenario": s.name, "source": s.source, "extends": list(s.extends),
+        "status": status, "partial": status != "ok",
         "t_end": t_end, "arms": list(s.formation.arms),
         "arm_names": [a.name for a in sysm.dynamics.arms],
         "base_poses": [_pose_list(p) for p in sysm.dynamics.base_poses],
@@ -373,6 +373,8 @@ def run_meta(sysm: System, *, duration: float, status: str, t_end: float, wall: 
         "faults": [dataclass_dict(f) for f in s.faults],
         "disturbance": dataclass_dict(s.disturbance),
         "wall_time_s": wall, "engine": "fused", "python": sys.version.split()[0],
+        # the scenario as run: its extends chain and any --set merged in, validated
+        "resolved_scenario": s.raw,
     }
 
 

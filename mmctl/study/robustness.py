@@ -64,18 +64,20 @@ def default_arms() -> list[str]:
 
 
 def cases(arms, levels=LEVELS, duration=None, model_error=0.0, scenario="any-arm",
-          plant=None) -> list[dict]:
+          plant=None, sets=()) -> list[dict]:
     """The matrix as picklable task dicts. ``plant``: ``[plant]`` keys of an outside
-    simulator (``{"engine": "mujoco", "dynamics": "urdf"}``), or None (mmctl's own)."""
+    simulator (``{"engine": "mujoco", "dynamics": "urdf"}``), or None (mmctl's own);
+    ``sets``: ``--set SECTION.KEY=VALUE`` options applied to the scenario before each
+    case's own changes."""
     return [{"arm": a, "fault": f, "disturbance": float(d), "duration": duration,
              "model_error": float(model_error), "scenario": scenario,
-             "plant": dict(plant) if plant else None}
+             "plant": dict(plant) if plant else None, "sets": list(sets)}
             for a in arms for f in FAULT_CASES for d in levels]
 
 
 def scenario_for(task: dict):
     from ..sim.scenario import load_scenario
-    base = load_scenario(task["scenario"])
+    base = load_scenario(task["scenario"], sets=task.get("sets"))
     Ta = base.qppc.Ta
     over = {"formation": {"arms": [task["arm"]] * 4},
             "disturbance": {"scale": "effort_limit", "amplitude": task["disturbance"]}}
