@@ -253,3 +253,116 @@ def test_validate_params_on_a_third_party_urdf(mmctl, tmp_path):
     code, out, _ = mmctl("validate", "double_pendulum_simple", "--params", str(f), "--json",
                          "--states", "30")
     assert code == 1 and json.loads(out)["closed_form"]["quantities"]["M"]["error"] > 1e-3
+
+
+# ------------------------------------------------------------- validate ARM --model
+EXAMPLES = REPO / "examples"
+THREE_LINK = EXAMPLES / "three_link.urdf"
+CLOSED_FORM = EXAMPLES / "closed_form_3link.py"
+
+
+def _example_module():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("closed_form_3link_test", CLOSED_FORM)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_three_link_urdf_is_the_examples_output():
+    assert THREE_LINK.read_text(encoding="utf-8") == _example_module().urdf()
+
+
+def test_validate_model_hand_derived_3link_agrees_with_pinocchio(mmctl):
+    """The oracle: M, C, G derived by hand (examples/closed_form_3link.py) against
+    Pinocchio's CRBA, Coriolis matrix and gravity of the URDF, edge states included."""
+    code, out, err = mmctl("validate", str(THREE_LINK), "--model",
+                           f"{CLOSED_FORM}:ThreeLinkPlanar", "--json", "--states", "200")
+    assert code == 0, err
+    d = json.loads(out)
+    um = d["user_model"]
+    assert d["passed"] and um["passed"] and um["nv"] == 3
+    assert um["gravity"] == [0.0, -9.81, 0.0]            # the file's <mmctl gravity>
+    assert set(um["quantities"]) == {"M", "C", "C_dq", "G"} and um["not_provided"] == []
+    assert um["edge_states"] == 18 and um["states"] == 218   # 6 q's (limits finite) x 3 dq
+    for name, q in um["quantities"].items():
+        assert q["error"] < 1e-12 and q["tolerance"] == 1e-9 and q["passed"], (name, q)
+        assert len(q["worst_state"]["q"]) == 3 and len(q["worst_state"]["dq"]) == 3
+    assert um["params"]["m3"] == 1.0
+    # the text table says the same
+    code, out, _ = mmctl("validate", str(THREE_LINK), "--model",
+                         f"{CLOSED_FORM}:ThreeLinkPlanar", "--states", "20")
+    assert code == 0 and out.rstrip().endswith("PASS") and "G " in out
+
+
+@pytest.mark.parametrize("change,failing", [
+    ("m3=1.05", {"M", "C", "C_dq", "G"}),     # a link mass 5 % off: every quantity
+    ("I1=0.071", {"M"}),                      # joint 1's inertia: M11 only (not in C, G)
+    ("g=9.80665", {"G"}),                     # another gravity: G only
+])
+def test_validate_model_catches_a_wrong_model(mmctl, tmp_path, change, failing):
+    wrong = tmp_path / "wrong.py"
+    wrong.write_text(
+        "import importlib.util\n"
+        f"spec = importlib.util.spec_from_file_location('cf3', {str(CLOSED_FORM)!r})\n"
+        "cf3 = importlib.util.module_from_spec(spec)\n"
+        "spec.loader.exec_module(cf3)\n"
+        f"model = cf3.ThreeLinkPlanar({change})\n")
+    code, out, err = mmctl("validate", str(THREE_LINK), "--model", f"{wrong}:model",
+                           "--json", "--states", "50")
+    assert code == 1, err
+    um = json.loads(out)["user_model"]
+    assert not um["passed"]
+    bad = {k for k, q in um["quantities"].items() if not q["passed"]}
+    assert bad == failing, um["quantities"]
+    for k in bad:
+        q = um["quantities"][k]
+        assert q["error"] > 1e-4 and q["abs_error"] == q["worst_state"]["abs_error"]
+
+
+def test_validate_model_with_only_M_checks_M(mmctl, tmp_path):
+    """A module-level M (no class), C and G absent: M is checked, the rest reported as
+    not provided; R-2's eq.-64 mass matrix written out."""
+    p = TABLE2["R-2"]
+    f = tmp_path / "m_only.py"
+    f.write_text("import numpy as np\n"
+                 f"P1, P2, P3 = {p.P1!r}, {p.P2!r}, {p.P3!r}\n"
+                 "def M(q):\n"
+                 "    c = np.cos(q[1])\n"
+                 "    return [[P1 + 2 * P2 * c, P3 + P2 * c], [P3 + P2 * c, P3]]\n")
+    code, out, err = mmctl("validate", "R-2", "--model", str(f), "--json", "--states", "30")
+    assert code == 0, err
+    um = json.loads(out)["user_model"]
+    assert set(um["quantities"]) == {"M"} and um["not_provided"] == ["C", "G"]
+    assert um["quantities"]["M"]["error"] < 1e-12
+
+
+@pytest.mark.parametrize("body,spec_tail,pattern", [
+    (None, ":X", r"--model .*nothere\.py:X: file not found"),
+    ("class A:\n    pass\n", ":B", r"has no attribute 'B' \(it defines: A\)"),
+    ("class A:\n    pass\n", ":A", r"A has no callable M\(q\)"),
+    ("import numpy as np\nclass A:\n    def M(self, q):\n        return np.eye(2)\n", ":A",
+     r"M\(q\) has shape \(2, 2\), expected \(3, 3\) \(the arm has 3 joints\)"),
+    ("import numpy as np\nclass A:\n    def M(self, q):\n        return np.eye(3)\n"
+     "    def G(self, q):\n        return np.zeros((3, 1))\n", ":A",
+     r"G\(q\) has shape \(3, 1\), expected \(3,\)"),
+    ("class A:\n    def M(self, q):\n        raise KeyError('m9')\n", ":A",
+     r"M\(q\) raised KeyError: 'm9'"),
+    ("class A:\n    def __init__(self, x):\n        pass\n", ":A", r"A\(\) \(no arguments\) raised"),
+    ("def M(q)\n    return 1\n", ":M", r"line 1: syntax error"),
+    ("raise RuntimeError('no licence')\n", ":M", r"importing .* raised RuntimeError: no licence"),
+])
+def test_validate_bad_model_is_one_line(mmctl, tmp_path, body, spec_tail, pattern):
+    import re
+    f = tmp_path / ("nothere.py" if body is None else "lab.py")
+    if body is not None:
+        f.write_text(body)
+    code, out, err = mmctl("validate", str(THREE_LINK), "--model", f"{f}{spec_tail}")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("mmctl validate: error: --model ") and "Traceback" not in err
+    assert re.search(pattern, err), err
+
+
+def test_validate_model_needs_arm(mmctl):
+    code, out, err = mmctl("validate", "--model", f"{CLOSED_FORM}:ThreeLinkPlanar")
+    assert code == 2 and "--model needs ARM" in err
