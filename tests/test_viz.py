@@ -221,7 +221,12 @@ def test_formation_scene_html_api_and_empty_scene():
                                    np.zeros((3, 2, 2)), [0.0, 0.5, 1.0], np.zeros((3, 2)))
     # the second R-1 reuses the first one's geometry
     clones = [c for c in commands(html, "mmctl_clone") if "ghost" not in c]
-    assert len(clones) == len(commands(html, "set_object")) > 0
+    arm_objects = [c for c in commands(html, "set_object")
+                   if c["path"].startswith("/meshcat/formation/arm")]
+    assert len(clones) == len(arm_objects) > 0
+    # plus the two labels, the arms' follower ids
+    assert {c["path"] for c in commands(html, "set_object")} - {c["path"] for c in arm_objects} \
+        == {"/meshcat/formation/labels/arm0", "/meshcat/formation/labels/arm1"}
     empty = ms.formation_scene_html([], [], np.zeros((1, 0, 0)), [0.0])
     assert commands(empty, "set_object") == [] and remote_urls(empty) == []
     with pytest.raises(ParameterError, match="mode"):
@@ -620,3 +625,115 @@ def test_a_large_formation_view_stays_one_small_file(tmp_path):
     html = out.read_text()
     assert f"{mh.MAX_VIEW_ARMS} of {n} logged arms drawn" in html
     assert mh.html_remote_urls(html) == []
+
+
+# --------------------------------------------- issue 21: a view that always shows the arms
+THREE_LINK = Path(__file__).resolve().parents[1] / "examples" / "three_link.urdf"
+
+
+def _viewer_box(poses, arm, reach):
+    """Bounding box, in the viewer's frame before the centring shift, of the bases grown
+    by the reach (the formation's box)."""
+    T_root = ms._upright(arm)
+    P = np.array([(T_root @ ms.pose_to_matrix(p))[:3, 3] for p in poses])
+    return P.min(axis=0) - reach, P.max(axis=0) + reach
+
+
+def test_a_urdf_without_visuals_is_drawn_as_its_skeleton():
+    from mmctl.models import load_arm
+    from mmctl.viz.scene_extras import arm_reach
+    arm = load_arm(str(THREE_LINK))
+    assert len(arm.visual_model.geometryObjects) == 0          # the premise
+    poses = [[0, 0, 0, 0, 0, 0], [3, 0, 0, 0, 0, 0]]
+    with pytest.warns(ms.ViewWarning, match=r"arm three_link: 3 of 3 links have no "
+                                            r"<visual>; drawing their kinematic skeleton"):
+        html = ms.formation_scene_html([str(THREE_LINK)] * 2, poses, np.zeros((2, 2, 3)),
+                                       [0.0, 1.0], np.zeros((2, 3)))
+    objs = {c["path"]: c["object"] for c in commands(html, "set_object")}
+    for i in range(2):
+        root = f"/meshcat/formation/arm{i}_three_link"
+        mine = [p for p in objs if p.startswith(root + "/")]
+        # per moving link a joint sphere, a cylinder to the next joint (or the tool
+        # frame) and an end sphere; a sphere for the base
+        assert len(mine) == 3 * 3 + 1, mine
+        cyl = [objs[p] for p in mine if "skeleton_link" in p]
+        lengths = sorted(o["geometries"][0]["height"] for o in cyl)
+        assert lengths == pytest.approx([0.3, 0.4, 0.5])       # the URDF's link lengths
+        # each piece hangs under its joint node, so it moves with the animation
+        assert f"{root}/joint1/joint2/mmctl_skeleton_link2_0" in mine
+    # the ghost (leader reference) gets the skeleton too, translucent
+    ghost = [c for c in commands(html, "mmctl_clone") if c["dst"].startswith(
+        "/meshcat/formation/leader_ghost/")]
+    assert len(ghost) == 10 and all(c["ghost"]["opacity"] < 1 for c in ghost)
+    # the camera looks at a point inside the formation's box
+    (cam,) = commands(html, "mmctl_camera_target")
+    lo, hi = _viewer_box(poses, arm, arm_reach(arm.model))
+    c = np.array(cam["center_viewer"])
+    assert np.all(c >= lo - 1e-9) and np.all(c <= hi + 1e-9), (c, lo, hi)
+    assert cam["target"] == [0.0, 0.0, 0.0]
+    tf = {x["path"]: np.array(x["matrix"]).reshape(4, 4).T for x in commands(html, "set_transform")}
+    assert np.allclose(tf["/meshcat/formation"][:3, 3], -ms._upright(arm)[:3, :3] @ np.zeros(3)
+                       - c)                                    # the centre is moved to 0
+
+
+def test_arms_with_visuals_get_no_skeleton_and_no_warning(recwarn):
+    html = ms.formation_scene_html(["R-1"], [[0] * 6], np.zeros((1, 1, 2)), [0.0])
+    assert not [w for w in recwarn if issubclass(w.category, ms.ViewWarning)]
+    assert "mmctl_skeleton" not in json.dumps(commands(html, "set_object"))
+
+
+def test_view_labels_arms_and_draws_one_line_per_graph_edge(tmp_path):
+    """The paper graph of meta.json: one line object per edge (a_ij != 0) and per pinned
+    follower (leader -> i), a leader marker, one label per arm with its id and name."""
+    import re as _re
+    A = [[0, 0, 0, 0, 0, 0, 0], [1, 0, 0, 0, 1, 0, 0], [0, 1, 0, 0, 0, 0, 0],
+         [0, 0, 0, 0, 0, 0, 0], [0, 1, 0, 1, 0, 0, 0], [0, 0, 0, 0, 1, 0, 0],
+         [0, 0, 1, 0, 0, 1, 0]]
+    b = [1, 0, 0, 1, 0, 0, 0]
+    arms = tuple(f"R-{k}" for k in range(1, 8))
+    d = make_run(tmp_path / "paper", arms=arms, T=1.0, spacing=6.0)
+    meta = json.loads((d / "meta.json").read_text())
+    meta["graph"] = {"adjacency": A, "pinned": b}
+    (d / "meta.json").write_text(json.dumps(meta))
+    html = mh.render_run_html(d).read_text()
+    paths = [c["path"] for c in commands(html, "set_object")]
+    lines = [c for c in commands(html, "set_object") if c["path"].startswith(
+        "/meshcat/formation/graph/") and c["object"]["object"]["type"] == "Line"]
+    n_edges = int(np.count_nonzero(A)) + int(np.count_nonzero(b))
+    assert len(lines) == n_edges == 10
+    got = {_re.sub(r".*/", "", c["path"]) for c in lines}
+    want = {f"edge_{j}_to_{i}" for i in range(7) for j in range(7) if A[i][j]} | \
+        {f"leader_to_{i}" for i in range(7) if b[i]}
+    assert got == want
+    # each line starts at its sender's base and ends (before its arrow head) at the
+    # receiver's: positions in the formation frame, lifted a little
+    bases = np.array(meta["base_poses"])[:, :3]
+    for c in lines:
+        m = _re.search(r"edge_(\d)_to_(\d)", c["path"])
+        pts = np.array(c["object"]["geometries"][0]["data"]["attributes"]["position"]["array"],
+                       dtype=float).reshape(-1, 3)
+        if m:
+            j, i = int(m[1]), int(m[2])
+            assert np.linalg.norm(pts[0] - bases[j]) < 0.2
+            assert np.linalg.norm(pts[-2] - bases[i]) < 0.2        # the arrow tip
+            assert np.allclose(pts[-2], pts[23])                  # = the arc's end
+    assert "/meshcat/formation/graph/leader" in paths
+    labels = [p for p in paths if p.startswith("/meshcat/formation/labels/")]
+    assert len(labels) == 7
+    sprite = next(c for c in commands(html, "set_object") if c["path"].endswith("labels/arm0"))
+    assert sprite["object"]["object"]["type"] == "Sprite"
+    assert sprite["object"]["images"][0]["url"].startswith("data:image/png;base64,")
+    # with no graph in meta.json there are no lines
+    d2 = make_run(tmp_path / "nograph", arms=("R-1", "R-2"), T=1.0)
+    assert "/graph/" not in json.dumps([c["path"] for c in commands(
+        mh.render_run_html(d2).read_text(), "set_object")])
+
+
+def test_cli_view_warns_in_one_line_for_a_urdf_without_visuals(tmp_path, capsys):
+    import mmctl.cli as cli
+    d = make_run(tmp_path / "r", arms=(str(THREE_LINK),), T=1.0, N=3)
+    code = cli.main(["view", str(d), "--quiet"])
+    _, err = capsys.readouterr()
+    assert code == 0
+    assert err.splitlines()[0] == ("mmctl view: warning: arm three_link: 3 of 3 links have no "
+                           "<visual>; drawing their kinematic skeleton")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from .._io import MARKER, check_out_file
@@ -47,6 +48,7 @@ def _number(text: str) -> float:
 
 def run(args) -> int:
     from ..viz.meshcat_html import MAX_FPS, render_run_html
+    from ..viz.meshcat_scene import ViewWarning
 
     fps = args.fps
     if not math.isfinite(fps) or fps <= 0 or fps > MAX_FPS:
@@ -57,8 +59,15 @@ def run(args) -> int:
     if args.out is not None:
         check_out_file(args.out)
     t0 = time.perf_counter()
-    out = render_run_html(args.result_dir, out=args.out, fps=fps,
-                          snapshot_time=args.snapshot, ghost=args.ghost)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ViewWarning)
+        out = render_run_html(args.result_dir, out=args.out, fps=fps,
+                              snapshot_time=args.snapshot, ghost=args.ghost)
+    for w in caught:           # one line each (arms drawn as their skeleton)
+        if issubclass(w.category, ViewWarning):
+            print(f"mmctl view: warning: {w.message}", file=sys.stderr)
+        else:  # pragma: no cover - someone else's warning: pass it on
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     folder = Path(args.result_dir)
     if not (folder / MARKER).is_file():
         print(f"mmctl view: warning: {folder} has no {MARKER} marker: the run was not saved "

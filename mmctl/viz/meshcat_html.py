@@ -5,7 +5,8 @@
 ``q``, ``q_L``), picks the animation's frames (:func:`select_frames`: the logged
 samples nearest to ``fps`` frames per second of run time) or one snapshot, leaves out
 non-finite samples at the end of a stopped run, thins a large logged set to
-:data:`MAX_VIEW_ARMS` drawn arms, and writes the scene of
+:data:`MAX_VIEW_ARMS` drawn arms, labels the arms with their follower ids and names,
+draws ``meta["graph"]`` between the bases (not when thinned), and writes the scene of
 :func:`mmctl.viz.meshcat_scene.formation_scene_html` atomically.
 """
 from __future__ import annotations
@@ -98,6 +99,19 @@ def default_output(result_dir, snapshot_time: float | None = None) -> Path:
     return d / f"formation_t{float(snapshot_time):g}s.html"
 
 
+def _drawn_graph(graph, drawn: list[int], n: int) -> dict | None:
+    """meta.json's graph restricted to the drawn arms; None when there is none, when it
+    does not match the arms, or when the view thins the arms (a graph of a subset would
+    show edges that do not exist and hide ones that do)."""
+    if not isinstance(graph, dict) or "adjacency" not in graph or "pinned" not in graph:
+        return None
+    A = np.asarray(graph["adjacency"], dtype=float)
+    b = np.asarray(graph["pinned"], dtype=float)
+    if A.shape != (n, n) or b.shape != (n,) or len(drawn) != n:
+        return None
+    return {"adjacency": A[np.ix_(drawn, drawn)].tolist(), "pinned": b[drawn].tolist()}
+
+
 #: the most arms one view draws: a larger logged set is thinned to this many, spread
 #: from the first logged arm to the last (the file stays small and the page fluid)
 MAX_VIEW_ARMS = 64
@@ -160,9 +174,13 @@ def render_run_html(result_dir, out=None, fps: float = 20, snapshot_time: float 
     if dropped:
         partial += f" ({dropped} non-finite samples left out)"
     title = f"mmctl: {scenario}{partial}{thinned}"
+    names = list(meta.get("arm_names") or meta["arms"])
+    labels = [f"{i + 1} {names[i]}" if i < len(names) else str(i + 1) for i in arms_drawn]
+    graph = _drawn_graph(meta.get("graph"), arms_drawn, len(meta["arms"]))
     html = formation_scene_html(
         arm_specs, base_poses, q[idx], t[idx],
         None if qL is None else qL[idx], mode=mode, ghost=ghost,
-        title=title, compress=compress, locked_joints=tuple(meta.get("locked_joints") or ()))
+        title=title, compress=compress, locked_joints=tuple(meta.get("locked_joints") or ()),
+        labels=labels, graph=graph)
     target = Path(out) if out is not None else default_output(result_dir, snapshot_time)
     return atomic_write_text(target, html)

@@ -43,8 +43,13 @@ import numpy as np
 
 from ..errors import ParameterError
 from .page import _F32, import_meshcat, recording_visualizer
+from .scene_extras import arm_reach, draw_labels_and_graph, frame_view, skeleton_pieces
 
-__all__ = ["formation_scene_html", "pose_to_matrix"]
+__all__ = ["formation_scene_html", "pose_to_matrix", "ViewWarning"]
+
+
+class ViewWarning(UserWarning):
+    """Something the view draws differently from the URDF (links without visuals)."""
 
 #: default colour (RGB 0..1) and opacity of the leader's ghost arm
 GHOST_COLOR = (0.2, 0.85, 0.35)
@@ -258,59 +263,6 @@ def _upright(arm) -> np.ndarray:
     return T
 
 
-def _frame_view(vis, points: np.ndarray, T_root: np.ndarray) -> None:
-    """Centre the formation on the viewer's origin (where meshcat's orbit controls
-    look), scale the grid to the formation and place the camera to see all of it.
-
-    ``points`` are in the display frame (after ``T_root``)."""
-    import meshcat.transformations as tf
-
-    if points.size == 0:
-        center, half, axis = np.zeros(3), np.array([1.0, 1.0, 0.5]), np.array([1.0, 0.0])
-        floor_z = 0.0
-    else:
-        lo, hi = points.min(axis=0), points.max(axis=0)
-        floor_z = min(0.0, float(lo[2]))
-        center, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-        xy = points[:, :2] - center[:2]
-        axis = np.array([1.0, 0.0])
-        if len(xy) > 2 and np.ptp(xy, axis=0).max() > 1e-9:
-            w, v = np.linalg.eigh(xy.T @ xy)
-            axis = v[:, -1]
-    radius = max(float(np.linalg.norm(half)) * 1.1 + 0.2, 0.8)
-    shift = tf.translation_matrix(-center)
-    vis[ROOT].set_transform(shift @ T_root)
-    # meshcat's grid is 20 m x 20 m (0.5 m cells): scale it to the formation and put it
-    # under the formation: at z = 0, or lower if a link swings below the bases (planar
-    # Table-2 arms hang down)
-    grid_scale = max(1.0, math.ceil(2.2 * radius / 20.0))
-    floor = tf.translation_matrix([0.0, 0.0, floor_z - center[2]])
-    vis["/Grid"].set_transform(floor @ np.diag([grid_scale, grid_scale, 1.0, 1.0]))
-    vis["/Axes"].set_transform(shift @ np.diag([grid_scale, grid_scale, grid_scale, 1.0]))
-    # look across the formation's long horizontal axis u, from the front (-y side) and
-    # a little from above, far enough to see the whole box (vertical fov 75 deg, a
-    # landscape window)
-    u = np.array([axis[0], axis[1], 0.0])
-    w = np.array([-axis[1], axis[0], 0.0])
-    if w[1] > 0:
-        w = -w
-    if u[0] < 0:
-        u = -u
-    if points.size:
-        rel = points - center
-        hu, hw = np.abs(rel @ u).max(), np.abs(rel @ w).max()
-        hz = np.abs(rel[:, 2]).max()
-    else:
-        hu, hw, hz = 1.0, 1.0, 0.5
-    dist = 1.3 * max(hu / 1.0, hz / 0.7, 0.8) + hw + 0.3
-    direction = 0.3 * u + w + np.array([0.0, 0.0, 0.45])
-    offset = direction / np.linalg.norm(direction) * dist
-    cam = vis["/Cameras/default/rotated/<object>"]
-    # the camera's parent frame is meshcat's y-up "rotated" frame: (x, y, z) -> (x, z, -y)
-    cam.set_property("position", [float(offset[0]), float(offset[2]), float(-offset[1])])
-    cam.set_property("far", float(max(100.0, 10.0 * radius)))
-
-
 def _as_array(x, name: str, ndim: int) -> np.ndarray:
     arr = np.asarray(x, dtype=float)
     if arr.ndim != ndim:
@@ -330,7 +282,8 @@ def formation_scene_html(arm_specs: Sequence, base_poses: Sequence, q_frames, ti
                          title: str | None = None, overlay: str | None = None,
                          compress: bool = True, loop: bool = False,
                          locked_joints: Sequence[str] = (), upright: bool = True,
-                         camera_points=None) -> str:
+                         camera_points=None, labels: Sequence[str] | None = None,
+                         graph=None) -> str:
     """One self-contained HTML page showing a formation.
 
     Parameters
@@ -353,7 +306,17 @@ def formation_scene_html(arm_specs: Sequence, base_poses: Sequence, q_frames, ti
         viewer's -z; URDF arms (gravity -z) are shown as they are.
     camera_points : optional (k, 3) points, in the viewer's z-up frame (after the
         ``upright`` rotation), that the camera frames; default: the arms' joint and
-        geometry origins over the run. Equal points give equal cameras (and grids).
+        geometry origins over the run and the box of the bases grown by each arm's
+        reach. Equal points give equal cameras (and grids).
+    labels : optional n texts drawn above the bases (camera-facing); default the
+        follower ids 1..n. ``()`` draws none.
+    graph : optional ``{"adjacency": (n, n), "pinned": (n,)}`` (as meta.json's
+        ``graph``): one line per edge between the bases (an arc with an arrow head at
+        the receiver) and the leader as a gold sphere with lines to the pinned arms.
+
+    Links without a ``<visual>`` are drawn as their kinematic skeleton (capsules
+    between joint frames, :func:`mmctl.viz.scene_extras.skeleton_pieces`), with one
+    :class:`ViewWarning` per arm model naming the arm and the count.
     """
     if mode not in ("animation", "snapshot"):
         raise ParameterError(f"mode must be 'animation' or 'snapshot', got {mode!r}")
@@ -414,6 +377,7 @@ def formation_scene_html(arm_specs: Sequence, base_poses: Sequence, q_frames, ti
         anim = Animation(default_framerate=1) if animate else None
         rel = t - t[0]
         first_of_model: dict[Any, tuple[int, dict[str, str]]] = {}
+        skeletons: dict[int, list] = {}
         cam_pts = []
         for i, arm in enumerate(arms):
             arm_root = f"{ROOT}/arm{i}_{names[i]}"
@@ -436,6 +400,17 @@ def formation_scene_html(arm_specs: Sequence, base_poses: Sequence, q_frames, ti
                                            if k not in failed})
             for g in arm.visual_model.geometryObjects:
                 vis[gpaths[g.name]].set_transform(_geometry_static_transform(g))
+            if key not in skeletons:
+                skeletons[key] = skeleton_pieces(arm.model, arm.visual_model)
+                moving = [pc for pc in skeletons[key] if pc[1] > 0]
+                if moving:
+                    nj = len({pc[1] for pc in moving})
+                    warnings.warn(f"arm {getattr(arm, 'name', specs[i])}: {nj} of "
+                                  f"{arm.model.njoints - 1} links have no <visual>; drawing "
+                                  f"their kinematic skeleton", ViewWarning, stacklevel=2)
+            for pname, j, obj, T in skeletons[key]:
+                vis[f"{jpaths[j]}/{pname}"].set_object(obj)
+                vis[f"{jpaths[j]}/{pname}"].set_transform(T)
             pos, quat = _joint_tracks(arm.model, q[:, i])
             _add_joint_animation(anim, vis, jpaths, pos, quat, rel)
             sample = q[np.unique(np.linspace(0, F - 1, min(F, 25)).astype(int)), i]
@@ -458,14 +433,30 @@ def formation_scene_html(arm_specs: Sequence, base_poses: Sequence, q_frames, ti
                         "type": "mmctl_clone", "src": src_paths[g.name], "dst": gpaths[g.name],
                         "ghost": {"color": list(GHOST_COLOR), "opacity": GHOST_OPACITY}})
                     vis[gpaths[g.name]].set_transform(_geometry_static_transform(g))
+                src_j = _joint_paths(arm0.model, f"{ROOT}/arm0_{names[0]}")
+                for pname, j, _, T in skeletons.get(id(arm0), []):
+                    vis.window.send_extension({
+                        "type": "mmctl_clone", "src": f"{src_j[j]}/{pname}",
+                        "dst": f"{jpaths[j]}/{pname}",
+                        "ghost": {"color": list(GHOST_COLOR), "opacity": GHOST_OPACITY}})
+                    vis[f"{jpaths[j]}/{pname}"].set_transform(T)
                 _add_joint_animation(anim, vis, jpaths, pos, quat, rel)
 
+        up = -np.asarray(getattr(arms[0], "default_gravity", (0, 0, -9.81)), dtype=float) \
+            if arms else np.array([0.0, 0.0, 1.0])
+        reaches = [arm_reach(a.model) for a in arms]
+        if labels is None:
+            labels = [str(i + 1) for i in range(n)]
+        cam_pts.append(draw_labels_and_graph(vis, ROOT, poses, up, reaches,
+                                             list(labels) or None, graph))
+        for T, r in zip(poses, reaches):      # the bases' box grown by each reach
+            cam_pts.append(T[:3, 3] + r * np.vstack([np.eye(3), -np.eye(3)]))
         if camera_points is not None:
             pts = np.asarray(camera_points, dtype=float).reshape(-1, 3)
         else:
             pts = np.concatenate(cam_pts) if cam_pts else np.zeros((0, 3))
             pts = pts @ T_root[:3, :3].T + T_root[:3, 3]
-        _frame_view(vis, pts, T_root)
+        frame_view(vis, pts, T_root, ROOT)
         if anim is not None and anim.clips:
             vis.set_animation(anim, play=True, repetitions=(math.inf if loop else 1))
         return vis.static_html()

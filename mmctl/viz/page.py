@@ -150,6 +150,10 @@ _LOADER_JS = r"""
       var obj = src.clone(true);
       if (cmd.ghost) styleGhost(obj, cmd.ghost);
       viewer.set_object(splitPath(cmd.dst), obj);
+    } else if (cmd.type === "mmctl_camera_target") {
+      viewer.controls.target.set(cmd.target[0], cmd.target[1], cmd.target[2]);
+      viewer.controls.update();
+      viewer.set_dirty();
     } else {
       throw new Error("unknown mmctl command " + cmd.type);
     }
