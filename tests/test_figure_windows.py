@@ -74,7 +74,7 @@ def test_figures_draw_with_the_new_panels():
              "v_0": np.zeros((T, 2))}
     traj["qhat"][:, :, 0] = np.exp(-traj["t"] / 0.2)[:, None]
     fig7 = F.fig07_control_inputs(traj, meta)
-    right = fig7.axes[1]
+    right = next(a for a in fig7.axes if a.get_ylabel().endswith("t ≥ Ta"))
     assert right.collections, "fig07 right panel draws the min-max band"
     band = right.collections[0].get_paths()[0].vertices[:, 1]
     assert band.max() == pytest.approx(1.0, abs=1e-3) and band.min() == pytest.approx(-1.0, abs=1e-3)
@@ -83,3 +83,131 @@ def test_figures_draw_with_the_new_panels():
     fig10 = C.fig_convergence({"AGITSMC": (traj, meta)}, 0,
                               window=C.convergence_window({"AGITSMC": (traj, meta)}, 0))
     assert fig10.axes[1].get_yscale() == "log"
+
+
+# ------------------------------------------------ issue 21: figures that tell the truth
+from mmctl.analysis import figure_panels as P  # noqa: E402
+
+
+def test_coincident_groups_finds_equal_curves_and_only_those():
+    t = np.linspace(0.0, 10.0, 501)
+    base = np.stack([np.exp(-t * k) for k in (1.0, 2.0, 3.0)], axis=1)       # 3 distinct
+    y = base[:, [0, 1, 0, 2, 1, 0]][:, :, None]                              # 6 followers
+    y = np.concatenate([y, -y], axis=2)
+    assert P.coincident_groups(y) == [[0, 2, 5], [1, 4], [3]]
+    # a difference just above the tolerance separates; round-off below it does not
+    y2 = y.copy()
+    y2[250, 2, 1] += 1e-7
+    assert P.coincident_groups(y2) == [[0, 5], [1, 4], [2], [3]]
+    y3 = y.copy()
+    y3[:, 5] += 1e-13
+    assert P.coincident_groups(y3) == [[0, 2, 5], [1, 4], [3]]
+    meta = {"arm_names": ["R-1", "R-2", "R-3", "R-4", "R-5", "R-6"]}
+    assert P.group_labels([[0, 2, 5], [1, 4], [3]], meta, hops=[1, 2, 1, 3, 2, 1]) == [
+        "followers 1, 3, 6 (R-1, R-3, R-6; identical; 1 hop)",
+        "followers 2, 5 (R-2, R-5; identical; 2 hops)", "follower 4 (R-4, 3 hops)"]
+
+
+def _observer_traj(n=7, T=30.0):
+    """Observer errors that depend only on a follower's hop distance from the leader (the
+    paper graph: hops 1, 2, 3, 1, 2, 3, 4), as the distributed observer's do."""
+    t = np.arange(0.0, T + 1e-9, 0.01)
+    hops = [1, 2, 3, 1, 2, 3, 4]
+    ep = np.stack([np.exp(-t / (0.2 * h)) * h for h in hops], axis=1)
+    qhat = np.stack([ep, 0.5 * ep], axis=2)
+    return {"t": t, "qhat": qhat, "v": -qhat, "q_L": np.zeros((t.size, 2)),
+            "v_0": np.zeros((t.size, 2))}
+
+
+def test_fig08_legend_groups_the_followers_whose_curves_coincide():
+    A = [[0, 0, 0, 0, 0, 0, 0], [1, 0, 0, 0, 1, 0, 0], [0, 1, 0, 0, 0, 0, 0],
+         [0, 0, 0, 0, 0, 0, 0], [0, 1, 0, 1, 0, 0, 0], [0, 0, 0, 0, 1, 0, 0],
+         [0, 0, 1, 0, 0, 1, 0]]
+    meta = {"arm_names": [f"R-{k}" for k in range(1, 8)],
+            "graph": {"adjacency": A, "pinned": [1, 0, 0, 1, 0, 0, 0]}}
+    fig = F.fig08_observer_errors(_observer_traj(), meta)
+    (legend,) = fig.legends
+    texts = [x.get_text() for x in legend.get_texts()]
+    assert texts == ["followers 1, 4 (R-1, R-4; identical; 1 hop)",
+                     "followers 2, 5 (R-2, R-5; identical; 2 hops)",
+                     "followers 3, 6 (R-3, R-6; identical; 3 hops)",
+                     "follower 7 (R-7, 4 hops)"]
+    assert len(fig.axes[0].get_lines()) == 4                  # one curve per group
+    assert "4 distinct curves for 7 followers" in fig._suptitle.get_text()
+    # followers that differ are listed one by one
+    tr = _observer_traj()
+    tr["qhat"][:, 3] *= 1.01
+    texts = [x.get_text() for x in F.fig08_observer_errors(tr, meta).legends[0].get_texts()]
+    assert "follower 1 (R-1, 1 hop)" in texts and "follower 4 (R-4, 1 hop)" in texts
+
+
+def _torque_run(saturate: bool, n=3, T=120.0):
+    t = np.arange(0.0, T + 1e-9, 0.01)
+    spike = 700.0 * np.exp(-((t - 12.0) / 0.3) ** 2)
+    tau = (9.8 + 0.3 * np.sin(3 * t) + spike)[:, None, None] * np.ones((1, n, 2))
+    meta = {"qppc": {"Ta": 20.0}, "actuators": {"saturate": saturate},
+            "effort_limit": [[500.0, 60.0], [800.0, 60.0], [650.0, 60.0]],
+            "faults": [{"onset": 100.0}]}
+    return {"t": t, "tau_cmd": tau}, meta
+
+
+def _hlines(ax) -> set[float]:
+    out = set()
+    for ln in ax.get_lines():
+        y = np.asarray(ln.get_ydata(), dtype=float)
+        x = np.asarray(ln.get_xdata(), dtype=float)
+        if y.size == 2 and y[0] == y[1] and tuple(x) == (0.0, 1.0):   # an axhline
+            out.add(round(float(y[0]), 9))
+    return out
+
+
+def test_fig07_draws_the_effort_limits_only_when_saturation_is_on():
+    traj, meta = _torque_run(saturate=True)
+    fig = F.fig07_control_inputs(traj, meta)
+    full_1, zoom_1, _, full_2 = fig.axes[:4]
+    # joint 1: every arm's own limit, both signs, on the full and the zoom panel
+    want = {500.0, -500.0, 800.0, -800.0, 650.0, -650.0}
+    assert want <= _hlines(full_1) and want <= _hlines(zoom_1)
+    assert {60.0, -60.0} <= _hlines(full_2)                   # joint 2: one shared limit
+    texts = [x.get_text() for x in fig.legends[0].get_texts()]
+    assert any(s.startswith("effort limits ±u_max (saturation on") for s in texts)
+    traj, meta = _torque_run(saturate=False)
+    fig = F.fig07_control_inputs(traj, meta)
+    assert not ({500.0, 60.0} & _hlines(fig.axes[0]))
+    assert "no saturation: effort limits not applied" in fig._suptitle.get_text()
+
+
+def test_fig07_symlog_is_linear_over_the_steady_state_and_keeps_the_spike():
+    traj, meta = _torque_run(saturate=False)
+    fig = F.fig07_control_inputs(traj, meta)
+    full, zoom, right = fig.axes[:3]
+    for ax in (full, zoom):
+        assert ax.get_yscale() == "symlog"
+        lin = ax.yaxis.get_transform().linthresh
+        assert 9.8 < lin < 10.2                       # the steady-state magnitude
+        assert ax.get_ylim()[1] > 700.0               # the spike is on the axis
+    assert zoom.get_xlim() == pytest.approx((0.0, 25.0))      # 0 .. Ta + 5 s
+    assert right.get_yscale() == "linear"
+    # the binned panel: per arm a min-max band and a mean line
+    band = right.collections[0].get_paths()[0].vertices[:, 1]
+    assert band.max() == pytest.approx(10.1, abs=0.01) and band.min() == pytest.approx(9.5, abs=0.01)
+    means = [ln for ln in right.get_lines() if np.asarray(ln.get_xdata()).size > 2]
+    assert len(means) == 3 and all(abs(np.mean(ln.get_ydata()) - 9.8) < 0.05 for ln in means)
+
+
+def test_transient_zoom_panels_on_fig05_06_09():
+    traj, meta = _run(decay=4.0, T=120.0)
+    n = 3
+    T = traj["t"].size
+    traj["theta"] = np.zeros((T, n, 2, 4))
+    for fn, ncols in ((F.fig05_angle_tracking, 2), (F.fig06_tracking_errors, 3),
+                      (F.fig09_critic_weights, 2)):
+        fig = fn(traj, meta)
+        assert len(fig.axes) == 2 * ncols, fn.__name__
+        zoom = fig.axes[1]
+        assert zoom.get_xlim() == pytest.approx((0.0, 25.0)), fn.__name__
+        assert fig.axes[0].get_xlim()[1] >= 119.0             # the full horizon is kept
+    # a run not much longer than Ta + 5 s needs no zoom
+    traj, meta = _run(decay=4.0, T=30.0)
+    assert P.transient_window(traj["t"], meta) is None
+    assert len(F.fig05_angle_tracking(traj, meta).axes) == 2

@@ -9,7 +9,11 @@ while the figure stays fast. Files are written atomically (temporary file + rena
 
 Per-run figures (:func:`save_run_figures`): ``fig03_graph``, ``fig05_angle_tracking``,
 ``fig06_tracking_errors``, ``fig07_control_inputs``, ``fig08_observer_errors``,
-``fig09_critic_weights``.
+``fig09_critic_weights``. fig05-07 and fig09 add a zoom on the transient (0 .. Ta + 5 s)
+beside the full horizon; fig07's torque panels are symmetric-log with the effort
+limits when the run saturates and per-arm min-max bands and means per bin after Ta;
+fig08 draws coinciding followers once and groups them in the legend (helpers:
+:mod:`mmctl.analysis.figure_panels`; drawing basics: :mod:`mmctl.analysis.figure_base`).
 
 Comparison figures: :mod:`mmctl.analysis.comparison_figures` (same helpers). The
 comparison figures (:func:`~mmctl.analysis.comparison_figures.save_comparison_figures`,
@@ -26,19 +30,20 @@ comparison figures (:func:`~mmctl.analysis.comparison_figures.save_comparison_fi
 """
 from __future__ import annotations
 
-import io
-import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ..errors import ParameterError
-from .metrics import atomic_write_bytes, envelope_from
+from . import figure_panels as P
+from .figure_base import (DPI, MAX_POINTS, _arr, _bin_width, _colors, _env_final,  # noqa: F401
+                          _finite_env, _follower_labels, _legend_right, _new_figure, _plot,
+                          _status_suffix, _transient_end, bin_stats, decimate, save_figure)
+from .metrics import envelope_from
 
 __all__ = [
     "fig03_graph", "fig05_angle_tracking", "fig06_tracking_errors", "fig07_control_inputs",
@@ -46,148 +51,10 @@ __all__ = [
     "decimate", "RUN_FIGURES", "bin_stats",
 ]
 
-MAX_POINTS = 4000          # per plotted line after decimation
-_TAU_BINS = 60             # fig07 right: bins longer than the disturbance period (2 pi / 3 s)
-DPI = 110
+_TAU_BINS = 150            # fig07 right: ~one disturbance period (2 pi / 3 s) per bin
 
 RUN_FIGURES = ("fig03_graph", "fig05_angle_tracking", "fig06_tracking_errors",
                "fig07_control_inputs", "fig08_observer_errors", "fig09_critic_weights")
-# --------------------------------------------------------------------------- helpers
-def _new_figure(w: float, h: float) -> Figure:
-    fig = Figure(figsize=(w, h), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: int = DPI) -> Path:
-    """Render ``fig`` to PNG and write it to ``path`` atomically."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return atomic_write_bytes(path, buf.getvalue())
-
-
-def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
-    """Min/max decimation along axis 0: ``y`` (T, ...) -> at most ~``max_points`` samples.
-
-    Each bin of consecutive samples is replaced by its minimum and maximum, in the
-    order they occur, with their own times (per trailing entry). Traces with NaN fall
-    back to plain striding. Returns (t_out, y_out) with t_out of shape y_out.shape[0]
-    (or, for per-entry times, the shape of y_out)."""
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    T = t.shape[0]
-    if T <= max_points or max_points < 4:
-        return t, y
-    nb = max_points // 2
-    b = int(math.ceil(T / nb))
-    if not np.all(np.isfinite(y)):
-        return t[::b], y[::b]
-    pad = nb * b - T
-    if pad:
-        y = np.concatenate([y, np.repeat(y[-1:], pad, axis=0)], axis=0)
-        t = np.concatenate([t, np.repeat(t[-1:], pad)])
-    yb = y.reshape((nb, b) + y.shape[1:])
-    tb = t.reshape(nb, b)
-    imin, imax = np.argmin(yb, axis=1), np.argmax(yb, axis=1)
-    first = np.minimum(imin, imax)
-    second = np.maximum(imin, imax)
-    y1 = np.take_along_axis(yb, first[:, None], axis=1)[:, 0]
-    y2 = np.take_along_axis(yb, second[:, None], axis=1)[:, 0]
-    tt = tb.reshape((nb, b) + (1,) * (y.ndim - 1))
-    tt = np.broadcast_to(tt, yb.shape)
-    t1 = np.take_along_axis(tt, first[:, None], axis=1)[:, 0]
-    t2 = np.take_along_axis(tt, second[:, None], axis=1)[:, 0]
-    yo = np.stack([y1, y2], axis=1).reshape((2 * nb,) + y.shape[1:])
-    to = np.stack([t1, t2], axis=1).reshape((2 * nb,) + y.shape[1:])
-    return to, yo
-
-
-def _plot(ax, t, y, **kw):
-    """Plot y (T,) or (T, m) against t after decimation."""
-    td, yd = decimate(t, y)
-    if yd.ndim == 1:
-        return ax.plot(td, yd, **kw)
-    lines = []
-    for k in range(yd.shape[1]):
-        tk = td[:, k] if td.ndim == 2 else td
-        lines += ax.plot(tk, yd[:, k], **kw)
-    return lines
-
-
-def bin_stats(t: np.ndarray, y: np.ndarray, nbins: int = 300):
-    """Per time bin (``nbins`` equal bins over ``[t[0], t[-1]]``) of ``y`` (T,) or
-    (T, m): the bin centres and the NaN-ignoring minimum, maximum and mean. Empty bins
-    are dropped. This is the envelope the right panels of Figures 6-7 draw: chatter
-    becomes a readable band, the trend a line."""
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if t.size == 0:
-        e = np.empty((0,) + y.shape[1:])
-        return np.empty(0), e, e, e
-    edges = np.linspace(t[0], t[-1], max(1, int(nbins)) + 1)
-    start = np.unique(np.searchsorted(t, edges[:-1], side="left"))
-    start = start[start < t.size]
-    stop = np.append(start[1:], t.size)
-    tc = 0.5 * (t[start] + t[stop - 1])
-    mn = np.fmin.reduceat(y, start, axis=0)
-    mx = np.fmax.reduceat(y, start, axis=0)
-    ok = np.isfinite(y)
-    cnt = np.add.reduceat(ok.astype(float), start, axis=0)
-    tot = np.add.reduceat(np.where(ok, y, 0.0), start, axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
-    return tc, mn, mx, mean
-
-
-def _bin_width(t: np.ndarray, nbins: int = 300) -> str:
-    """The width of the bins of :func:`bin_stats` as text ("1.2 s bin")."""
-    t = np.asarray(t, dtype=float)
-    w = (t[-1] - t[0]) / nbins if t.size > 1 else 0.0
-    return f"{w:.2g} s bin"
-
-
-def _colors(n: int) -> list:
-    from matplotlib import colormaps
-    if n <= 10:
-        cmap = colormaps["tab10"]
-        return [cmap(i) for i in range(n)]
-    cmap = colormaps["viridis"]
-    return [cmap(i / max(n - 1, 1)) for i in range(n)]
-
-
-def _arr(traj: Mapping, key: str, fig: str) -> np.ndarray:
-    if key not in traj:
-        raise ParameterError(f"{fig}: trajectory has no array {key!r}")
-    return np.asarray(traj[key], dtype=float)
-
-
-def _follower_labels(meta: Mapping, n: int) -> list[str]:
-    names = list(meta.get("arm_names") or [])
-    return [f"follower {i + 1}" + (f" ({names[i]})" if i < len(names) and names[i] else "")
-            for i in range(n)]
-
-
-def _status_suffix(meta: Mapping) -> str:
-    st = meta.get("status", "ok")
-    if st == "ok" and not meta.get("partial", False):
-        return ""
-    st = str(st)
-    return f"\n[partial run: {st[:90]}{'…' if len(st) > 90 else ''}]"
-
-
-def _legend_right(fig: Figure, handles, labels, ncol: int = 1):
-    fig.legend(handles, labels, loc="outside right upper", fontsize=8, ncol=ncol, frameon=False)
-
-
-def _finite_env(env: np.ndarray) -> np.ndarray:
-    return np.where(np.isfinite(env), env, np.nan)
-
-
-def _env_final(env: np.ndarray) -> float | None:
-    f = env[np.isfinite(env)]
-    return float(f[-1]) if f.size else None
-
-
 # --------------------------------------------------------------------------- per run
 def _graph_layout(A: np.ndarray, b: np.ndarray):
     n = A.shape[0]
@@ -272,134 +139,210 @@ def fig03_graph(meta: Mapping) -> Figure:
     return fig
 
 
-def _joint_axes(fig: Figure, N: int, ncols: int = 1, sharex=True):
-    axes = fig.subplots(N, ncols, sharex=sharex, squeeze=False)
-    return axes
+def _joint_axes(fig: Figure, N: int, ncols: int = 1, sharex=True, width_ratios=None):
+    return fig.subplots(N, ncols, sharex=sharex, squeeze=False, width_ratios=width_ratios)
+
+
+def _Ta(meta: Mapping) -> float:
+    return float((meta.get("qppc") or {}).get("Ta", 0.0) or 0.0)
+
+
+def _zoom(ax_full, az, t: np.ndarray, tz: float, meta: Mapping) -> np.ndarray:
+    """Set up a transient zoom panel ``az`` (t[0]..tz), mark its span on the full-horizon
+    panel, draw Ta on both; returns the mask of the samples it shows."""
+    Ta = _Ta(meta)
+    az.set_xlim(t[0], tz)
+    ax_full.axvspan(t[0], tz, color="#f4d03f", alpha=0.12, lw=0, zorder=0)
+    for a in (ax_full, az):
+        if Ta > 0:
+            a.axvline(t[0] + Ta, color="0.4", ls=":", lw=1.0)
+    return t <= tz + (t[1] - t[0] if t.size > 1 else 0.0)
+
+
+def _zoom_title(az, t: np.ndarray, tz: float, meta: Mapping) -> None:
+    az.set_title(P.zoom_axes_title(float(t[0]), tz, _Ta(meta)) + " (dotted: Ta)", fontsize=9)
 
 
 def fig05_angle_tracking(traj: Mapping, meta: Mapping) -> Figure:
-    """Figure 5: joint angles of the followers q_i,s and the leader q_L,s, per joint."""
+    """Figure 5: joint angles of the followers q_i,s and the leader q_L,s, per joint; the
+    full horizon and (right) a zoom on the transient, 0 .. Ta + 5 s."""
     t, q, qL = _arr(traj, "t", "fig05"), _arr(traj, "q", "fig05"), _arr(traj, "q_L", "fig05")
     _, n, N = q.shape
-    fig = _new_figure(10, 2.6 * N + 0.8)
-    axes = _joint_axes(fig, N)[:, 0]
+    tz = P.transient_window(t, meta)
+    fig = _new_figure(14 if tz else 10, 2.6 * N + 0.8)
+    axes = _joint_axes(fig, N, 2 if tz else 1, sharex="col",
+                       width_ratios=(1.6, 1) if tz else None)
     cols = _colors(n)
     labels = _follower_labels(meta, n)
     handles = []
-    for s, ax in enumerate(axes):
-        for i in range(n):
-            ln = _plot(ax, t, q[:, i, s], color=cols[i], lw=1.0)
-            if s == 0:
-                handles.append(ln[0])
-        ll = _plot(ax, t, qL[:, s], color="k", lw=2.0, ls="--")
+    for s in range(N):
+        ax = axes[s, 0]
+        panels = [(ax, t, q[:, :, s], qL[:, s])]
+        if tz:
+            z = _zoom(ax, axes[s, 1], t, tz, meta)
+            panels.append((axes[s, 1], t[z], q[z, :, s], qL[z, s]))
+        for k, (a, tt, y, yl) in enumerate(panels):
+            for i in range(n):
+                ln = _plot(a, tt, y[:, i], color=cols[i], lw=1.0)
+                if s == 0 and k == 0:
+                    handles.append(ln[0])
+            ll = _plot(a, tt, yl, color="k", lw=2.0, ls="--")
+            a.grid(alpha=0.3)
         if s == 0:
             handles.insert(0, ll[0])
         ax.set_ylabel(f"q_{s + 1} (rad)")
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time t (s)")
+    if tz:
+        _zoom_title(axes[0, 1], t, tz, meta)
+        axes[-1, 1].set_xlabel("time t (s)")
+    axes[-1, 0].set_xlabel("time t (s)")
     _legend_right(fig, handles, ["leader q_L"] + labels)
-    fig.suptitle("Figure 5: angle tracking, leader and followers" + _status_suffix(meta), fontsize=11)
+    fig.suptitle("Figure 5: angle tracking, leader and followers"
+                 + (" (right: the transient)" if tz else "") + _status_suffix(meta), fontsize=11)
     return fig
 
 
 def fig06_tracking_errors(traj: Mapping, meta: Mapping) -> Figure:
     """Figure 6: angle errors E = q − q̂ per joint with the QPPC envelope ±tan(π β / 2)
-    (drawn once β < 1); left linear, right |E| on a log scale."""
+    (drawn once β < 1); left linear, middle a zoom on the transient (0 .. Ta + 5 s),
+    right |E| per time bin on a log scale."""
     t, E = _arr(traj, "t", "fig06"), _arr(traj, "E", "fig06")
     env = _finite_env(envelope_from(traj, meta))
     _, n, N = E.shape
-    fig = _new_figure(12, 2.7 * N + 0.8)
-    axes = _joint_axes(fig, N, 2)
+    tz = P.transient_window(t, meta)
+    fig = _new_figure(16 if tz else 12, 2.7 * N + 0.8)
+    axes = _joint_axes(fig, N, 3 if tz else 2, sharex="col")
     cols = _colors(n)
     labels = _follower_labels(meta, n)
     handles = []
     ef = _env_final(env)
     emax = float(np.nanmax(np.abs(E))) if E.size else 1.0
+    ylim = max(1.05 * emax, 1.5 * ef if ef else 0.0, 1e-6)
     for s in range(N):
-        ax, axl = axes[s, 0], axes[s, 1]
+        ax, axl = axes[s, 0], axes[s, -1]
         tc, _, amp, _ = bin_stats(t, np.abs(E[:, :, s]))
+        panels = [(ax, t, E[:, :, s], env)]
+        if tz:
+            z = _zoom(ax, axes[s, 1], t, tz, meta)
+            panels.append((axes[s, 1], t[z], E[z, :, s], env[z]))
+        for k, (a, tt, y, en) in enumerate(panels):
+            for i in range(n):
+                ln = _plot(a, tt, y[:, i], color=cols[i], lw=0.9)
+                if s == 0 and k == 0:
+                    handles.append(ln[0])
+            le = a.plot(tt, en, color="r", ls="--", lw=1.4)
+            a.plot(tt, -en, color="r", ls="--", lw=1.4)
+            a.set_ylim(-ylim, ylim)
+            a.grid(alpha=0.3)
+        _, _, _, mean_abs = bin_stats(t, np.abs(E[:, :, s]))
         for i in range(n):
-            ln = _plot(ax, t, E[:, i, s], color=cols[i], lw=0.9)
             axl.plot(tc, amp[:, i] + 1e-300, color=cols[i], lw=1.0)   # upper envelope
-            if s == 0:
-                handles.append(ln[0])
-        le = ax.plot(t, env, color="r", ls="--", lw=1.4)
-        ax.plot(t, -env, color="r", ls="--", lw=1.4)
+            axl.plot(tc, mean_abs[:, i] + 1e-300, color=cols[i], lw=0.6, alpha=0.45)
         axl.plot(t, env, color="r", ls="--", lw=1.4)
+        P.mark_faults(axl, meta)
         if s == 0:
             handles.insert(0, le[0])
-        ylim = max(1.05 * emax, 1.5 * ef if ef else 0.0, 1e-6)
-        ax.set_ylim(-ylim, ylim)
         axl.set_yscale("log")
         pos = amp[np.isfinite(amp) & (amp > 0)]
         if pos.size:
             axl.set_ylim(max(float(np.min(pos)), 1e-12) / 2,
                          max(float(pos.max()), ef or 0) * 2)
         ax.set_ylabel(f"E_{s + 1} (rad)")
-        axl.set_ylabel(f"max |E_{s + 1}| per {_bin_width(t)} (rad)")
-        for a in (ax, axl):
-            a.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("time t (s)")
-    axes[-1, 1].set_xlabel("time t (s)")
+        axl.set_ylabel(f"|E_{s + 1}| (rad) per {_bin_width(t)}\nmax; faint: mean", fontsize=9)
+        axl.grid(alpha=0.3)
+    if tz:
+        _zoom_title(axes[0, 1], t, tz, meta)
+    for a in axes[-1]:
+        a.set_xlabel("time t (s)")
     _legend_right(fig, handles, ["QPPC envelope ±tan(πβ/2)"] + labels)
-    fig.suptitle("Figure 6: tracking errors E = q − q̂ and the QPPC envelope (right: max |E| "
-                 "per bin)" + _status_suffix(meta), fontsize=11)
+    fig.suptitle("Figure 6: tracking errors E = q − q̂ and the QPPC envelope ("
+                 + ("middle: the transient; " if tz else "") + "right: max and mean |E| per bin)"
+                 + _status_suffix(meta), fontsize=11)
     return fig
 
 
 def fig07_control_inputs(traj: Mapping, meta: Mapping, *, key: str = "tau_cmd") -> Figure:
-    """Figure 7: commanded torques (``tau_cmd``) per joint; right column zooms on t >= Ta."""
+    """Figure 7: commanded torques (``tau_cmd``) per joint. Left, the full horizon and
+    (middle) the transient 0 .. Ta + 5 s on a symmetric-log axis, linear within the
+    steady-state magnitude (shaded), with the effort limits (dashed) when the run
+    saturates; right, t >= Ta per time bin: each arm's min-max band and mean."""
     t, tau = _arr(traj, "t", "fig07"), _arr(traj, key, "fig07")
     _, n, N = tau.shape
-    Ta = float((meta.get("qppc") or {}).get("Ta", 0.0))
-    fig = _new_figure(12, 2.7 * N + 0.8)
-    axes = _joint_axes(fig, N, 2, sharex="col")
+    Ta = _Ta(meta)
+    tz = P.transient_window(t, meta)
+    ncol = 3 if tz else 2
+    fig = _new_figure(16 if tz else 12, 2.8 * N + 1.0)
+    axes = _joint_axes(fig, N, ncol, sharex="col")
     cols = _colors(n)
     labels = _follower_labels(meta, n)
     after = t >= Ta
-    handles = []
+    steady_from = tz if tz else (t[0] + Ta if Ta > 0 else None)
+    handles, extra, extra_labels = [], [], []
     for s in range(N):
-        ax, az = axes[s, 0], axes[s, 1]
+        ax, az = axes[s, 0], axes[s, -1]
+        lin = P.symlog_threshold(t, tau[:, :, s], steady_from)
+        panels = [(ax, t, tau[:, :, s])]
+        if tz:
+            z = _zoom(ax, axes[s, 1], t, tz, meta)
+            panels.append((axes[s, 1], t[z], tau[z, :, s]))
+        for k, (a, tt, y) in enumerate(panels):
+            for i in range(n):
+                ln = _plot(a, tt, y[:, i], color=cols[i], lw=0.8)
+                if s == 0 and k == 0:
+                    handles.append(ln[0])
+            P.set_symlog(a, lin)
+            lim = P.draw_effort_limits(a, meta, s, cols)
+            if lim and s == 0 and k == 0:
+                extra.append(Line2D([], [], color="k", ls=(0, (5, 3)), lw=1.0))
+                extra_labels.append("effort limits ±u_max (saturation on;\n"
+                                    + ("all arms)" if len(lim) == 2 else "each arm's colour)"))
+            a.grid(alpha=0.3)
+        ax.set_ylabel(f"τ_{s + 1} (N·m), symlog: linear within ±{lin:.3g}")
         if after.sum() > 1:
             tc, mn, mx, mean = bin_stats(t[after], tau[after, :, s], _TAU_BINS)
-            band = az.fill_between(tc, np.nanmin(mn, axis=1), np.nanmax(mx, axis=1),
-                                   color="0.6", alpha=0.35, lw=0)
-            for i in range(n):
-                az.plot(tc, mean[:, i], color=cols[i], lw=1.0)
-        for i in range(n):
-            ln = _plot(ax, t, tau[:, i, s], color=cols[i], lw=0.8)
-            if s == 0:
-                handles.append(ln[0])
-        if s == 0 and after.sum() > 1:
-            handles.append(band)
-        ax.set_ylabel(f"τ_{s + 1} (N·m)")
-        az.set_ylabel(f"τ_{s + 1} (N·m), t ≥ Ta")
-        for a in (ax, az):
-            a.grid(alpha=0.3)
-        if after.sum() <= 1:
+            P.binned_envelopes(az, tc, mn, mx, mean, cols)
+            P.mark_faults(az, meta)
+        else:
             az.text(0.5, 0.5, "no samples after Ta", transform=az.transAxes, ha="center")
-    axes[-1, 0].set_xlabel("time t (s)")
-    axes[-1, 1].set_xlabel("time t (s)")
-    bw = _bin_width(t[after], _TAU_BINS) if after.sum() > 1 else "bin"
-    _legend_right(fig, handles, labels + ([f"right: min-max per {bw},\nall arms; lines: "
-                                           f"mean per bin"]
-                                          if len(handles) > len(labels) else []))
-    fig.suptitle(f"Figure 7: control inputs (commanded torque {key}); right: t ≥ Ta = {Ta:g} s, "
-                 f"binned" + _status_suffix(meta), fontsize=11)
+        az.set_ylabel(f"τ_{s + 1} (N·m), t ≥ Ta")
+        az.grid(alpha=0.3)
+    if tz:
+        _zoom_title(axes[0, 1], t, tz, meta)
+    for a in axes[-1]:
+        a.set_xlabel("time t (s)")
+    if after.sum() > 1:
+        from matplotlib.patches import Patch
+        bw = _bin_width(t[after], _TAU_BINS)
+        extra.append(Patch(color="0.5", alpha=0.35, lw=0))
+        extra_labels.append(f"right: per arm, min–max band\nand mean (line) per {bw}")
+    _legend_right(fig, handles + extra, labels + extra_labels)
+    sat = ("effort limits dashed" if P.saturation_on(meta)
+           else "no saturation: effort limits not applied")
+    fig.suptitle(f"Figure 7: control inputs (commanded torque {key}; {sat}); right: t ≥ Ta = "
+                 f"{Ta:g} s, binned" + _status_suffix(meta), fontsize=11)
     return fig
 
 
 def fig08_observer_errors(traj: Mapping, meta: Mapping) -> Figure:
-    """Figure 8: observer errors q̂ − q_L (top row) and v − v_0 (bottom row), per joint."""
+    """Figure 8: observer errors q̂ − q_L (top row) and v − v_0 (bottom row), per joint.
+    Followers whose curves coincide (:func:`figure_panels.coincident_groups`: the
+    distributed observer's error depends on the hop distance) are drawn once and listed
+    together in the legend."""
     t = _arr(traj, "t", "fig08")
     qhat, v = _arr(traj, "qhat", "fig08"), _arr(traj, "v", "fig08")
     qL, v0 = _arr(traj, "q_L", "fig08"), _arr(traj, "v_0", "fig08")
     _, n, N = qhat.shape
     ep, ev = qhat - qL[:, None, :], v - v0[:, None, :]
-    fig = _new_figure(5 * N + 2, 6)
+    groups = P.coincident_groups(np.concatenate([ep, ev], axis=2))
+    hops = None
+    g = meta.get("graph") or {}
+    if "adjacency" in g and "pinned" in g and np.shape(g["pinned"]) == (n,):
+        pos, unreached = _graph_layout(np.asarray(g["adjacency"], dtype=float),
+                                       np.asarray(g["pinned"], dtype=float))
+        hops = [None if unreached[i] else int(pos[i + 1][0]) for i in range(n)]
+    fig = _new_figure(5 * N + 3, 6)
     axes = fig.subplots(2, N, sharex=True, squeeze=False)
     cols = _colors(n)
-    labels = _follower_labels(meta, n)
+    labels = P.group_labels(groups, meta, hops)
     handles = []
     tz = _transient_end(t, np.concatenate([ep.reshape(len(t), -1), ev.reshape(len(t), -1)],
                                           axis=1))
@@ -414,7 +357,8 @@ def fig08_observer_errors(traj: Mapping, meta: Mapping) -> Figure:
                 ins.set_title(f"first {tz - t[0]:.2g} s", fontsize=7, pad=2)
                 insets.append(ins)
         zoom = t <= tz if tz is not None else None
-        for i in range(n):
+        for g in groups:
+            i = g[0]
             ln = _plot(axes[0, s], t, ep[:, i, s], color=cols[i], lw=0.9)
             _plot(axes[1, s], t, ev[:, i, s], color=cols[i], lw=0.9)
             for ins, y in zip(insets, (ep, ev)):
@@ -428,50 +372,49 @@ def fig08_observer_errors(traj: Mapping, meta: Mapping) -> Figure:
         for a in axes[:, s]:
             a.grid(alpha=0.3)
     _legend_right(fig, handles, labels)
+    same = n - len(groups)
+    note = (f"\n{len(groups)} distinct curves for {n} followers (identical ones drawn once, "
+            f"grouped in the legend)" if same else "")
     fig.suptitle("Figure 8: observer errors (position q̂ − q_L, velocity v − v_0)"
-                 + (", insets: the transient" if tz is not None else "") + _status_suffix(meta),
-                 fontsize=11)
+                 + (", insets: the transient" if tz is not None else "") + note
+                 + _status_suffix(meta), fontsize=11)
     return fig
 
 
-def _transient_end(t: np.ndarray, err: np.ndarray, frac: float = 0.01) -> float | None:
-    """End of the initial transient of ``err`` (T, m): 1.5x the last time any |entry|
-    exceeds ``frac`` of its peak, or None when that is not much shorter than the run
-    (then no zoom is needed)."""
-    t = np.asarray(t, dtype=float)
-    a = np.abs(np.asarray(err, dtype=float))
-    if t.size < 3 or not np.isfinite(a).any():
-        return None
-    peak = np.nanmax(a, axis=0)
-    over = np.flatnonzero(np.any(a > frac * np.where(peak > 0, peak, np.inf), axis=1))
-    k = int(over[-1]) if over.size else 0
-    span = t[-1] - t[0]
-    tz = t[0] + max(1.5 * (t[k] - t[0]), 20 * (t[1] - t[0]))
-    return float(tz) if tz < t[0] + 0.2 * span else None
-
-
 def fig09_critic_weights(traj: Mapping, meta: Mapping, *, arm: int = 0) -> Figure:
-    """Figure 9: critic weights θ̂ of one arm (default arm 1), one panel per joint."""
+    """Figure 9: critic weights θ̂ of one arm (default arm 1), one panel per joint; right,
+    a zoom on the transient (0 .. Ta + 5 s) where they move."""
     t, th = _arr(traj, "t", "fig09"), _arr(traj, "theta", "fig09")
     if th.ndim != 4:
         raise ParameterError(f"fig09: theta must be (T, n, N, K), got {th.shape}")
     _, n, N, K = th.shape
     if not 0 <= arm < n:
         raise ParameterError(f"fig09: arm {arm} out of range 0..{n - 1}")
-    fig = _new_figure(10, 2.6 * N + 0.8)
-    axes = _joint_axes(fig, N)[:, 0]
+    tz = P.transient_window(t, meta) if K else None
+    fig = _new_figure(14 if tz else 10, 2.6 * N + 0.8)
+    axes = _joint_axes(fig, N, 2 if tz else 1, sharex="col",
+                       width_ratios=(1.6, 1) if tz else None)
     cols = _colors(K)
     handles = []
-    for s, ax in enumerate(axes):
+    for s in range(N):
+        ax = axes[s, 0]
         if K == 0:
             ax.text(0.5, 0.5, "no critic weights (K = 0)", transform=ax.transAxes, ha="center")
-        for k in range(K):
-            ln = _plot(ax, t, th[:, arm, s, k], color=cols[k], lw=1.1)
-            if s == 0:
-                handles.append(ln[0])
+        panels = [(ax, t, th[:, arm, s])]
+        if tz:
+            z = _zoom(ax, axes[s, 1], t, tz, meta)
+            panels.append((axes[s, 1], t[z], th[z, arm, s]))
+        for j, (a, tt, y) in enumerate(panels):
+            for k in range(K):
+                ln = _plot(a, tt, y[:, k], color=cols[k], lw=1.1)
+                if s == 0 and j == 0:
+                    handles.append(ln[0])
+            a.grid(alpha=0.3)
         ax.set_ylabel(f"θ̂ (joint {s + 1})")
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time t (s)")
+    if tz:
+        _zoom_title(axes[0, 1], t, tz, meta)
+        axes[-1, 1].set_xlabel("time t (s)")
+    axes[-1, 0].set_xlabel("time t (s)")
     if handles:
         _legend_right(fig, handles, [f"θ̂_{k + 1}" for k in range(K)])
     name = _follower_labels(meta, n)[arm]
