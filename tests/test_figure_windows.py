@@ -211,3 +211,13 @@ def test_transient_zoom_panels_on_fig05_06_09():
     traj, meta = _run(decay=4.0, T=30.0)
     assert P.transient_window(traj["t"], meta) is None
     assert len(F.fig05_angle_tracking(traj, meta).axes) == 2
+
+
+def test_fault_onsets_are_marked_only_within_the_run():
+    traj, meta = _torque_run(saturate=False, T=120.0)
+    right = F.fig07_control_inputs(traj, meta).axes[2]
+    assert any(np.allclose(ln.get_xdata(), 100.0) for ln in right.get_lines())
+    short = {k: v[:5001] for k, v in traj.items()}            # 0-50 s: onset after the end
+    right = F.fig07_control_inputs(short, meta).axes[-1]
+    assert right.get_xlim()[1] < 60.0
+    assert not any(np.allclose(ln.get_xdata(), 100.0) for ln in right.get_lines())

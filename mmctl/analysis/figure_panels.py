@@ -131,11 +131,15 @@ def coincident_groups(y: np.ndarray, rtol: float = COINCIDE_RTOL) -> list[list[i
     return groups
 
 
-def mark_faults(ax, meta: Mapping) -> None:
-    """A thin vertical line (and "fault" at the top) at every fault onset of the run."""
+def mark_faults(ax, meta: Mapping, t: np.ndarray) -> None:
+    """A thin vertical line (and "fault" at the top) at every fault onset within the
+    plotted times ``t``."""
     onsets = sorted({float(f["onset"]) for f in (meta.get("faults") or [])
                      if isinstance(f, Mapping) and f.get("onset") is not None})
+    t = np.asarray(t, dtype=float)
     for t0 in onsets:
+        if not (t.size and t[0] <= t0 <= t[-1]):
+            continue
         ax.axvline(t0, color="#8e44ad", ls="-.", lw=0.9, alpha=0.8)
         ax.text(t0, 1.0, " fault", transform=ax.get_xaxis_transform(), fontsize=7,
                 color="#8e44ad", va="top", ha="left")

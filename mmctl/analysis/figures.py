@@ -238,7 +238,7 @@ def fig06_tracking_errors(traj: Mapping, meta: Mapping) -> Figure:
             axl.plot(tc, amp[:, i] + 1e-300, color=cols[i], lw=1.0)   # upper envelope
             axl.plot(tc, mean_abs[:, i] + 1e-300, color=cols[i], lw=0.6, alpha=0.45)
         axl.plot(t, env, color="r", ls="--", lw=1.4)
-        P.mark_faults(axl, meta)
+        P.mark_faults(axl, meta, t)
         if s == 0:
             handles.insert(0, le[0])
         axl.set_yscale("log")
@@ -300,7 +300,7 @@ def fig07_control_inputs(traj: Mapping, meta: Mapping, *, key: str = "tau_cmd") 
         if after.sum() > 1:
             tc, mn, mx, mean = bin_stats(t[after], tau[after, :, s], _TAU_BINS)
             P.binned_envelopes(az, tc, mn, mx, mean, cols)
-            P.mark_faults(az, meta)
+            P.mark_faults(az, meta, tc)
         else:
             az.text(0.5, 0.5, "no samples after Ta", transform=az.transAxes, ha="center")
         az.set_ylabel(f"τ_{s + 1} (N·m), t ≥ Ta")
@@ -317,8 +317,8 @@ def fig07_control_inputs(traj: Mapping, meta: Mapping, *, key: str = "tau_cmd") 
     _legend_right(fig, handles + extra, labels + extra_labels)
     sat = ("effort limits dashed" if P.saturation_on(meta)
            else "no saturation: effort limits not applied")
-    fig.suptitle(f"Figure 7: control inputs (commanded torque {key}; {sat}); right: t ≥ Ta = "
-                 f"{Ta:g} s, binned" + _status_suffix(meta), fontsize=11)
+    fig.suptitle(f"Figure 7: control inputs (commanded torque {key}); right: t ≥ Ta = "
+                 f"{Ta:g} s, binned\n({sat})" + _status_suffix(meta), fontsize=11)
     return fig
 
 
