@@ -195,14 +195,15 @@ sinusoidal leader over a directed graph, with the distributed observer, QPPC, th
 AGITSMC sliding surface, the CNNODP critic learner and fault compensation.
 
 The paper's horizon is 350 s (about 2.5 minutes of computing here); the default below
-is shorter. **Set `DURATION = 350.0` for the full run.** Note that the actuator fault of
-`paper.toml` starts at t = 100 s and the QPPC funnel closes at Ta = 20 s: shorter runs
-show neither.
+is 40 s, past the QPPC convergence time Ta = 20 s, so the "after Ta" measures and
+panels are filled. **Set `DURATION = 350.0` for the full run.** The actuator fault of
+`paper.toml` starts at t = 100 s; a run that ends before it but after Ta gets the same
+fault moved to halfway between Ta and its end (30 s for 40 s), after the transient.
 """),
     code("parameters", """
 import os
 
-DURATION = 30.0   # simulated seconds; 350.0 is the paper's horizon
+DURATION = 40.0   # simulated seconds (past Ta = 20 s); 350.0 is the paper's horizon
 DURATION = float(os.environ.get("MMCTL_NB_DURATION", DURATION))   # the tests shorten it
 """),
     code("imports", """
@@ -216,6 +217,13 @@ from mmctl.sim.scenario import load_scenario
 """ + SHOW),
     code("scenario", """
 scenario = load_scenario("paper")
+Ta = scenario.qppc.Ta
+if Ta < DURATION <= min(f.onset for f in scenario.faults):
+    # the fault would come after the end: move it after the transient, within the run
+    onset = 0.5 * (Ta + DURATION)
+    scenario = scenario.with_overrides(
+        {"faults": [{**f, "onset": onset} for f in scenario.raw["faults"]]})
+    print(f"fault onset moved to {onset:g} s (paper.toml: 100 s, after this run's end)")
 print(f"{scenario.name}: {scenario.description}")
 print("arms:", ", ".join(scenario.formation.arms), "| gravity:", scenario.formation.gravity)
 print(f"dt = {scenario.simulation.dt:g} s, Ta = {scenario.qppc.Ta:g} s, "
@@ -321,12 +329,13 @@ observer, QPPC, sliding surface, learner and fault compensation are vectorised o
 formation of four 6-joint UR5 arms from `example-robot-data`, with physical gravity
 (from the URDF's inertias) and model feed-forward.
 
-Short horizon by default (a few seconds of simulated time take a few seconds here).
+Short horizon by default (a few seconds of simulated time take a few seconds here): 15 s,
+past the funnel's Ta = 5 s and the 20 % fault on arm 3 from t = 10 s.
 """),
     code("parameters", """
 import os
 
-DURATION = 8.0    # simulated seconds (the QPPC funnel of ur5-formation closes at Ta = 5 s)
+DURATION = 15.0   # simulated seconds: past Ta = 5 s and the fault at 10 s of ur5-formation
 DURATION = float(os.environ.get("MMCTL_NB_DURATION", DURATION))   # the tests shorten it
 """),
     code("imports", """
@@ -455,12 +464,14 @@ validates every run before the first starts, runs them on Dask distributed and w
 
 This notebook starts one local Dask cluster (two worker processes) and runs, on a short
 horizon, a 3 × 2 grid × 2 random initial states (12 runs), then a small single-fault
-campaign. **Set `DURATION = 30.0`** (or more) for meaningful after-Ta measures.
+campaign, 30 s per run: past the QPPC convergence time Ta = 20 s, so the after-Ta
+measures are filled, with the campaign's faults halfway between Ta and the end (25 s),
+after the transient.
 """),
     code("parameters", """
 import os
 
-DURATION = 10.0     # simulated seconds per run
+DURATION = 30.0     # simulated seconds per run (past Ta = 20 s)
 DURATION = float(os.environ.get("MMCTL_NB_DURATION", DURATION))   # the tests shorten it
 WORKERS = 2
 """),
@@ -470,6 +481,11 @@ from pathlib import Path
 from distributed import Client, LocalCluster
 
 from mmctl.campaign import Campaign, plots
+from mmctl.sim.scenario import load_scenario
+
+Ta = load_scenario("paper").qppc.Ta
+# faults after the transient: halfway between Ta and the end (mid-run if the run is short)
+ONSET = 0.5 * (Ta + DURATION) if DURATION > Ta else 0.5 * DURATION
 
 """ + SHOW),
     md("file-md", """
@@ -534,15 +550,15 @@ show(plots.ecdf_figure(df))
     md("faults-md", """
 ## A single-fault campaign
 
-One fault (Φ = 0.5, from mid-run) on one arm and one joint per run: arms 1, 4 and 7 ×
-both joints. The matrix shows, per faulty arm and joint, the worst tracking error after
+One fault (Φ = 0.5, from `ONSET`, after the transient) on one arm and one joint per
+run: arms 1, 4 and 7 × both joints. The matrix shows, per faulty arm and joint, the worst tracking error after
 Ta and the mean IAE.
 """),
     code("faults", """
 faults = Campaign.from_dict({
     "name": "faults", "scenario": "paper", "duration": DURATION,
     "axis": [{"kind": "faults", "arms": [1, 4, 7], "joints": "all",
-              "onsets": [DURATION / 2], "Phi": [0.5]}]})
+              "onsets": [ONSET], "Phi": [0.5]}]})
 fdf = faults.run(client, out_dir="results/nb04_faults", progress=False)
 print(f"{len(fdf)} runs: {int(fdf['ok'].sum())} ok")
 show(plots.fault_matrix_figure(fdf, n_arms=7, dof=2))
