@@ -221,3 +221,16 @@ def test_fault_onsets_are_marked_only_within_the_run():
     right = F.fig07_control_inputs(short, meta).axes[-1]
     assert right.get_xlim()[1] < 60.0
     assert not any(np.allclose(ln.get_xdata(), 100.0) for ln in right.get_lines())
+
+
+def test_symlog_ticks_are_zero_the_threshold_and_decades_beyond_it():
+    traj, meta = _torque_run(saturate=False)
+    ax = F.fig07_control_inputs(traj, meta).axes[0]
+    ticks = list(ax.get_yticks())
+    lin = ax.yaxis.get_transform().linthresh
+    L = float(f"{lin:.2g}")
+    assert 0.0 in ticks and L in ticks and 100.0 in ticks
+    # nothing crowded into the linear range, and every tick on the axis
+    assert all(abs(v) >= L or v == 0.0 for v in ticks)
+    lo, hi = ax.get_ylim()
+    assert all(lo <= v <= hi for v in ticks)

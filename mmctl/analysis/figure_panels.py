@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 __all__ = ["ZOOM_AFTER_TA", "COINCIDE_RTOL", "transient_window", "symlog_threshold",
-           "set_symlog", "saturation_on", "draw_effort_limits", "binned_envelopes",
+           "set_symlog", "symlog_ticks", "saturation_on", "draw_effort_limits", "binned_envelopes",
            "coincident_groups", "group_labels", "zoom_axes_title", "mark_faults"]
 
 #: the zoom panels run from the start to Ta + this many seconds
@@ -74,6 +74,33 @@ def set_symlog(ax, linthresh: float) -> None:
     ax.axhspan(-linthresh, linthresh, color="0.85", alpha=0.35, lw=0, zorder=0)
 
 
+def symlog_ticks(ax) -> list[float]:
+    """Readable ticks for a symlog y axis once its limits are final: 0, ±linthresh and
+    the powers of ten beyond it (the default locator crowds decades into the linear
+    range). Returns the ticks set."""
+    import math
+
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+
+    lin = float(ax.yaxis.get_transform().linthresh)
+    lo, hi = ax.get_ylim()
+    L = float(f"{lin:.2g}")
+    ticks = [0.0]
+    for sign, edge in ((1.0, hi), (-1.0, -lo)):
+        if edge >= L:
+            ticks.append(sign * L)
+        k = math.floor(math.log10(L)) + 1
+        while 10.0 ** k <= edge:
+            if 10.0 ** k > 1.6 * L:
+                ticks.append(sign * 10.0 ** k)
+            k += 1
+    ticks = sorted(ticks)
+    ax.yaxis.set_major_locator(FixedLocator(ticks))
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    return ticks
+
+
 def saturation_on(meta: Mapping) -> bool:
     return bool((meta.get("actuators") or {}).get("saturate", False)) \
         and meta.get("effort_limit") is not None
@@ -97,6 +124,14 @@ def draw_effort_limits(ax, meta: Mapping, joint: int, colors: Sequence) -> list:
         c = "k" if shared else colors[i % len(colors)]
         for sign in (1.0, -1.0):
             lines.append(ax.axhline(sign * u, color=c, ls=(0, (5, 3)), lw=1.0, alpha=0.8))
+    # the values, where a symlog axis has no tick: the one shared limit, else the
+    # smallest and the largest
+    fin = col[np.isfinite(col)]
+    shown = sorted({float(fin.min()), float(fin.max())}) if fin.size else []
+    for u in shown:
+        for sign, va in ((1.0, "bottom"), (-1.0, "top")):
+            ax.text(0.995, sign * u, f"{sign * u:+.4g}", transform=ax.get_yaxis_transform(),
+                    ha="right", va=va, fontsize=7, color="0.25")
     return lines
 
 

@@ -291,6 +291,7 @@ def fig07_control_inputs(traj: Mapping, meta: Mapping, *, key: str = "tau_cmd") 
                     handles.append(ln[0])
             P.set_symlog(a, lin)
             lim = P.draw_effort_limits(a, meta, s, cols)
+            P.symlog_ticks(a)
             if lim and s == 0 and k == 0:
                 extra.append(Line2D([], [], color="k", ls=(0, (5, 3)), lw=1.0))
                 extra_labels.append("effort limits ±u_max (saturation on;\n"

@@ -37,8 +37,19 @@ def save_result(res: SimulationResult, out_dir: Path, *, figures: bool = True,
             from .figures import save_run_figures
             save_run_figures(res.traj, meta, out)
         if html and len(res.traj.get("t", ())) > 1:
+            import sys
+            import warnings
+
             from ..viz.meshcat_html import render_run_html
-            render_run_html(out, out / "formation.html")
+            from ..viz.meshcat_scene import ViewWarning
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", ViewWarning)
+                render_run_html(out, out / "formation.html")
+            for w in caught:       # one line each (links drawn as their skeleton)
+                if issubclass(w.category, ViewWarning):
+                    print(f"mmctl: warning: {w.message}", file=sys.stderr)
+                else:  # pragma: no cover - someone else's warning: pass it on
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return metrics
 
 
