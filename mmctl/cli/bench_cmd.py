@@ -27,7 +27,8 @@ def add_parser(sub) -> None:
                     "on a --graph.",
         examples=["mmctl bench                                   # paper, 350 s",
                   "mmctl bench any-arm --duration 2",
-                  "mmctl bench --arms 2000 --duration 1 --threads 2 --json"])
+                  "mmctl bench --arms 2000 --duration 1 --threads 2 --json",
+                  "mmctl bench --controller --arms 1000 --json   # Controller.update"])
     p.add_argument("scenario", nargs="?", default="paper", metavar="SCENARIO",
                    help=scenario_help())
     p.add_argument("--duration", type=finite_number, metavar="S",
@@ -37,6 +38,11 @@ def add_parser(sub) -> None:
                    help="graph of the tiled formation (default chain; leader pinned to arm 1)")
     p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="threads of the batched dynamics (default 1)")
+    p.add_argument("--controller", action="store_true",
+                   help="time mmctl.Controller.update called from a Python loop (per call "
+                        "and per arm), against the engine's step in the same run")
+    p.add_argument("--updates", type=int, default=3000, metavar="N",
+                   help="with --controller: timed update calls (default 3000)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -52,6 +58,20 @@ def run(args) -> int:
         scen = tiled_scenario(scen, args.arms, args.graph)
     if args.threads != 1:
         scen = scen.with_overrides({"simulation": {"threads": args.threads}})
+    if args.controller:
+        from ..sim.bench import bench_controller
+        if args.updates < 1:
+            raise ParameterError(f"--updates must be a whole number >= 1, got {args.updates}")
+        horizon_steps(scen, (args.updates + 50) * scen.simulation.dt, what="--updates")
+        r = bench_controller(scen, updates=args.updates)
+        if args.json:
+            print(json.dumps(r))
+            return 0
+        print(f"scenario {r['scenario']}: {r['arms']} arms, {r['updates']} Controller.update "
+              f"calls: {r['us_per_update']:.1f} us a call, {r['us_per_arm_update']:.2f} us "
+              f"per arm; the engine's step {r['us_per_step_engine']:.1f} us "
+              f"(update / engine step {r['update_over_engine_step']:.2f})")
+        return 0
     if args.duration is not None:
         horizon_steps(scen, args.duration)       # > 0, >= dt, within the size limits
     r = bench(scen, duration=args.duration)

@@ -104,4 +104,39 @@ def bench(scenario: Scenario, duration: float | None = None) -> dict:
             "peak_rss_mb": peak_rss_mb(), "status": res.status}
 
 
-__all__ = ["bench", "floor_loop", "tiled_scenario", "graph_edges", "GRAPHS", "peak_rss_mb"]
+def bench_controller(scenario: Scenario, updates: int = 3000) -> dict:
+    """``Controller.update`` called from a plain Python loop, as a user's loop calls it:
+    ``updates`` periods of the scenario's closed loop (the plant integrated outside the
+    timed call by :class:`~mmctl.plants.PinocchioPlant`); the seconds inside ``update``
+    only, per call and per arm, and the engine's cost per step on the same horizon in
+    the same run (the ratio: what the Python call costs over the fused loop)."""
+    from .io_controller import Controller
+    from .plants_factory import make_plant
+    system = System(scenario)
+    ctrl = Controller(scenario, system=system)
+    plant = make_plant(scenario, "pinocchio", system=system)
+    q, dq = ctrl.initial_state()
+    plant.reset(q, dq)
+    dt = ctrl.dt
+    warm = min(50, updates)
+    spent = 0.0
+    clock = time.perf_counter
+    for k in range(updates + warm):
+        t0 = clock()
+        tau = ctrl.update(k * dt, q, dq)
+        if k >= warm:
+            spent += clock() - t0
+        q, dq = plant.step(tau)
+    T = (updates + warm) * dt
+    res = simulate(scenario, duration=T, progress=False, system=System(scenario))
+    n = ctrl.n
+    us = 1e6 * spent / updates
+    eng = 1e6 * res.wall_time_s / int(round(T / dt))
+    return {"scenario": scenario.name, "arms": n, "updates": updates,
+            "us_per_update": us, "us_per_arm_update": us / n,
+            "us_per_step_engine": eng, "update_over_engine_step": us / eng,
+            "status": ctrl.state.status}
+
+
+__all__ = ["bench", "bench_controller", "floor_loop", "tiled_scenario", "graph_edges",
+           "GRAPHS", "peak_rss_mb"]
