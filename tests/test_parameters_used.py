@@ -5,7 +5,13 @@ its slot) leaves the trajectory bit-identical and fails here.
 
 The base is ``paper.toml`` over 0.6 s with the fault moved to 0.3 s (so that the
 fault's parameters act within the run). Fields that cannot act on the dynamics are
-listed in EXEMPT with the reason, and checked for the effect they do have."""
+listed in EXEMPT with the reason, and checked for the effect they do have.
+
+Every learner kind is covered, field by field (issue 18), and the [learner] keys that
+are no learner's fields (basis, effort, basis_options). A field a kind carries but does
+not use is either refused at load (LEARNER_REFUSED: the identifier-actor-critic's Tw
+and L) or, for kind = "none" (no learner at all), listed in LEARNER_IGNORED and
+checked to leave the run bit-identical."""
 from __future__ import annotations
 
 import dataclasses
@@ -60,7 +66,25 @@ CONTEXT = {
     # the Coulomb velocity scale acts with a Coulomb term, the seed with a model error
     ("plant", None, "coulomb_velocity"): {"plant": {"coulomb": 0.5}},
     ("plant", None, "seed"): {"plant": {"mass_error": 0.2}},
+    # the IAC's forgetting stops while tr Γ > K·gamma_max: with β = 0.5, tr Γ does not
+    # reach the cap within the run; with β = 5 it does (at ≈ 0.46 s)
+    ("learner", "identifier_actor_critic", "gamma_max"): {"learner": {"beta": 5.0}},
 }
+
+
+#: learner fields a kind's dataclass carries but the kind has no use for, refused at
+#: load when a scenario sets them (checked in test_unused_learner_keys_are_refused)
+LEARNER_REFUSED = {("identifier_actor_critic", "Tw"): "no IRL window (A-12)",
+                   ("identifier_actor_critic", "L"): "no replay (A-12)"}
+#: kind = "none" has no learner: τh = −(λ/R) F σ uses lam and R only; it shares the
+#: CNNODP table so that a file switches to it with ``kind`` alone (checked in
+#: test_the_no_learner_ignores_exactly_the_learning_keys)
+LEARNER_IGNORED = {("none", k): "no learner" for k in
+                   ("p0", "w", "Tw", "L", "replay", "sample_every", "Q")}
+#: the [learner] keys that are not fields of a learner class: (key, path) -> the value
+#: in paper.toml or the default; perturbed by _value_for
+LEARNER_OPTIONS = {"basis": "paper", "effort": "acceleration", "paper.eps": 1e-3,
+                   "sigma.K": 1, "sigma.powers": [2], "sigma.scale": 1.0}
 
 
 def _merge(a: dict, b: dict) -> dict:
@@ -81,8 +105,7 @@ def _run_key(over_key: str):
     over = json.loads(over_key)
     scen = _base().with_overrides(over) if over else _base()
     with np.errstate(all="ignore"):
-        res = simulate(scen, duration=over.get("_duration", DURATION) if False else DURATION,
-                       progress=False)
+        res = simulate(scen, duration=DURATION, progress=False)
     return res
 
 
@@ -136,11 +159,14 @@ def _cases():
         params = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in alt.items()})
         for f in dataclasses.fields(cls):
             cases.append(("surface", kind, f.name, getattr(params, f.name)))
-    for kind in ("cnnodp", "actor_critic"):
-        cls = LEARNER_PARAMS[kind]
+    for kind, cls in LEARNER_PARAMS.items():          # every learner, every field
         lp = load_scenario("paper").with_overrides({"learner": {"kind": kind}}).learner.params
         for f in dataclasses.fields(cls):
+            if (kind, f.name) in LEARNER_REFUSED or (kind, f.name) in LEARNER_IGNORED:
+                continue
             cases.append(("learner", kind, f.name, getattr(lp, f.name)))
+    for name, value in LEARNER_OPTIONS.items():       # the [learner] keys of no learner class
+        cases.append(("learner", "options", name, value))
     for f in dataclasses.fields(type(scen.faults[0])):
         cases.append(("faults", None, f.name, getattr(scen.faults[0], f.name)))
     return cases
@@ -150,11 +176,14 @@ def _override(sec, kind, name, value):
     if sec == "surface":
         return _merge(CONTEXT.get((sec, kind, name), {}),
                       {"surface": {"kind": kind, kind: {name: value}}})
+    if sec == "learner" and kind == "options":
+        if "." in name:
+            basis, key = name.split(".")
+            return {"learner": {"basis": basis, "basis_options": {key: value}}}
+        return {"learner": {name: value}}
     if sec == "learner":
-        sub = {"kind": kind, name: value}
-        if kind == "cnnodp" and name == "L":
-            sub = {"kind": kind, "cnnodp": {"L": value}}
-        return {"learner": sub}
+        return _merge(CONTEXT.get((sec, kind, name), {}),
+                      {"learner": {"kind": kind, name: value}})
     if sec == "faults":
         f = dict(BASE_OVER["faults"][0])
         f[name] = value
@@ -166,8 +195,10 @@ def _reference(sec, kind, name=None):
     """The unperturbed run with the same component kind active."""
     if sec == "surface":
         return _run(_merge(CONTEXT.get((sec, kind, name), {}), {"surface": {"kind": kind}}))
+    if sec == "learner" and kind == "options":
+        return _run({"learner": {"basis": name.split(".")[0]}} if "." in name else {})
     if sec == "learner":
-        return _run({"learner": {"kind": kind}})
+        return _run(_merge(CONTEXT.get((sec, kind, name), {}), {"learner": {"kind": kind}}))
     return _run(CONTEXT.get((sec, None, name), {}))
 
 
@@ -186,6 +217,11 @@ def _value_for(sec, kind, name, value):
         return [9.8, 9.0]
     if sec == "learner" and name == "sample_every":
         return 0.02 if value is None else None
+    if sec == "learner" and name == "id_powers":
+        return [0, 2]                                # distinct, same count Kf
+    if sec == "learner" and kind == "options":
+        return {"basis": "sigma", "effort": "torque", "sigma.powers": [2, 4]}.get(
+            name, _perturb(value, name))
     if name == "kind" and sec == "feedforward":
         return "nonlinear" if value != "nonlinear" else "gravity"
     if sec == "compensation" and name == "rate_bound":
@@ -236,3 +272,45 @@ def test_exempt_fields_have_their_documented_effect():
     c = _run(phys)
     d = _run({**phys, "formation": {"gravity": "physical", "base_poses": tilted}})
     assert c.ok and not np.array_equal(c.traj["q"], d.traj["q"])
+
+
+@pytest.mark.parametrize("kind, name", sorted(LEARNER_REFUSED))
+def test_unused_learner_keys_are_refused(kind, name):
+    """A key the kind does not use is refused at load, in one line naming it (flat in
+    [learner] or in the kind's own sub-table), rather than dropped; the refusal is
+    right only while the kind really ignores it (its kernel parameters do not move)."""
+    from mmctl.control.iac import IdentifierActorCriticParams
+    from mmctl.errors import ScenarioError
+    assert kind == "identifier_actor_critic"
+    base = IdentifierActorCriticParams()
+    changed = dataclasses.replace(base, **{name: _perturb(getattr(base, name), name)})
+    np.testing.assert_array_equal(changed.vector(1e-3), base.vector(1e-3))
+    value = _perturb(getattr(base, name), name)
+    for over, where in (({"learner": {"kind": kind, name: value}}, "[learner]"),
+                        ({"learner": {"kind": kind, kind: {name: value}}},
+                         f"[learner.{kind}]")):
+        with pytest.raises(ScenarioError) as exc:
+            load_scenario("paper").with_overrides(over)
+        msg = str(exc.value)
+        assert "\n" not in msg and f"{where} {name} = " in msg and "would be ignored" in msg
+    # the built-in files keep Tw and L where this kind does not read them
+    for spec in ("paper", "paper-literal", "ur5-formation", "any-arm"):
+        s = load_scenario(spec).with_overrides({"learner": {"kind": kind}})
+        assert s.learner.kind == kind
+        for other in ("cnnodp", "actor_critic"):
+            lp = load_scenario(spec).with_overrides({"learner": {"kind": other}}).learner.params
+            assert lp.Tw == 0.05 and getattr(lp, "L", 10) == 10
+
+
+def test_the_no_learner_ignores_exactly_the_learning_keys():
+    """kind = "none": τh = −(λ/R) F σ; lam and R act (cases above), the learning keys
+    leave the run bit-identical (they are there so that kind switches alone)."""
+    lp = load_scenario("paper").with_overrides({"learner": {"kind": "none"}}).learner.params
+    ref = _reference("learner", "none")
+    assert ref.ok and not np.any(ref.traj["theta"])
+    for (kind, name) in sorted(LEARNER_IGNORED):
+        new = _value_for("learner", kind, name, getattr(lp, name))
+        pert = _run(_override("learner", kind, name, new))
+        for k in ("q", "dq", "tau_cmd"):
+            np.testing.assert_array_equal(pert.traj[k], ref.traj[k], err_msg=f"none.{name}")
+    assert not np.array_equal(_run({"learner": {"kind": "cnnodp"}}).traj["q"], ref.traj["q"])

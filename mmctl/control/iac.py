@@ -66,8 +66,8 @@ class IdentifierActorCriticParams:
 
     Shared with :class:`~mmctl.control.learners.CNNODPParams`: ``lam`` λ ≥ 0,
     ``p0`` > 0 the critic rate ηc, ``w`` ≥ 0 discount, ``Q`` ≥ 0, ``R`` > 0; ``Tw``
-    and ``L`` are accepted and ignored (no IRL window, no replay) so that a CNNODP
-    table switches to ``kind = 'identifier_actor_critic'`` unchanged.
+    and ``L`` are accepted here and ignored (no IRL window, no replay) so that a
+    CNNODPParams maps; a scenario that sets them for this kind is refused at load.
 
     Critic: ``gamma0`` > 0 Γ(0) = γ0 I, ``beta`` ≥ 0 forgetting factor, ``gamma_max``
     > 0 the forgetting stops while tr Γ > K·gamma_max, ``nu`` ≥ 0 normalisation.

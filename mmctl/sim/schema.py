@@ -415,6 +415,13 @@ class VectorOrWord:
         return _VEC_OR_SCALAR(v)
 
 
+def _refused(problem: str) -> Callable:
+    """The checker of a key that a kind's dataclass has but the kind does not use."""
+    def check(v: Any):
+        raise Bad(problem)
+    return check
+
+
 #: the largest formation a scenario may describe (issue 10 runs 2000 arms)
 MAX_ARMS = 100_000
 
@@ -468,6 +475,11 @@ SECTION_KEYS: dict[str, dict[str, Callable]] = {
              "edge_margin": Number(lo=0.0, hi=1.0, lo_open=True, hi_open=True)},
     # component sections: refinements only
     "learner": {"L": Integer(lo=1, hi=MAX_REPLAY), "Tw": _POS, "sample_every": _POS},
+    # the identifier-actor-critic has no IRL window and no replay (A-12): refused, not ignored
+    "learner.identifier_actor_critic": {k: _refused(f"the identifier-actor-critic has no "
+                                                    f"{what} (A-12), so {k} would be ignored; "
+                                                    f"remove it or move it to [learner.cnnodp]")
+                                        for k, what in (("Tw", "IRL window"), ("L", "replay"))},
     "surface.case3": {"eps": _POS},
     "faults": {"arms": Selection("arm"), "joints": Selection("joint"), "onset": _NONNEG},
 }
