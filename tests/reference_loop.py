@@ -9,7 +9,10 @@ Issue 14's options, written independently here: the computed-torque inner loop
 saturation with conditional integration (numpy; per joint, or the arm's feedback scaled
 by one factor found here by bisection), the [plant] model (the perturbed Formation the
 System builds, its ABA at the full torque plus friction), the disturbance observer
-(its own Euler steps on the class's estimate and derivative)."""
+(its own Euler steps on the class's estimate and derivative). ``integrator = "rk4"``
+is one step of an explicit Runge-Kutta method given by its Butcher tableau on the
+stacked first-order state (q, q̇) (:func:`explicit_rk_step`, the classical tableau),
+written from the textbook, not from the engine's ``_rk4_plant``."""
 from __future__ import annotations
 
 import numpy as np
@@ -190,13 +193,34 @@ def _scale_to_limits(tau, ff, lim, side):
     return out, np.where(np.abs(out) > lim, np.sign(out), side)
 
 
+#: the classical fourth-order Runge-Kutta method (Kutta 1901) as its Butcher tableau
+#: (c, A, b), written from the textbook and not from the engine's ``_rk4_plant``:
+#: y' = f(t, y) -> y + h sum_i b_i k_i, k_i = f(t + c_i h, y + h sum_j A_ij k_j)
+RK4_C = np.array([0.0, 0.5, 0.5, 1.0])
+RK4_A = np.array([[0.0, 0.0, 0.0, 0.0],
+                  [0.5, 0.0, 0.0, 0.0],
+                  [0.0, 0.5, 0.0, 0.0],
+                  [0.0, 0.0, 1.0, 0.0]])
+RK4_B = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
+
+
+def explicit_rk_step(f, t, y, h, c=RK4_C, A=RK4_A, b=RK4_B):
+    """One step of the explicit Runge-Kutta method (c, A, b) on y' = f(t, y)."""
+    k = np.zeros((len(b),) + y.shape)
+    for i in range(len(b)):
+        k[i] = f(t + c[i] * h, y + h * np.tensordot(A[i, :i], k[:i], axes=1))
+    return y + h * np.tensordot(b, k, axes=1)
+
+
 def _rk4_plant(form, q, dq, tau_app, sysm, t, dt):
-    def f(tt, qq, vv):
-        return vv, form.forward_dynamics(qq, vv, tau_app + sysm.disturbance(tt)
-                                         + friction_torque(sysm.scenario.plant, vv))
-    k1q, k1v = f(t, q, dq)
-    k2q, k2v = f(t + dt / 2, q + dt / 2 * k1q, dq + dt / 2 * k1v)
-    k3q, k3v = f(t + dt / 2, q + dt / 2 * k2q, dq + dt / 2 * k2v)
-    k4q, k4v = f(t + dt, q + dt * k3q, dq + dt * k3v)
-    return (q + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
-            dq + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+    """The plant as the first-order system y = (q, q̇), y' = (q̇, q̈(t, q, q̇)) under the
+    held applied torque, one classical RK4 step of :func:`explicit_rk_step`."""
+    n, N = q.shape
+
+    def f(tt, y):
+        qq, vv = y[0], y[1]
+        tau = tau_app + sysm.disturbance(tt) + friction_torque(sysm.scenario.plant, vv)
+        return np.stack([vv, form.forward_dynamics(qq, vv, tau)])
+    y = explicit_rk_step(f, t, np.stack([q, dq]), dt)
+    assert y.shape == (2, n, N)
+    return y[0], y[1]

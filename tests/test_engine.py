@@ -70,6 +70,12 @@ CASES = {
 }
 
 
+#: the cases that stop within the 2 s: the raw-error Cases 1 and 3 (A-7), and the
+#: saturating QPPC edge from the paper's initial error (it diverges at 8 ms, where the
+#: "stop" edge leaves the domain at 3 ms), compared on where they stop
+STOPPING = {"case1-raw", "case3-raw", "qppc-edge-saturate"}
+
+
 def _scenario(overrides: dict):
     return load_scenario("paper").with_overrides(overrides)
 
@@ -101,9 +107,13 @@ def _assert_close(a, b, what):
 def test_engine_matches_the_component_by_component_oracle(name):
     re, se, (traj, integrals, status, sref) = _pair(name)
     if status != "ok":                 # the raw-error cases 1 and 3 overflow in ms (A-7)
-        assert not re.ok and re.status.split(":")[0] == status.split(":")[0]
+        assert name in STOPPING, f"{name} stopped in the oracle: {status}"
+        # the same time, quantity, arm and joint (the values differ: they overflow)
+        assert not re.ok and re.status.split(" (")[0] == status.split(" (")[0], \
+            (re.status, status)
         assert re.traj["t"].shape == traj["t"].shape
         return
+    assert name not in STOPPING, f"{name} was expected to stop"
     assert re.ok, re.status
     assert re.traj["t"].shape == traj["t"].shape
     for k in KEYS + ("q_L", "v_0", "h_0", "beta", "envelope"):
@@ -120,6 +130,30 @@ def test_engine_matches_the_component_by_component_oracle(name):
         assert le.replay_count == lr.replay_count
         for a, b in zip(le.replay_samples(), lr.replay_samples()):
             _assert_close(a, b, f"{name}: replay samples")
+
+
+def test_the_oracles_rk4_is_the_classical_fourth_order_method():
+    """The oracle's RK step, checked on its own: exact for a cubic in t (order 4 means
+    exact for polynomials of degree <= 4 in y' = p(t)), and its global error on the
+    harmonic oscillator with a forcing term falls 16x when h halves."""
+    from reference_loop import explicit_rk_step
+    y = explicit_rk_step(lambda t, y: np.array([4 * t ** 3 - 3 * t ** 2]), 0.5,
+                         np.array([0.0]), 0.3)
+    assert y[0] == pytest.approx((0.8 ** 4 - 0.8 ** 3) - (0.5 ** 4 - 0.5 ** 3), abs=1e-15)
+
+    def f(t, y):                         # x'' = -x + cos 2t, x(0) = 1, x'(0) = 0
+        return np.array([y[1], -y[0] + np.cos(2 * t)])
+
+    def exact(t):                        # x = (4/3) cos t - (1/3) cos 2t
+        return np.array([4 / 3 * np.cos(t) - np.cos(2 * t) / 3,
+                         -4 / 3 * np.sin(t) + 2 / 3 * np.sin(2 * t)])
+    errs = []
+    for h in (0.1, 0.05, 0.025):
+        y, t = exact(0.0), 0.0
+        for _ in range(int(round(2.0 / h))):
+            y, t = explicit_rk_step(f, t, y, h), t + h
+        errs.append(np.abs(y - exact(2.0)).max())
+    assert 14.0 < errs[0] / errs[1] < 18.0 and 14.0 < errs[1] / errs[2] < 18.0, errs
 
 
 def test_full_rate_extremes_bound_the_logged_samples():
@@ -179,9 +213,7 @@ def test_failures_stop_like_the_oracle(overrides):
 
 
 def test_log_arms_subset_keeps_every_arm_in_the_metrics():
-    scen = _scenario({"simulation": {"log_arms": [2, 5]}}) if _has_log_arms() else None
-    if scen is None:
-        pytest.skip("[simulation] log_arms not in this scenario schema")
+    scen = _scenario({"simulation": {"log_arms": [2, 5]}})
     full = _pair("paper")[0]
     part = simulate(scen, duration=2.0, progress=False)
     assert part.meta["log_arms"] == [2, 5]
@@ -197,12 +229,6 @@ def test_log_arms_subset_keeps_every_arm_in_the_metrics():
     assert len(m["peak_abs_tau"]["per_arm"]) == 7
     assert m["peak_abs_tau"]["overall"] >= mf["peak_abs_tau"]["overall"]   # between samples too
     assert m["per_joint"] == mf["per_joint"]
-
-
-def _has_log_arms() -> bool:
-    import dataclasses
-    from mmctl.sim.scenario_config import SimulationConfig
-    return "log_arms" in {f.name for f in dataclasses.fields(SimulationConfig)}
 
 
 def test_batched_and_combined_dynamics_give_the_same_run():

@@ -61,7 +61,49 @@ def test_committed_urdfs_are_exactly_the_generator_output():
             assert (folder / f"{name}.urdf").read_text(encoding="utf-8") == \
                 table2_urdf_string(name), f"{folder}/{name}.urdf is stale: run mmctl urdf"
     assert default_urdf_dir() == REPO / "urdf"
-    assert table2_urdf_string("R-4") == table2_urdf_string("R-4")   # deterministic
+
+
+def test_r4_urdf_string_carries_table2_as_printed():
+    """The generator's text for R-4, read with a plain XML parser (not the generator,
+    not yourdfpy) against Table 2's R-4 row as printed (J1, J2, m1, m2, r1, r2, ra1, ra2
+    = 0.8, 0.9, 2.0, 1.9, 2.6, 2.6, 1.3, 0.9), and Pinocchio's M(q) of that text
+    against eq. 64 with P1, P2, P3 computed here from those numbers."""
+    import xml.etree.ElementTree as ET
+    J1, J2, m1, m2, r1, r2, ra1, ra2 = 0.8, 0.9, 2.0, 1.9, 2.6, 2.6, 1.3, 0.9
+    text = table2_urdf_string("R-4")
+    root = ET.fromstring(text.split("\n", 1)[1])          # past the XML declaration
+    assert root.tag == "robot" and root.get("name") == "R-4"
+
+    def xyz(el):
+        return [float(x) for x in el.get("xyz").split()]
+    links = {ln.get("name"): ln for ln in root.findall("link")}
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    for name, m, ra, J in (("link1", m1, ra1, J1), ("link2", m2, ra2, J2)):
+        inertial = links[name].find("inertial")
+        assert float(inertial.find("mass").get("value")) == m
+        assert xyz(inertial.find("origin")) == [ra, 0.0, 0.0]
+        inertia = inertial.find("inertia")
+        assert float(inertia.get("izz")) == J           # about the joint axis, at the COM
+        assert all(float(inertia.get(k)) == 0.0 for k in ("ixy", "ixz", "iyz"))
+    assert [j.get("type") for j in joints.values()] == ["continuous", "continuous", "fixed"]
+    assert xyz(joints["joint1"].find("origin")) == [0.0, 0.0, 0.0]
+    assert xyz(joints["joint2"].find("origin")) == [r1, 0.0, 0.0]
+    assert xyz(joints["tool_joint"].find("origin")) == [r2, 0.0, 0.0]
+    for j in ("joint1", "joint2"):
+        assert xyz(joints[j].find("axis")) == [0.0, 0.0, 1.0]
+    # the dynamics of that text are eq. 64 with the printed numbers
+    model = pin.buildModelFromXML(text)
+    data = model.createData()
+    P1 = J1 + m1 * ra1 ** 2 + m2 * r1 ** 2 + J2 + m2 * ra2 ** 2
+    P2, P3 = m2 * r1 * ra2, J2 + m2 * ra2 ** 2
+    for q2 in (0.0, 0.7, -2.0, math.pi):
+        cq = np.array([math.cos(0.3), math.sin(0.3), math.cos(q2), math.sin(q2)])
+        assert model.nq == 4 and model.nv == 2          # continuous joints: (cos, sin)
+        M = pin.crba(model, data, cq)
+        M = np.triu(M) + np.triu(M, 1).T
+        c = math.cos(q2)
+        np.testing.assert_allclose(M, [[P1 + 2 * P2 * c, P3 + P2 * c], [P3 + P2 * c, P3]],
+                                   rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", list(TABLE2))
