@@ -15,7 +15,6 @@ import math
 import numpy as np
 import pytest
 
-from mmctl.control import iac_kernels as ik
 from mmctl.control.basis import BasisInputs, PaperBasis, SigmaBasis
 from mmctl.control.compensation import FaultCompensationParams, FaultCompensator
 from mmctl.control.controller import FormationController
@@ -306,6 +305,9 @@ def test_interface_on_7x2_and_inside_a_formation_controller():
     lr = IdentifierActorCritic(CNNODPParams(), (n, N), 1e-3, basis)  # a CNNODP table maps
     assert lr.name == "identifier_actor_critic" and lr.K == 7 and lr.Kf == 2
     assert lr.n_weights == 2 * 7 + 49 + 2 + 2 == lr.kernel_spec()["theta"]["n_weights"]
+    # the θ̂ layout of docs/notes/iac.md: Wc | Wa | G (K²) | wf (Kf) | σ̂ − ref | ν
+    assert lr.offsets == {"Wc": 0, "Wa": 7, "G": 14, "wf": 63, "sigma_hat": 65, "nu": 66}
+    assert lr.kernel_spec()["theta"]["offsets"] == lr.offsets
     assert lr.initial_theta().shape == (n, N, lr.n_weights)
     np.testing.assert_allclose(lr.split(lr.initial_theta())["Gamma"], np.broadcast_to(np.eye(7), (n, N, 7, 7)))
     assert lr.replay_rank().shape == (n, N) and lr.window_data is None
@@ -376,8 +378,11 @@ def test_flop_count_structure():
     c = [iac_flops(K)["total"] for K in (1, 2, 3, 4)]
     assert c[2] - 2 * c[1] + c[0] == 14 and c[3] - 2 * c[2] + c[1] == 14
     r = iac_flops(7, 2)
-    assert r["total"] == sum(r["terms"].values())
-    assert r["terms"]["integrate"] == 2 * ik.n_weights(7, 2)
+    # the docstring's hand count at K = 7, Kf = 2: 2K + 7, 5Kf + 12, 7K + 15,
+    # 5K² + 7K + 7, 9K + 10 and 2 per weight (67 weights)
+    assert r["terms"] == {"control": 21, "identifier": 22, "bellman": 64, "critic": 301,
+                          "actor": 73, "integrate": 134}
+    assert r["total"] == 615
 
 
 def test_closed_loop_on_the_paper_scenario_python_path():

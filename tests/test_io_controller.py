@@ -223,3 +223,38 @@ def test_the_public_names():
     assert callable(mmctl.load_scenario) and callable(mmctl.load_result)
     with pytest.raises(AttributeError):
         mmctl.no_such_name
+
+
+@pytest.mark.parametrize("kind", ["pinocchio", "mujoco"])
+def test_controller_over_a_simulator_plant_matches_simulate(kind):
+    """The paper scenario for 5 s: Controller.update in closed loop with
+    mmctl.plants.PinocchioPlant / MujocoPlant (rigid, semi-implicit Euler; faults and
+    Γ by the plant) built by make_plant, against simulate's logged q (<= 1e-9 rad)."""
+    if kind == "mujoco":
+        pytest.importorskip("mujoco")
+    from mmctl.sim.plants_factory import make_plant
+    duration = 5.0
+    scen = _every_step(load_scenario("paper"), duration)
+    res = simulate(scen)
+    assert res.status == "ok", res.status
+    ctrl = Controller(scen)
+    plant = make_plant(scen, kind, **({"dynamics": "rigid"} if kind == "mujoco" else {}))
+    plant.check_joint_names(ctrl.system.dynamics.joint_names)
+    q, dq = ctrl.initial_state()
+    ctrl.reset(q, dq)
+    plant.reset(q, dq)
+    steps = int(round(duration / ctrl.dt))
+    qs, taus = [q], []
+    for k in range(steps):
+        tau = ctrl.update(k * ctrl.dt, q, dq)
+        q, dq = plant.step(tau)
+        qs.append(q)
+        taus.append(tau)
+    assert abs(plant.t - duration) < 1e-9
+    qs = np.array(qs)
+    assert qs.shape == res.traj["q"].shape
+    assert np.abs(qs[-1] - qs[0]).max() > 0.1                      # the formation moved
+    err = np.abs(qs - res.traj["q"]).max()
+    assert err <= 1e-9, f"{kind}: max |q - simulate q| = {err:.3g} rad"
+    assert np.abs(np.array(taus) - res.traj["tau_cmd"][:-1]).max() <= \
+        1e-9 * max(1.0, np.abs(taus).max())
