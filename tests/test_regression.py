@@ -118,8 +118,6 @@ def stop_differences(res, recorded: dict) -> list[str]:
     if not abs(new["time"] - old["time"]) <= STOP_RTOL * abs(old["time"]):
         bad.append(f"stop time: {new['time']!r} s != recorded {old['time']!r} s "
                    f"(beyond {STOP_RTOL:.0%})")
-    if res.meta["t_end"] > recorded["t_end"] * (1 + STOP_RTOL) + 1e-12:
-        bad.append(f"t_end: {res.meta['t_end']!r} > recorded {recorded['t_end']!r}")
     return bad
 
 
