@@ -20,42 +20,15 @@ of the scaled arm). A joint whose feed-forward alone exceeds its limit is clampe
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from .._kdata import KernelData, ipack, pack
+from .._kdata import KernelData, pack
+from .._params import ipack_params
 from ..errors import ParameterError
 from . import step_kernels as _cs
+from .params import ACTUATOR_MODES, ActuatorParams
 
 __all__ = ["ActuatorParams", "Actuators", "ACTUATOR_MODES"]
-
-ACTUATOR_MODES = ("clamp", "scale")
-
-
-@dataclass(frozen=True)
-class ActuatorParams:
-    """``saturate``: clamp the command at the limits; ``effort_scale`` (> 0): the
-    fraction of the URDF effort limit allowed; ``antiwindup``: conditional
-    integration while saturated; ``mode``: ``"clamp"`` (per joint) or ``"scale"``
-    (per arm, direction-preserving)."""
-    saturate: bool = False
-    effort_scale: float = 1.0
-    antiwindup: bool = True
-    mode: str = "clamp"
-
-    def __post_init__(self):
-        for name in ("saturate", "antiwindup"):
-            if not isinstance(getattr(self, name), bool):
-                raise ParameterError(f"ActuatorParams.{name} must be true or false, "
-                                     f"got {getattr(self, name)!r}")
-        if self.mode not in ACTUATOR_MODES:
-            raise ParameterError(f"ActuatorParams.mode must be one of {ACTUATOR_MODES}, "
-                                 f"got {self.mode!r}")
-        x = self.effort_scale
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not 0.0 < x <= 100.0:
-            raise ParameterError(f"ActuatorParams.effort_scale must be a number in (0, 100], "
-                                 f"got {x!r}")
 
 
 class Actuators:
@@ -103,7 +76,6 @@ class Actuators:
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
         """Kernel data: int ``[saturate, antiwindup, mode]``, float ``[limit (m)]``
-        (``mmctl.control.step_kernels.IAC_*, AC_*``; mode in ACTUATOR_MODES order)."""
-        p = self.params
-        return KernelData(prm=pack(self.limit), iprm=ipack(int(p.saturate), int(p.antiwindup),
-                                                           ACTUATOR_MODES.index(p.mode)))
+        (``mmctl.control.step_kernels.IAC_*, AC_*``: the declared int parameters,
+        :func:`~mmctl._params.ipack_params`; mode in ACTUATOR_MODES order)."""
+        return KernelData(prm=pack(self.limit), iprm=ipack_params(self.params))

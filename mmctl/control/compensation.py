@@ -35,48 +35,17 @@ The dynamic state (γ̂1, γ̂2), each (n, N), is owned and integrated by the en
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 import numpy as np
 
-from .._checks import finite, nonnegative, positive
+from .._checks import finite
 from .._jit import flat
-from .._kdata import KernelData, ipack, pack
+from .._kdata import KernelData
+from .._params import ipack_params, pack_params
 from ..errors import ParameterError
 from . import kernels as _k
+from .params import FaultCompensationParams
 
 __all__ = ["FaultCompensationParams", "FaultCompensator"]
-
-
-@dataclass(frozen=True)
-class FaultCompensationParams:
-    """Gains of eqs. 38-42 (Table 3: k11 = 0.1, k12 = 50, k21 = 0.1, k22 = 20,
-    γ̂1(0) = γ̂2(0) = 0). ``boundary_floor`` >= 0 (A-6; 0 = paper) and ``enabled``
-    (False: τγ = τh and the estimates are frozen)."""
-
-    k11: float = 0.1
-    k12: float = 50.0
-    k21: float = 0.1
-    k22: float = 20.0
-    gamma1_0: float = 0.0
-    gamma2_0: float = 0.0
-    boundary_floor: float = 0.0
-    enabled: bool = True
-    rate_bound: float = math.inf
-
-    def __post_init__(self) -> None:
-        for name in ("k11", "k12", "k21", "k22"):
-            positive("FaultCompensationParams", name, getattr(self, name))
-        for name in ("gamma1_0", "gamma2_0", "boundary_floor"):
-            nonnegative("FaultCompensationParams", name, getattr(self, name))
-        nu = self.rate_bound
-        if isinstance(nu, bool) or not isinstance(nu, (int, float)) or not nu > 0:
-            raise ParameterError(f"FaultCompensationParams.rate_bound must be a number > 0 "
-                                 f"(inf: the paper's law), got {nu!r}")
-        if not isinstance(self.enabled, (bool, np.bool_)):
-            raise ParameterError(
-                f"FaultCompensationParams.enabled must be a bool, got {self.enabled!r}")
 
 
 class FaultCompensator:
@@ -100,10 +69,7 @@ class FaultCompensator:
                     dt: float | None = None) -> KernelData:
         """Kernel data: ``[k11, k12, k21, k22, floor, ν]``, ``[enabled]``
         (``CP_*``/``ICP_*``; ν = ``rate_bound``, inf for the paper's law)."""
-        p = self.params
-        return KernelData(prm=pack(p.k11, p.k12, p.k21, p.k22, p.boundary_floor,
-                                   float(p.rate_bound)),
-                          iprm=ipack(int(bool(p.enabled))))
+        return KernelData(prm=pack_params(self.params), iprm=ipack_params(self.params))
 
     def initial_state(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """(γ̂1(0), γ̂2(0)) filled with gamma1_0, gamma2_0."""

@@ -22,36 +22,32 @@ K dt < 2; the scenario check asks K dt <= 0.5.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._jit import njit
-from .._kdata import KernelData, ipack, pack
+from .._kdata import KernelData, ipack
+from .._params import Params, between, pack_params, param, slots
 from ..errors import ParameterError
 
 __all__ = ["DisturbanceObserverParams", "DisturbanceObserver", "DOB_K", "IDOB_ACTIVE",
            "MAX_BANDWIDTH_DT"]
 
-# kernel-data slots: float [K], int [active]
-DOB_K = 0
-IDOB_ACTIVE = 0
 #: the largest K dt the scenario check accepts (the Euler filter is stable below 2)
 MAX_BANDWIDTH_DT = 0.5
 
 
 @dataclass(frozen=True)
-class DisturbanceObserverParams:
+class DisturbanceObserverParams(Params):
     """``bandwidth`` K (1/s, >= 0): the observer's first-order bandwidth; 0 = off."""
-    bandwidth: float = 0.0
+    bandwidth: float = param(0.0, check=between(0.0, 1e6), unit="1/s",
+                             doc="K of â = z + K q̇, ż = −K(z + K q̇ + u_eff) (R-11); 0 = off")
 
-    def __post_init__(self):
-        K = self.bandwidth
-        if isinstance(K, bool) or not isinstance(K, (int, float)) or not math.isfinite(K) \
-                or K < 0:
-            raise ParameterError(f"DisturbanceObserverParams.bandwidth must be a finite "
-                                 f"number >= 0, got {K!r}")
+
+# kernel-data slots: float [K] (the declared parameter), int [active]
+(DOB_K,) = slots(DisturbanceObserverParams)("bandwidth")
+IDOB_ACTIVE = 0
 
 
 class DisturbanceObserver:
@@ -87,7 +83,7 @@ class DisturbanceObserver:
                     dt: float | None = None) -> KernelData:
         """Kernel data: float ``[K]`` (``DOB_K``), int ``[active]`` (``IDOB_ACTIVE``);
         the state z is a row of the engine's integrated states."""
-        return KernelData(prm=pack(self.K), iprm=ipack(int(self.active)))
+        return KernelData(prm=pack_params(self.params), iprm=ipack(int(self.active)))
 
 
 @njit

@@ -45,96 +45,18 @@ new run; :meth:`reset_window` re-arms it); θ̂(0) = 0 thus means Γ = γ0 I, σ
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from .._checks import nonnegative, positive, positive_int
+from .._checks import positive, positive_int
 from .._jit import flat
 from ..errors import ParameterError
 from . import iac_kernels as _ik
 from . import irl_kernels as _irl
 from . import kernels as _k
 from .basis import PaperBasis
+from .learner_params import IdentifierActorCriticParams
 
 __all__ = ["IdentifierActorCriticParams", "IdentifierActorCritic", "iac_flops"]
-
-
-@dataclass(frozen=True)
-class IdentifierActorCriticParams:
-    """Identifier-actor-critic parameters (A-12, see :class:`IdentifierActorCritic`).
-
-    Shared with :class:`~mmctl.control.learners.CNNODPParams`: ``lam`` λ ≥ 0,
-    ``p0`` > 0 the critic rate ηc, ``w`` ≥ 0 discount, ``Q`` ≥ 0, ``R`` > 0; ``Tw``
-    and ``L`` are accepted and ignored (no IRL window, no replay) so that a CNNODP
-    table switches to ``kind = 'identifier_actor_critic'`` unchanged.
-
-    Critic: ``gamma0`` > 0 Γ(0) = γ0 I, ``beta`` ≥ 0 forgetting factor, ``gamma_max``
-    > 0 the forgetting stops while tr Γ > K·gamma_max, ``nu`` ≥ 0 normalisation.
-    Actor: ``pa`` > 0 the pull ηa2 toward the critic, ``pa_grad`` ≥ 0 the Bellman
-    gradient rate ηa1. Identifier: ``k_id`` > 0, ``alpha_id`` > 0, ``gamma_id`` ≥ 0,
-    ``beta1_id`` ≥ 0 (RISE gains k, α, γ, β1), ``eta_f`` ≥ 0 weight rate, features
-    ``(σ̂/id_scale)^p`` for ``p`` in ``id_powers`` (distinct integers ≥ 0).
-    """
-
-    lam: float = 10.0
-    p0: float = 1.0
-    pa: float = 1.0
-    pa_grad: float = 1.0
-    w: float = 0.1
-    Q: float = 1.0
-    R: float = 1.0
-    gamma0: float = 1.0
-    beta: float = 0.5
-    gamma_max: float = 10.0
-    nu: float = 1.0
-    k_id: float = 50.0
-    alpha_id: float = 10.0
-    gamma_id: float = 0.0
-    beta1_id: float = 0.1
-    eta_f: float = 10.0
-    id_powers: tuple[int, ...] = (0, 1)
-    id_scale: float = 1.0
-    Tw: float = 0.05
-    L: int = 10
-
-    def __post_init__(self) -> None:
-        o = "IdentifierActorCriticParams"
-        for name in ("p0", "pa", "R", "gamma0", "gamma_max", "k_id", "alpha_id", "id_scale",
-                     "Tw"):
-            positive(o, name, getattr(self, name))
-        for name in ("lam", "pa_grad", "w", "Q", "beta", "nu", "gamma_id", "beta1_id", "eta_f"):
-            nonnegative(o, name, getattr(self, name))
-        positive_int(o, "L", self.L)
-        pw = self.id_powers
-        if isinstance(pw, (int, np.integer)) or not isinstance(pw, (tuple, list)) or not pw:
-            raise ParameterError(f"{o}.id_powers must be a non-empty list of integers >= 0, "
-                                 f"got {pw!r}")
-        object.__setattr__(self, "id_powers", tuple(pw))
-        for i, p in enumerate(self.id_powers, start=1):
-            positive_int(o, f"id_powers[{i}]", p, minimum=0)
-        if len(set(self.id_powers)) != len(self.id_powers):
-            raise ParameterError(f"{o}.id_powers must be distinct, got {self.id_powers!r}")
-
-    @classmethod
-    def from_cnnodp(cls, p, **kw) -> "IdentifierActorCriticParams":
-        """Same λ, critic rate, w, Q, R (and the ignored Tw, L) as a CNNODP parameter
-        set; the actor pull ``pa`` defaults to p0."""
-        base = dict(lam=p.lam, p0=p.p0, pa=p.p0, w=p.w, Tw=p.Tw, Q=p.Q, R=p.R, L=p.L)
-        base.update(kw)
-        return cls(**base)
-
-    def vector(self, dt: float) -> np.ndarray:
-        """The kernel's parameter vector (layout ``iac_kernels.P_*``)."""
-        v = np.zeros(_ik.P_SIZE)
-        v[_ik.P_LAM], v[_ik.P_Q], v[_ik.P_R], v[_ik.P_W] = self.lam, self.Q, self.R, self.w
-        v[_ik.P_ETA_C], v[_ik.P_NU], v[_ik.P_BETA] = self.p0, self.nu, self.beta
-        v[_ik.P_GMAX], v[_ik.P_GAMMA0] = self.gamma_max, self.gamma0
-        v[_ik.P_ETA_A1], v[_ik.P_ETA_A2] = self.pa_grad, self.pa
-        v[_ik.P_K_ID], v[_ik.P_ALPHA_ID], v[_ik.P_GAMMA_ID] = self.k_id, self.alpha_id, self.gamma_id
-        v[_ik.P_BETA1_ID], v[_ik.P_ETA_F], v[_ik.P_ID_SCALE] = self.beta1_id, self.eta_f, self.id_scale
-        v[_ik.P_TOL] = 1e-6 * dt
-        return v
 
 
 class IdentifierActorCritic:
@@ -185,7 +107,7 @@ class IdentifierActorCritic:
         self.m = self.shape[0] * self.shape[1]
         self.offsets = _ik.theta_offsets(self.K, self.Kf)
         (self._prm, self._powers, self._ist, fst, ref,
-         self._diag) = _ik.new_iac_state(self.m, self.K, self.Kf, params.vector(dt),
+         self._diag) = _ik.new_iac_state(self.m, self.K, self.Kf, _ik.kernel_vector(params, dt),
                                          np.array(params.id_powers, dtype=float))
         # fst and ref in one buffer (the engine's learner memory has one float array)
         self._memf = np.concatenate([fst, ref])
@@ -337,13 +259,14 @@ class IdentifierActorCritic:
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None):
-        """Kernel data: float ``[lam, R, 0, 0, kernel vector (P_SIZE), powers (Kf)]``,
+        """Kernel data: float ``[kernel vector (P_SIZE: the declared parameters, then the
+        step tolerance, ``iac_kernels.P_*``), powers (Kf)]``,
         int ``[LAW_CRITIC, LEARN_IAC, K (the actor's offset), K, n_weights]`` (slots
         ``LR_*``/``ILR_*`` of :mod:`mmctl.control.step_kernels`); memory ``(diag (1, m, D),
         unused, ist, [fst | ref])``, the arrays this class owns, updated in place."""
         from .._kdata import KernelData, ipack, pack
         p = self.params
-        return KernelData(prm=pack(p.lam, p.R, 0.0, 0.0, self._prm, self._powers),
+        return KernelData(prm=pack(self._prm, self._powers),
                           iprm=ipack(_k.LAW_CRITIC, _irl.LEARN_IAC, self.K, self.K,
                                      self.n_weights),
                           memory=(self._diag.reshape(1, self.m, _ik.D_SIZE),

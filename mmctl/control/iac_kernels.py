@@ -4,7 +4,8 @@ One kernel, :func:`iac_update`, evaluates the identifier, the Bellman error, the
 least-squares critic and the actor of one control step for all m = n*N joints and
 writes θ̂̇; the control law is :func:`mmctl.control.kernels.learner_law` with the actor
 weights (``off = K``), called by the caller, not here (this module calls no kernel of
-another file, so it needs no ``_jit.cache_depends_on``).
+another file; its parameter slots are generated from the declaration in
+:mod:`mmctl.control.learner_params`, registered with ``_jit.cache_depends_on``).
 
 Conventions as in :mod:`mmctl.control.kernels`: joints flattened (j = i*N + s),
 per-joint rows of 2-D arrays, outputs into caller-provided arrays, no allocation.
@@ -28,16 +29,37 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .. import _jit
+from . import learner_params as _lp
+
+# the P_* slots are generated from the declaration: recompile when it changes
+_jit.cache_depends_on(__file__, _lp.__file__)
+
+from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._params import pack_params, slots  # noqa: E402
+from .learner_params import IdentifierActorCriticParams  # noqa: E402
 
 __all__ = ["iac_update", "iac_reset", "new_iac_state", "theta_offsets", "n_weights",
            "P_SIZE", "IS_SIZE", "FS_SIZE", "D_SIZE", "D_DELTA", "D_FHAT", "D_SIGDOT",
            "D_MU", "D_FNN"]
 
-# parameter vector
+# parameter vector: the declared float parameters of IdentifierActorCriticParams in
+# declaration order (mmctl._params.pack_params), then the step tolerance
+_P = slots(IdentifierActorCriticParams)
 (P_LAM, P_Q, P_R, P_W, P_ETA_C, P_NU, P_BETA, P_GMAX, P_GAMMA0, P_ETA_A1, P_ETA_A2,
- P_K_ID, P_ALPHA_ID, P_GAMMA_ID, P_BETA1_ID, P_ETA_F, P_ID_SCALE, P_TOL) = range(18)
-P_SIZE = 18                        # then the Kf identifier powers
+ P_K_ID, P_ALPHA_ID, P_GAMMA_ID, P_BETA1_ID, P_ETA_F, P_ID_SCALE) = _P(
+    "lam", "Q", "R", "w", "p0", "nu", "beta", "gamma_max", "gamma0", "pa_grad", "pa",
+    "k_id", "alpha_id", "gamma_id", "beta1_id", "eta_f", "id_scale")
+P_TOL = _P.size
+P_SIZE = _P.size + 1               # then the Kf identifier powers
+
+
+def kernel_vector(params, dt: float) -> np.ndarray:
+    """The kernel's parameter vector (layout ``P_*``) of an
+    :class:`~mmctl.control.learner_params.IdentifierActorCriticParams` at step ``dt``."""
+    return np.concatenate([pack_params(params), [1e-6 * dt]])
+
+
 # integer state: capture the reference at the next call; number of calls so far
 IS_ARMED, IS_CALLS = range(2)
 IS_SIZE = 2

@@ -22,13 +22,22 @@ Conventions
 
 The operation order of every formula is the one of the numpy code it replaced, so
 results agree with the formulas of the docstrings to the last bits. This module calls
-no kernel of another file, so it needs no ``_jit.cache_depends_on``.
+no kernel of another file; the surfaces' parameter slots (``SA_*``, ``SC1_*``, ...) are
+generated from their declarations in :mod:`mmctl.control.params`, registered with
+``_jit.cache_depends_on`` (the slot numbers are compiled in).
 """
 from __future__ import annotations
 
 import math
 
-from .._jit import njit
+from .. import _jit
+from . import params as _params_decl
+
+_jit.cache_depends_on(__file__, _params_decl.__file__)
+
+from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._params import slots  # noqa: E402
+from .params import AGITSMCParams, Case1Params, Case2Params, Case3Params  # noqa: E402
 
 __all__ = [
     "qppc_beta", "qppc_transform", "surface_eval", "basis_eval", "learner_law",
@@ -47,6 +56,12 @@ DOMAIN_MARGIN = 1e-9
 
 # surface kinds (surface_eval)
 SURF_AGITSMC, SURF_CASE1, SURF_CASE2, SURF_CASE3, SURF_AGITSMC_GAINS, SURF_CASE1_GAIN = range(6)
+# the surfaces' float segments (surface_eval's prm), from their declarations
+SA_A1, SA_A2, SA_B3, SA_P1, SA_P2, SA_EXACT = slots(AGITSMCParams)(
+    "a1", "a2", "b3", "c1", "c2", "input_gain")          # c1, c2 slots: the powers p1, p2
+SC1_K1, SC1_K2, SC1_K3 = slots(Case1Params)("k1", "k2", "k3")
+SC2_K4, SC2_K5 = slots(Case2Params)("k4", "k5")
+SC3_K6, SC3_K7, SC3_K8, SC3_K9, SC3_EPS = slots(Case3Params)("k6", "k7", "k8", "k9", "eps")
 # bases
 BASIS_PAPER, BASIS_SIGMA = 0, 1
 BASIS_FEATURES, BASIS_GRAD_SIGMA, BASIS_GRAD_DQ = 1, 2, 4
@@ -180,7 +195,8 @@ def surface_eval(kind, prm, E, Edot, e, dE, Ht, Z, Zdot, r, state, rho, out):
     """
     m = E.shape[0]
     if kind == SURF_AGITSMC:
-        a1, a2, b3, p1, p2, exact = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5]
+        a1, a2, b3, p1, p2, exact = (prm[SA_A1], prm[SA_A2], prm[SA_B3], prm[SA_P1],
+                                      prm[SA_P2], prm[SA_EXACT])
         for j in range(m):
             b1, b2, db2 = _agitsmc_gains(E[j], e[j], a1, a2, p1, p2)
             u = b1 * Z[j] + b2 * Zdot[j]
@@ -193,7 +209,7 @@ def surface_eval(kind, prm, E, Edot, e, dE, Ht, Z, Zdot, r, state, rho, out):
             out[3, j] = d
         return -1
     if kind == SURF_AGITSMC_GAINS:
-        a1, a2, p1, p2 = prm[0], prm[1], prm[3], prm[4]
+        a1, a2, p1, p2 = prm[SA_A1], prm[SA_A2], prm[SA_P1], prm[SA_P2]
         for j in range(m):
             b1, b2, db2 = _agitsmc_gains(E[j], e[j], a1, a2, p1, p2)
             out[0, j] = b1
@@ -202,10 +218,10 @@ def surface_eval(kind, prm, E, Edot, e, dE, Ht, Z, Zdot, r, state, rho, out):
         return -1
     if kind == SURF_CASE1_GAIN:
         for j in range(m):
-            out[0, j], out[1, j] = _case1_gain(E[j], rho[j], prm[0], prm[1])
+            out[0, j], out[1, j] = _case1_gain(E[j], rho[j], prm[SC1_K1], prm[SC1_K2])
         return -1
     if kind == SURF_CASE1:
-        k1, k2, k3 = prm[0], prm[1], prm[2]
+        k1, k2, k3 = prm[SC1_K1], prm[SC1_K2], prm[SC1_K3]
         for j in range(m):
             gain, ratio = _case1_gain(E[j], rho[j], k1, k2)
             if not ratio < 1.0:
@@ -217,7 +233,7 @@ def surface_eval(kind, prm, E, Edot, e, dE, Ht, Z, Zdot, r, state, rho, out):
             out[3, j] = d
         return -1
     if kind == SURF_CASE2:
-        k4, k5 = prm[0], prm[1]
+        k4, k5 = prm[SC2_K4], prm[SC2_K5]
         for j in range(m):
             d = dE[j]
             out[0, j] = Edot[j] + k4 * state[j]
@@ -226,7 +242,7 @@ def surface_eval(kind, prm, E, Edot, e, dE, Ht, Z, Zdot, r, state, rho, out):
             out[3, j] = d
         return -1
     # SURF_CASE3
-    k6, k7, k8, k9, eps = prm[0], prm[1], prm[2], prm[3], prm[4]
+    k6, k7, k8, k9, eps = prm[SC3_K6], prm[SC3_K7], prm[SC3_K8], prm[SC3_K9], prm[SC3_EPS]
     expo = (k9 - 1.0) / 2.0
     for j in range(m):
         x = E[j]

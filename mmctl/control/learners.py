@@ -42,109 +42,25 @@ Until the first window has filled, θ̂̇ = 0. :meth:`reset_window` clears the w
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import fields
 
 import numpy as np
 
-from .._checks import choice, nonnegative, positive, positive_int
+from .._checks import choice, positive_int
 from .._jit import flat
-from .._kdata import KernelData, ipack, pack
+from .._kdata import KernelData, ipack
+from .._params import pack_params
 from ..errors import ParameterError
 from . import irl_kernels as _irl
 from . import kernels as _k
 from .basis import PaperBasis
 from .iac import IdentifierActorCritic, IdentifierActorCriticParams
+from .learner_params import ActorCriticParams, CNNODPParams
 
 __all__ = [
     "CNNODPParams", "ActorCriticParams", "CNNODP", "ActorCritic", "NoLearner",
     "make_learner", "LEARNER_PARAMS", "LEARNER_CLASSES",
 ]
-
-
-def _check_bool(owner: str, name: str, value: Any) -> None:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ParameterError(f"{owner}.{name} must be true or false, got {value!r}")
-
-
-# --------------------------------------------------------------------------- params
-@dataclass(frozen=True)
-class CNNODPParams:
-    """Critic-only learner parameters (Table 3: λ = 10, p0 = 1, w = 0.1, Tw = 0.05 s,
-    L = 10).
-
-    ``lam`` λ ≥ 0 (feedback gain of the split C* = λσ² + C⁰, eq. 28), ``p0`` > 0
-    learning rate (eq. 35), ``w`` ≥ 0 discount (eq. 22; the paper takes w > 0),
-    ``Tw`` > 0 IRL window (eq. 33), ``L`` ≥ 1 replay samples, ``replay`` on/off (the
-    second sum of eq. 35), ``sample_every`` period (s) at which a window sample is
-    pushed on the FIFO replay stack (``None``: every Tw), ``Q`` ≥ 0 and ``R`` > 0
-    weights of N = Qσ² + Rτ² (paper: 1, 1).
-    """
-
-    lam: float = 10.0
-    p0: float = 1.0
-    w: float = 0.1
-    Tw: float = 0.05
-    L: int = 10
-    replay: bool = True
-    sample_every: float | None = None
-    Q: float = 1.0
-    R: float = 1.0
-
-    def __post_init__(self) -> None:
-        o = "CNNODPParams"
-        nonnegative(o, "lam", self.lam)
-        positive(o, "p0", self.p0)
-        nonnegative(o, "w", self.w)
-        positive(o, "Tw", self.Tw)
-        positive_int(o, "L", self.L)
-        _check_bool(o, "replay", self.replay)
-        if self.sample_every is not None:
-            positive(o, "sample_every", self.sample_every)
-        nonnegative(o, "Q", self.Q)
-        positive(o, "R", self.R)
-
-    @property
-    def sample_period(self) -> float:
-        """Replay sampling period: ``sample_every`` or, if None, ``Tw``."""
-        return float(self.Tw if self.sample_every is None else self.sample_every)
-
-
-@dataclass(frozen=True)
-class ActorCriticParams:
-    """Actor-critic baseline parameters (A-9, see :class:`ActorCritic`).
-
-    ``lam``, ``w``, ``Tw``, ``Q``, ``R`` as in :class:`CNNODPParams`; ``p0`` > 0 the
-    critic rate (α_c), ``pa`` > 0 the actor rate (α_a). The baseline has no replay,
-    so it has no ``L``, ``replay`` or ``sample_every`` (a scenario that sets them
-    under ``kind = 'actor_critic'`` is rejected: they would be silently ignored).
-    """
-
-    lam: float = 10.0
-    p0: float = 1.0
-    pa: float = 1.0
-    w: float = 0.1
-    Tw: float = 0.05
-    Q: float = 1.0
-    R: float = 1.0
-
-    def __post_init__(self) -> None:
-        o = "ActorCriticParams"
-        nonnegative(o, "lam", self.lam)
-        positive(o, "p0", self.p0)
-        positive(o, "pa", self.pa)
-        nonnegative(o, "w", self.w)
-        positive(o, "Tw", self.Tw)
-        nonnegative(o, "Q", self.Q)
-        positive(o, "R", self.R)
-
-    @classmethod
-    def from_cnnodp(cls, p: CNNODPParams, **kw) -> "ActorCriticParams":
-        """Same λ, critic rate, w, Tw, Q, R as a CNNODP parameter set (actor rate
-        ``pa`` defaults to p0)."""
-        base = dict(lam=p.lam, p0=p.p0, pa=p.p0, w=p.w, Tw=p.Tw, Q=p.Q, R=p.R)
-        base.update(kw)
-        return cls(**base)
 
 
 from .irl_window import IRLWindow as _IRLWindow  # noqa: E402
@@ -236,7 +152,8 @@ class _LearnerBase:
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: float ``[lam, R, p0, pa]``, int ``[law, kind, policy offset, K,
+        """Kernel data: float the declared parameters (``[lam, p0, R]``, ``pa`` for the
+        actor-critic; :func:`~mmctl._params.pack_params`), int ``[law, kind, policy offset, K,
         n_weights]`` (slots ``LR_*``/``ILR_*`` of :mod:`mmctl.control.step_kernels`);
         ``memory`` the IRL window's arrays (ring, wd, ist, fst), updated in place by the
         step, so the learner holds the same history after a run as after calling
@@ -244,7 +161,7 @@ class _LearnerBase:
         p = self.params
         law, kind, off = self._kernel_codes
         win = self._win
-        return KernelData(prm=pack(p.lam, p.R, p.p0, getattr(p, "pa", 0.0)),
+        return KernelData(prm=pack_params(p),
                           iprm=ipack(law, kind, off * self.K, self.K, self.n_weights),
                           memory=(win.ring, win.wd, win.ist, win.fst))
 
@@ -451,12 +368,13 @@ class NoLearner(_LearnerBase):
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: ``[lam, R, 0, 0]``, ``[LAW_FEEDBACK, -1, 0, 0, 0]``, an empty
-        window (the step calls no learner update)."""
+        """Kernel data: the parameter set's declared parameters (``lam``, ``R`` at their
+        slots), ``[LAW_FEEDBACK, -1, 0, 0, 0]``, an empty window (the step calls no
+        learner update)."""
         p = self.params
         m = self.shape[0] * self.shape[1]
         mem = _irl.new_window_state(m, 0, 1, 0, False, self.dt, 0.0, 0.0, 0.0, 1.0, 1.0, None)
-        return KernelData(prm=pack(p.lam, p.R, 0.0, 0.0),
+        return KernelData(prm=pack_params(p),
                           iprm=ipack(_k.LAW_FEEDBACK, -1, 0, 0, 0), memory=mem)
 
     def sync_from_kernel(self) -> None:

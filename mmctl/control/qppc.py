@@ -21,24 +21,23 @@ have common parameters in Table 3: β0 = 10, β∞ = 0.5, Ta = 20 s).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from .._checks import finite, positive
+from .._checks import finite
 from .._jit import flat
-from .._kdata import KernelData, pack
+from .._kdata import KernelData
+from .._params import pack_params
 from ..errors import DomainError, ParameterError
 from . import kernels as _k
+from .params import QPPC_EDGES, QPPCParams
 
 __all__ = ["QPPCParams", "QPPC", "QPPCOutput", "DOMAIN_MARGIN", "QPPC_EDGES"]
 
 #: the transform is declared out of its domain when |arctan(E)|/β >= π/2 − DOMAIN_MARGIN
 #: (keeps tan(arctan(E)/β) <= ~1/DOMAIN_MARGIN = 1e9, finite and usable)
 DOMAIN_MARGIN = 1e-9
-#: laws at the QPPC domain edge (QPPCParams.edge)
-QPPC_EDGES = ("stop", "saturate")
 
 
 class QPPCOutput(NamedTuple):
@@ -50,39 +49,6 @@ class QPPCOutput(NamedTuple):
     R: np.ndarray
     beta: float
     beta_dot: float
-
-
-@dataclass(frozen=True)
-class QPPCParams:
-    """Performance function parameters (eq. 14; Table 3: β0 = 10, β∞ = 0.5, Ta = 20 s).
-
-    Requires β0 > 0, β∞ > 0, β∞ < β0 and Ta > 0.
-
-    ``edge`` is the law at the domain edge (docs/reproduction.md R-8): ``"stop"`` (the
-    paper: the transform is undefined there, the simulator stops with the diagnosis)
-    or ``"saturate"``: arctan(E)/β is clamped at ±(π/2 − ``edge_margin``), so Z stays
-    finite (|Z| <= cot(edge_margin)) and the command bounded, a law a real controller
-    can run when a disturbance or fault pushes E to the envelope.
-    """
-
-    beta0: float = 10.0
-    beta_inf: float = 0.5
-    Ta: float = 20.0
-    edge: str = "stop"
-    edge_margin: float = 0.5
-
-    def __post_init__(self) -> None:
-        if self.edge not in QPPC_EDGES:
-            raise ParameterError(f"QPPCParams.edge must be one of {QPPC_EDGES}, got {self.edge!r}")
-        if not (isinstance(self.edge_margin, (int, float)) and 0.0 < self.edge_margin < 1.0):
-            raise ParameterError(f"QPPCParams.edge_margin must be in (0, 1) rad, "
-                                 f"got {self.edge_margin!r}")
-        positive("QPPCParams", "beta0", self.beta0)
-        positive("QPPCParams", "beta_inf", self.beta_inf)
-        positive("QPPCParams", "Ta", self.Ta)
-        if not self.beta_inf < self.beta0:
-            raise ParameterError(
-                f"QPPCParams.beta_inf must be < beta0 (= {self.beta0!r}), got {self.beta_inf!r}")
 
 
 class QPPC:
@@ -97,10 +63,10 @@ class QPPC:
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: ``[beta0, beta_inf, Ta, edge margin (0 = stop)]`` (slots
+        """Kernel data: the declared parameters (:func:`~mmctl._params.pack_params`:
+        ``[beta0, beta_inf, Ta, edge margin (0 = stop)]``, slots
         ``mmctl.control.step_kernels.QP_*``)."""
-        p = self.params
-        return KernelData(prm=pack(p.beta0, p.beta_inf, p.Ta, self.edge_value))
+        return KernelData(prm=pack_params(self.params))
 
     @property
     def edge_value(self) -> float:

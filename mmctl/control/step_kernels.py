@@ -30,12 +30,17 @@ from .. import _jit
 from . import iac_kernels as _iac
 from . import irl_kernels as _irl
 from . import kernels as _ck
+from . import learner_params as _lp
+from . import params as _cp
 
-# this module's cached machine code embeds the law kernels: recompile when they change
-_jit.cache_depends_on(__file__, _ck.__file__, _irl.__file__, _iac.__file__)
+# this module's cached machine code embeds the law kernels and the slot numbers
+# generated from the parameter declarations: recompile when they change
+_jit.cache_depends_on(__file__, _ck.__file__, _irl.__file__, _iac.__file__, _cp.__file__,
+                      _lp.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
-from .irl_kernels import LEARN_IAC, learner_update  # noqa: E402
+from .._params import common_slots, islots, option_codes, slots  # noqa: E402
+from .irl_kernels import LEARN_ACTOR_CRITIC, LEARN_IAC, learner_update  # noqa: E402
 from .kernels import (BASIS_FEATURES, BASIS_GRAD_SIGMA, COMP_COMMAND,  # noqa: E402
                       COMP_DERIVATIVES, COMP_PROJECT, SURF_AGITSMC, basis_eval,
                       comp_boundary, compensation_eval, fault_apply, learner_law,
@@ -51,11 +56,15 @@ __all__ = [
 # Every component's segment of the engine's arenas (``KernelData``, mmctl._kdata),
 # its slots named here, next to the kernels that read them. The component classes
 # build the segments (``kernel_data()``); nothing outside this module, the fused
-# simulation step (mmctl.sim.kernels) and the component's class reads a slot.
+# simulation step (mmctl.sim.kernels) and the component's class reads a slot. The
+# slots of declared parameters are generated from the declarations
+# (mmctl._params.slots: the float segment is pack_params(params), in declaration
+# order); the others (codes, derived sizes) are numbered here.
 #
 # QPPC (mmctl.control.qppc.QPPC):            float [beta0, beta_inf, Ta, edge margin
 #                                            (0: stop at the domain edge)]
-QP_BETA0, QP_BETA_INF, QP_TA, QP_EDGE = range(4)
+QP_BETA0, QP_BETA_INF, QP_TA, QP_EDGE = slots(_cp.QPPCParams)("beta0", "beta_inf", "Ta",
+                                                             "edge_margin")
 # surface (mmctl.control.surfaces):          float [the kind's parameters, see
 #                                            surface_eval], int [kind, uses QPPC,
 #                                            acts on QPPC's Z]
@@ -63,17 +72,22 @@ ISF_KIND, ISF_USES_QPPC, ISF_CASE_QPPC = range(3)
 # basis (mmctl.control.basis):               float [eps, scale, powers (K)], int [kind, K]
 BS_EPS, BS_SCALE, BS_POW = range(3)
 IBS_KIND, IBS_K = range(2)
-# learner (mmctl.control.learners):          float [lam, R, p0, pa],
-#                                            int [law, learner kind (-1: none), weight
-#                                            offset of the policy, K, n_weights]
-LR_LAM, LR_R, LR_P0, LR_PA = range(4)
-#: the identifier-actor-critic appends its kernel vector (iac_kernels.P_*) and its Kf
-#: identifier powers; its memory is (diag (1, m, D_SIZE), unused, ist, [fst | ref (m)])
-LR_IAC = 4
+# learner (mmctl.control.learners):          float [lam, p0, R, (pa), ...: the kind's
+#                                            declared parameters], int [law, learner
+#                                            kind (-1: none), weight offset of the
+#                                            policy, K, n_weights]
+_LEARNERS = (_lp.CNNODPParams, _lp.ActorCriticParams, _lp.IdentifierActorCriticParams)
+LR_LAM, LR_P0, LR_R = common_slots(_LEARNERS, "lam", "p0", "R")
+LR_PA = common_slots(_LEARNERS[1:], "pa")[0]            # actor-critic kinds only
+#: the identifier-actor-critic's segment is its kernel vector (iac_kernels.P_*: its
+#: declared parameters, then the step tolerance) and its Kf identifier powers; its
+#: memory is (diag (1, m, D_SIZE), unused, ist, [fst | ref (m)])
+LR_IAC = 0
 ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = range(5)
 # compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor, ν], int [enabled]
-CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU = range(6)
-ICP_ENABLED = 0
+CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU = slots(_cp.FaultCompensationParams)(
+    "k11", "k12", "k21", "k22", "boundary_floor", "rate_bound")
+(ICP_ENABLED,) = islots(_cp.FaultCompensationParams)("enabled")
 # controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
 ICT_EFFORT = 0
 # feed-forward (mmctl.control.feedforward):  int [active, kind (FF_*)]
@@ -81,8 +95,9 @@ IFF_ACTIVE, IFF_KIND = range(2)
 FF_NONE, FF_GRAVITY, FF_NONLINEAR, FF_INVERSE_DYNAMICS = range(4)
 # actuators (mmctl.control.actuators):        int [saturate, anti-windup, mode];
 #                                            float [limit (m)]
-IAC_SATURATE, IAC_ANTIWINDUP, IAC_MODE = range(3)
-AC_MODE_CLAMP, AC_MODE_SCALE = range(2)
+IAC_SATURATE, IAC_ANTIWINDUP, IAC_MODE = islots(_cp.ActuatorParams)("saturate", "antiwindup",
+                                                                   "mode")
+AC_MODE_CLAMP, AC_MODE_SCALE = option_codes(_cp.ActuatorParams, "mode")("clamp", "scale")
 AC_LIMIT = 0
 # faults (mmctl.control.faults.ActuatorFaults): int [count]; float per fault
 #                                            [Phi, bias, amp, omega, onset, mask (m)]
@@ -197,8 +212,9 @@ def controller_calc(t, qp, sfs, sfi, bss, bsi, lrs, lri, cps, cpi, cti, q, dq, q
                         lrs[pe:], ist, fst[0:_iac.FS_SIZE], fst[_iac.FS_SIZE:_iac.FS_SIZE + m],
                         ring[0], TH[TH_THETA_DOT])
     elif learn >= 0:                                           # eqs. 34-35 (records)
+        pa = lrs[LR_PA] if learn == LEARN_ACTOR_CRITIC else 0.0
         learner_update(learn, t, sigma, eff, phi, theta, ring, wd, ist, fst,
-                       lrs[LR_P0], lrs[LR_PA], TH[TH_THETA_DOT])
+                       lrs[LR_P0], pa, TH[TH_THETA_DOT])
     return CTRL_OK, -1, beta, env
 
 

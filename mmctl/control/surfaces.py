@@ -30,16 +30,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from .._checks import choice, nonnegative, positive
+from .._checks import choice
 from .._jit import flat
 from .._kdata import KernelData, ipack
+from .._params import pack_params
 from ..errors import DomainError, ParameterError
 from . import kernels as _k
+from .params import (ERROR_READINGS, AGITSMCParams, Case1Params, Case2Params,  # noqa: F401
+                     Case3Params)
 
 __all__ = [
     "SurfaceOutput", "AGITSMCParams", "Case1Params", "Case2Params", "Case3Params",
@@ -49,9 +51,6 @@ __all__ = [
 
 _TWO_OVER_PI = 2.0 / math.pi
 
-#: A-7: which error the comparison surfaces act on: the raw E = q − q̂ (as printed),
-#: or QPPC's transformed error Z (so that only the surface differs from AGITSMC)
-ERROR_READINGS = ("raw", "qppc")
 
 
 class SurfaceOutput(NamedTuple):
@@ -112,137 +111,13 @@ def _kernel(kind: int, prm: np.ndarray, shape: tuple, E=None, Edot=None, e=None,
 
 
 def _kernel_params(surface) -> np.ndarray:
-    """The surface's parameters as the float64 vector surface_eval reads (cached for
-    the current ``surface.params`` object)."""
+    """The surface's parameters as the float64 vector surface_eval reads (the declared
+    parameters in order, :func:`~mmctl._params.pack_params`; cached for the current
+    ``surface.params`` object)."""
     cached = surface.__dict__.get("_kprm")
     if cached is None or cached[0] is not surface.params:
-        p = surface.params
-        if isinstance(p, AGITSMCParams):
-            p1, p2 = p.exponents()
-            vals = (p.a1, p.a2, p.b3, p1, p2, 1.0 if p.input_gain == "exact" else 0.0)
-        elif isinstance(p, Case1Params):
-            vals = (p.k1, p.k2, p.k3)
-        elif isinstance(p, Case2Params):
-            vals = (p.k4, p.k5)
-        else:
-            vals = (p.k6, p.k7, p.k8, p.k9, p.eps)
-        cached = surface.__dict__["_kprm"] = (p, np.array(vals, dtype=np.float64))
+        cached = surface.__dict__["_kprm"] = (surface.params, pack_params(surface.params))
     return cached[1]
-
-
-# --------------------------------------------------------------------------- params
-@dataclass(frozen=True)
-class AGITSMCParams:
-    """Parameters of AGITSMC (eqs. 20-21; Table 3: a1 = 10, a2 = 7, b3 = 0.2, c1 = c2 = 2).
-
-    ``gain_exponent`` (A-4): ``'2c'`` (default, the printed
-    ``b1 = a1 / (2 − Et²)^(2 c1)``, so ``a1/2^(2c1) ≤ b1 < a1``) or ``'c'``
-    (``b1 = a1 / (2 − Et²)^c1``, bound ``a1/2^c1``). Same for b2 with c2.
-
-    ``input_gain``: ``'paper'`` (default, eq. 21: ``F = b2 r Ht``, which treats the
-    ḃ2 Ż term as part of f) or ``'exact'`` (``F = (b2 r + (∂b2/∂e) Ż) Ht``, the true
-    ∂σ̇/∂τ: b2 depends on e = q̇ − v, so ḃ2 contains q̈ and hence τ). The two agree at
-    e = 0; the paper's F is always > 0, the exact one need not be.
-
-    Requires a1, a2, c1, c2 > 0 and b3 ≥ 0.
-    """
-
-    a1: float = 10.0
-    a2: float = 7.0
-    b3: float = 0.2
-    c1: float = 2.0
-    c2: float = 2.0
-    gain_exponent: str = "2c"
-    input_gain: str = "paper"
-
-    def __post_init__(self) -> None:
-        o = "AGITSMCParams"
-        positive(o, "a1", self.a1)
-        positive(o, "a2", self.a2)
-        nonnegative(o, "b3", self.b3)
-        positive(o, "c1", self.c1)
-        positive(o, "c2", self.c2)
-        choice(o, "gain_exponent", self.gain_exponent, ("2c", "c"))
-        choice(o, "input_gain", self.input_gain, ("paper", "exact"))
-
-    def exponents(self) -> tuple[float, float]:
-        """(p1, p2): the powers of (2 − Et²) in b1, b2 under ``gain_exponent``."""
-        m = 2.0 if self.gain_exponent == "2c" else 1.0
-        return m * float(self.c1), m * float(self.c2)
-
-
-@dataclass(frozen=True)
-class Case1Params:
-    """Case 1 (ref. 13, Table 4: k1 = 7, k2 = k3 = 2), read as (A-8)::
-
-        ϑ = Ė + k1 ρ^k2 / (ρ^k2 − |E|^k2) · sig^k3(E)
-
-    a barrier gain equal to k1 at E = 0 (and for ρ = ∞) that grows without bound as
-    |E| → ρ. Requires k1, k2, k3 > 0 (the paper states k2, k3 > 1; not enforced).
-    """
-
-    k1: float = 7.0
-    k2: float = 2.0
-    k3: float = 2.0
-    error: str = "raw"
-
-    def __post_init__(self) -> None:
-        choice("Case1Params", "error", self.error, ERROR_READINGS)
-        positive("Case1Params", "k1", self.k1)
-        positive("Case1Params", "k2", self.k2)
-        positive("Case1Params", "k3", self.k3)
-
-
-@dataclass(frozen=True)
-class Case2Params:
-    """Case 2 (ref. 12, Table 4: k4 = 0.2, k5 = 2): ϑ = Ė + k4 ∫₀ᵗ sig^k5(E) dr.
-
-    Requires k4, k5 > 0.
-    """
-
-    k4: float = 0.2
-    k5: float = 2.0
-    error: str = "raw"
-
-    def __post_init__(self) -> None:
-        choice("Case2Params", "error", self.error, ERROR_READINGS)
-        positive("Case2Params", "k4", self.k4)
-        positive("Case2Params", "k5", self.k5)
-
-
-@dataclass(frozen=True)
-class Case3Params:
-    """Case 3 (ref. 11, Table 4: k6 = 9, k8 = 7, k7 = k9 = 2)::
-
-        ϑ = E + k6 sig^k7(E) + k8 sig^k9(Ė),   ∂ϑ/∂q̇ = k8 k9 |Ė|^(k9 − 1)
-
-    ``eps`` regularises the input gain, ``∂ϑ/∂q̇ ≈ k8 k9 (Ė² + eps²)^((k9 − 1)/2)``:
-    for k9 > 1 the exact gain vanishes at Ė = 0 (no control authority through F), for
-    k9 < 1 it is infinite; with eps > 0 it stays positive and finite. ``eps = 0`` gives
-    the exact gain and is rejected for k9 < 1.
-
-    Requires k6 ≥ 0, k7, k8, k9 > 0, eps ≥ 0.
-    """
-
-    k6: float = 9.0
-    k7: float = 2.0
-    k8: float = 7.0
-    k9: float = 2.0
-    eps: float = 1e-3
-    error: str = "raw"
-
-    def __post_init__(self) -> None:
-        choice("Case3Params", "error", self.error, ERROR_READINGS)
-        o = "Case3Params"
-        nonnegative(o, "k6", self.k6)
-        positive(o, "k7", self.k7)
-        positive(o, "k8", self.k8)
-        positive(o, "k9", self.k9)
-        nonnegative(o, "eps", self.eps)
-        if self.k9 < 1.0 and self.eps == 0.0:
-            raise ParameterError(
-                f"{o}.eps must be > 0 when k9 < 1 (the input gain k8 k9 |Ė|^(k9-1) is "
-                f"infinite at Ė = 0), got eps = {self.eps!r} with k9 = {self.k9!r}")
 
 
 # -------------------------------------------------------------------------- surfaces

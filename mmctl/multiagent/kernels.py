@@ -11,16 +11,27 @@ from __future__ import annotations
 
 import math
 
-from .._jit import njit
+from .. import _jit
+from . import params as _params_decl
+
+# the OB_* gain slots are generated from the declaration: recompile when it changes
+_jit.cache_depends_on(__file__, _params_decl.__file__)
+
+from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._params import slots  # noqa: E402
+from .params import ObserverParams  # noqa: E402
 
 __all__ = ["leader_signal", "leader_calc", "observer_calc"]
 
 # ---- the leader's kernel-data segment (SinusoidLeader.kernel_data): [A (N), w (N), c (N)]
 # ---- the observer's segments (DistributedObserver.kernel_data), the information
 #      matrix 𝓗 = L + B in CSR form (rows in order, columns increasing):
-#      float: [g1, g2, g3, g4, b (n), 𝓗 values (nnz), LU of 𝓗 (n*n, coupled form only)]
+#      float: [g1, g2, g3, g4 (the declared parameters), b (n), 𝓗 values (nnz),
+#              LU of 𝓗 (n*n, coupled form only)]
 #      int:   [n, coupled, nnz, row pointers (n+1), column indices (nnz), pivots (n)]
-OB_G1, OB_G2, OB_G3, OB_G4, OB_B = range(5)
+_OB = slots(ObserverParams)
+OB_G1, OB_G2, OB_G3, OB_G4 = _OB("g1", "g2", "g3", "g4")
+OB_B = _OB.size
 IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = range(4)
 
 

@@ -35,42 +35,18 @@ eigenvalues μ of 𝓗 have positive real part (each μ gives the roots of
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from scipy.linalg import lu_factor
 
-from .._checks import choice, positive
 from ..errors import ParameterError
 from .graph import CommGraph
 from .._kdata import KernelData, ipack, pack
+from .._params import pack_params
 from .kernels import observer_calc
 from .leader import LeaderSignal
+from .params import H_LAWS, ObserverParams  # noqa: F401
 
 __all__ = ["ObserverParams", "DistributedObserver"]
-
-H_LAWS = ("closed", "coupled")
-
-
-@dataclass(frozen=True)
-class ObserverParams:
-    """Observer gains g1..g4 > 0 (Table 3: 5, 4, 7, 8) and the ḣ-law form.
-
-    ``h_law='closed'``: ḣ_i = ḣ_0 − g4 (h_i − h_0); ``'coupled'``: solve eq. 8 as
-    the linear system 𝓗 ḣ = −g4 𝓗 (h − 1 h_0) + B 1 ḣ_0. Both give the same ḣ.
-    """
-
-    g1: float = 5.0
-    g2: float = 4.0
-    g3: float = 7.0
-    g4: float = 8.0
-    h_law: str = "closed"
-
-    def __post_init__(self) -> None:
-        for name in ("g1", "g2", "g3", "g4"):
-            positive("ObserverParams", name, getattr(self, name))
-        choice("ObserverParams", "h_law", self.h_law, H_LAWS)
-
 
 class DistributedObserver:
     """Eqs. 6-8 for n followers (``graph.n``) and any number N of joints.
@@ -108,7 +84,7 @@ class DistributedObserver:
             lu_flat, piv = np.ascontiguousarray(lu).ravel(), np.asarray(piv, dtype=np.int64)
         else:
             lu_flat, piv = np.zeros(0), np.arange(n, dtype=np.int64)
-        prm = pack(p.g1, p.g2, p.g3, p.g4, self._b[:, 0], H[rows, cols], lu_flat)
+        prm = pack(pack_params(p), self._b[:, 0], H[rows, cols], lu_flat)
         iprm = ipack(n, int(self._lu is not None), rows.size, ptr, cols, piv)
         return KernelData(prm=prm, iprm=iprm)
 

@@ -9,16 +9,25 @@ non-finite numbers are rejected everywhere.
 
 Adding a key
 ------------
+A component parameter (``[qppc]``, ``[compensation]``, ``[observer]``,
+``[surface.<kind>]``, ``[learner]``, ``[actuators]``, ``[disturbance_observer]``) is
+declared once, in the component's parameter dataclass, with
+:func:`mmctl._params.param` (default, range or options, unit, doc): its key, its check
+and message here (:func:`checker_for_param`), its kernel slot, its line in the
+resolved-scenario dump and its row in ``docs/scenarios.md`` all come from that
+declaration (docs/architecture.md, "One declaration per parameter"). An entry of
+:data:`SECTION_KEYS` for a component section only refines the check for scenario files.
+
+A key of the experiment's own sections:
+
 1. add the field (with its default) to the section's dataclass in
-   :mod:`mmctl.sim.scenario_config` (or to the component's parameter dataclass);
+   :mod:`mmctl.sim.scenario_config`;
 2. add one line to the section's table in :data:`SECTION_KEYS`, e.g.::
 
        SECTION_KEYS["plant"]["friction"] = Vector(scalar=True)  # a number or one per joint
 
-   (or call :func:`add_key` from your own module). Component sections
-   (``[surface.<kind>]``, ``[learner]``, ``[observer]``, ``[qppc]``,
-   ``[compensation]``, ``[[faults]]``) derive their keys from the parameter
-   dataclass's fields; an entry here only refines the check (a range).
+   (or call :func:`add_key` from your own module). ``[[faults]]`` derives its keys from
+   :class:`~mmctl.control.faults.FaultParams`'s fields (refined here).
 
 Adding a section: define its dataclass (the experiment's own sections are in
 :mod:`mmctl.sim.scenario_config`), add it to :data:`mmctl.sim.scenario.SECTIONS`
@@ -34,9 +43,11 @@ from collections.abc import Callable
 from typing import Any
 
 from .._checks import MAX_MAGNITUDE, MAX_REPLAY, MAX_WINDOW_SAMPLES
+from .._params import KINDS, OneOf, Param, Range
 
 __all__ = ["Bad", "Number", "Integer", "Bool", "Choice", "Text", "Vector", "ListOf",
-           "Selection", "Table", "SECTION_KEYS", "add_key", "toml_repr", "checker_for_field"]
+           "Selection", "Table", "SECTION_KEYS", "add_key", "toml_repr", "checker_for_field",
+           "checker_for_param"]
 
 
 class Bad(Exception):
@@ -361,17 +372,42 @@ _BY_ANNOTATION = {"float": Number(), "int": Integer(), "bool": Bool(), "str": Te
                   "float | None": Number()}
 
 
+def checker_for_param(p: Param) -> Callable:
+    """The schema checker of a declared parameter (:mod:`mmctl._params`): its kind and
+    its declared range or options, worded as the other keys' checks."""
+    r = p.check if isinstance(p.check, Range) else None
+    if p.kind in ("float", "float?"):
+        return Number() if r is None else Number(lo=r.lo, hi=r.hi, lo_open=r.lo_open,
+                                                 hi_open=r.hi_open, inf_ok=r.inf_ok)
+    if p.kind in ("int", "ints"):
+        lo = None if r is None or r.lo is None else int(r.lo)
+        hi = None if r is None or r.hi is None else int(r.hi)
+        elem = Integer(lo=lo, hi=hi)
+        return elem if p.kind == "int" else ListOf(elem, min_len=1, max_len=64)
+    if p.kind == "bool":
+        return Bool()
+    return Choice(p.check.options) if isinstance(p.check, OneOf) else Text()
+
+
 def checker_for_field(section: str, f: dataclasses.Field, *more: str) -> Callable:
-    """The checker of a component field: the entry of :data:`SECTION_KEYS` if any,
-    else one from the field's annotation (``float`` -> finite number, ``int`` ->
-    integer, ``bool``, ``str``); the component's own ``__post_init__`` then checks
-    ranges and the loader translates its message to the TOML key."""
+    """The checker of a component field: the entry of :data:`SECTION_KEYS` if any (a
+    refinement for scenario files), else the field's declaration
+    (:func:`checker_for_param`), else one from its annotation (``float`` -> finite
+    number, ``int`` -> integer, ``bool``, ``str``)."""
     for sec in (section, *more):
         spec = SECTION_KEYS.get(sec, {}).get(f.name)
         if spec is not None:
             return spec
+    p = f.metadata.get("param")
+    if p is not None:
+        return checker_for_param(_param_of_field(f, p))
     ann = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
     return _BY_ANNOTATION.get(ann, lambda v: v)
+
+
+def _param_of_field(f: dataclasses.Field, p: Param) -> Param:
+    ann = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+    return dataclasses.replace(p, name=f.name, kind=KINDS.get(ann, "float"), default=f.default)
 
 
 def add_key(section: str, key: str, checker: Callable) -> None:
@@ -458,17 +494,10 @@ SECTION_KEYS: dict[str, dict[str, Callable]] = {
                     "phase": Number(), "scale": Choice(("torque", "effort_limit"))},
     "feedforward": {"kind": Choice(("none", "gravity", "nonlinear", "inverse_dynamics")),
                     "scale": _NONNEG},
-    "actuators": {"saturate": Bool(), "effort_scale": Number(lo=0.0, hi=100.0, lo_open=True),
-                  "antiwindup": Bool(), "mode": Choice(("clamp", "scale"))},
     "plant": {"mass_error": Number(lo=0.0, hi=1.0, hi_open=True), "viscous": _NONNEG,
               "coulomb": _NONNEG, "coulomb_velocity": _POS, "seed": Integer(lo=0)},
-    "disturbance_observer": {"bandwidth": Number(lo=0.0, hi=1e6)},
-    "compensation": {"rate_bound": Number(lo=0.0, lo_open=True, inf_ok=True)},
-    "qppc": {"edge": Choice(("stop", "saturate")),
-             "edge_margin": Number(lo=0.0, hi=1.0, lo_open=True, hi_open=True)},
-    # component sections: refinements only
-    "learner": {"L": Integer(lo=1, hi=MAX_REPLAY), "Tw": _POS, "sample_every": _POS},
-    "surface.case3": {"eps": _POS},
+    # component sections (declared parameters, mmctl._params): refinements only
+    "surface.case3": {"eps": _POS},     # a scenario asks eps > 0 (the class allows 0, k9 >= 1)
     "faults": {"arms": Selection("arm"), "joints": Selection("joint"), "onset": _NONNEG},
 }
 
