@@ -161,7 +161,8 @@ def atomic_save_npz(path: str | os.PathLike, arrays: dict) -> Path:
 MARKER = "COMPLETE"
 #: names (fnmatch patterns) of the files a result folder of ``mmctl run`` holds; a
 #: folder holding only these (or holding the marker) is mmctl's and may be replaced
-RUN_FILES = (MARKER, "meta.json", "metrics.json", "trajectory.npz", "fig[0-9][0-9]*.png",
+RUN_FILES = (MARKER, "meta.json", "metrics.json", "trajectory.npz", "scenario.toml",
+             "fig[0-9][0-9]*.png",
              "formation*.html", ".*.tmp", ".*.npz", ".*.png", ".*.html")
 _STAGE, _OLD = "staging", "old"
 #: room the staging names need beside the target's own name (NAME_MAX is 255 bytes)

@@ -8,8 +8,11 @@
   its cache entry is only invalidated when its *own* file changes. A module that calls
   kernels of other modules (``mmctl.sim.kernels`` calls the multiagent and control
   kernels) registers those files here, *before* defining its functions; its cache
-  entries are then stamped with the content hashes of all of them, so editing a
-  dependency recompiles the caller instead of silently running stale code.
+  entries are then stamped with the content hashes of all of them (and of the files
+  those register in turn: the stamp is transitive, :func:`dependency_closure`), so
+  editing a dependency recompiles the caller instead of silently running stale code.
+  A kernel module whose slot constants are generated from a parameter declaration in
+  another file (:mod:`mmctl._params`) registers that file too.
 * :func:`flat` is the array adapter the component classes use to call a kernel with
   numpy broadcasting semantics: every kernel takes C-contiguous float64 1-D arrays (one
   compiled specialisation per kernel, whatever the caller's shapes).
@@ -22,7 +25,7 @@ import os
 import numpy as np
 from numba import njit as _numba_njit
 
-__all__ = ["njit", "cache_depends_on", "flat", "flat_like", "entry_point"]
+__all__ = ["njit", "cache_depends_on", "dependency_closure", "flat", "flat_like", "entry_point"]
 
 #: absolute source path of a kernel module -> absolute paths of the files it calls into
 _DEPENDENCIES: dict[str, tuple[str, ...]] = {}
@@ -45,6 +48,21 @@ def cache_depends_on(module_file: str, *dependency_files: str) -> None:
 
 
 _HASHES: dict[tuple, bytes] = {}
+
+
+def dependency_closure(module_file: str) -> tuple[str, ...]:
+    """Every file the module's cache entries are stamped with: its registered
+    dependencies, theirs, and so on (a registered dependency that is itself registered
+    brings its own files: the stamp is transitive), in first-seen order."""
+    out: list[str] = []
+    todo = list(_DEPENDENCIES.get(os.path.abspath(module_file), ()))
+    while todo:
+        f = todo.pop(0)
+        if f in out or f == os.path.abspath(module_file):
+            continue
+        out.append(f)
+        todo.extend(_DEPENDENCIES.get(f, ()))
+    return tuple(out)
 
 
 def _content_hash(path: str) -> bytes:
@@ -87,7 +105,7 @@ def _install_locators() -> None:
 
         def get_source_stamp(self):
             own = super().get_source_stamp()
-            deps = _DEPENDENCIES.get(os.path.abspath(self._py_file), ())
+            deps = dependency_closure(self._py_file)
             return (own,) + tuple(_content_hash(p) for p in deps)
 
     variants = [type("Dependency" + b.__name__, (_DependencyStamp, b), {}) for b in base_classes]

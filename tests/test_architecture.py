@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1] / "mmctl"
 
 #: top-level subpackage / module -> layer (a lower layer never imports a higher one)
-LAYERS = {"errors": 0, "_checks": 0, "_io": 0, "_jit": 0, "_kdata": 0,
+LAYERS = {"errors": 0, "_checks": 0, "_io": 0, "_jit": 0, "_kdata": 0, "_params": 0,
           "models": 1, "multiagent": 2, "control": 3, "plants": 3.5, "sim": 4, "analysis": 5,
           "viz": 5, "campaign": 6, "study": 7, "cli": 8, "__main__": 9}
 

@@ -127,8 +127,7 @@ CASES = [
     ({"formation": {"arms": ["R-1", "R-9"] + ["R-1"] * 5}}, '[formation] arms[2] = "R-9"'),
     # component range checks, reworded with the TOML key
     ({"qppc": {"beta_inf": 20.0}}, "[qppc] beta_inf = 20.0: must be < beta0"),
-    ({"surface": {"agitsmc": {"a1": -1.0}}}, "[surface.agitsmc] a1 = -1.0: must be a finite "
-                                             "number > 0"),
+    ({"surface": {"agitsmc": {"a1": -1.0}}}, "[surface.agitsmc] a1 = -1.0: must be a number > 0"),
     ({"surface": {"a2": 0}}, "[surface] a2 = 0"),
     ({"learner": {"Tw": 1e-5}}, "[learner] Tw = 1e-05: must be >= [simulation] dt"),
     ({"learner": {"basis": "sigma", "basis_options": {"K": 2, "powers": [2]}}},

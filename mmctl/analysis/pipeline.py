@@ -10,11 +10,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .._io import atomic_save_npz, atomic_write_json, check_out_dir, staged_dir
+from .._io import (atomic_save_npz, atomic_write_json, atomic_write_text, check_out_dir,
+                  staged_dir)
 from ..errors import MmctlError, ScenarioError
 from ..models.table2 import TABLE2
 from ..sim.engine import SimulationResult, System, simulate
 from ..sim.scenario import Scenario, check_dof, horizon_steps
+from ..sim.scenario_dump import dump_scenario, provenance
 from .metrics import compute_metrics
 
 
@@ -25,12 +27,17 @@ def default_out_dir(scenario: Scenario) -> Path:
 def save_result(res: SimulationResult, out_dir: Path, *, figures: bool = True,
                 html: bool = False, force: bool = False) -> dict:
     """Write ``res`` into ``out_dir`` as one unit (staged folder, swapped in at the
-    end); returns the metrics dict. ``force``: replace a folder holding files mmctl
+    end): ``trajectory.npz``, ``scenario.toml`` (the fully resolved scenario,
+    :mod:`mmctl.sim.scenario_dump`), ``meta.json`` (with the versions and git commit,
+    :func:`~mmctl.sim.scenario_dump.provenance`), ``metrics.json``, figures; returns
+    the metrics dict. ``force``: replace a folder holding files mmctl
     did not write."""
-    meta = dict(res.meta)
+    meta = {**res.meta, **provenance()}
     metrics = compute_metrics(res.traj, meta, Ta=res.scenario.qppc.Ta, integrals=res.integrals)
+    scenario_toml = dump_scenario(res.scenario, duration=res.meta.get("duration"))
     with staged_dir(out_dir, force=force) as out:
         atomic_save_npz(out / "trajectory.npz", res.traj)
+        atomic_write_text(out / "scenario.toml", scenario_toml)
         atomic_write_json(out / "meta.json", meta)
         atomic_write_json(out / "metrics.json", metrics)
         if figures and len(res.traj.get("t", ())) > 1:

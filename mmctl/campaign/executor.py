@@ -212,18 +212,24 @@ def _worker_name() -> str:
 
 # --------------------------------------------------------------------------- run folders
 #: the files of a run folder (``_io.check_out_dir``: a folder holding only these is ours)
-RUN_FOLDER_FILES = ("run.json", "meta.json", "metrics.json", "trajectory.npz", rio.MARKER)
+RUN_FOLDER_FILES = ("run.json", "meta.json", "metrics.json", "trajectory.npz", "scenario.toml",
+                    rio.MARKER)
 
 
 def write_run_folder(folder: Path, result: Mapping, task: Task) -> None:
     """One run's folder as one unit (:func:`mmctl._io.staged_dir`: written beside it,
     ``COMPLETE`` last, swapped in by renames), so a folder holding ``COMPLETE`` holds
-    exactly this run's files."""
+    exactly this run's files; ``scenario.toml`` is the run's fully resolved scenario
+    (:mod:`mmctl.sim.scenario_dump`), ``meta.json`` carries the versions."""
+    from ..sim.scenario_dump import dump_scenario, provenance
     with staged_dir(folder, ours=RUN_FOLDER_FILES) as tmp:
         if result.get("traj") is not None:
             rio.atomic_save_npz(tmp / "trajectory.npz", result["traj"])
         if result.get("meta") is not None:
-            rio.atomic_write_json(tmp / "meta.json", result["meta"])
+            rio.atomic_write_json(tmp / "meta.json", {**result["meta"], **provenance()})
+        if result.get("complete"):              # the fully resolved scenario of the run
+            rio.atomic_write_text(tmp / "scenario.toml", dump_scenario(
+                task.scenario_object(), duration=task.horizon()))
         write_metrics_json(tmp / "metrics.json", result["metrics"])
         info = {k: v for k, v in result.items() if k not in ("metrics", "meta", "traj")}
         info.update(duration=task.duration, scenario=task.resolved(),
