@@ -16,7 +16,9 @@ and the git commit of the package's checkout when it is one (for ``meta.json``).
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -221,7 +223,12 @@ def _git_commit(root: Path) -> str | None:
 
 def provenance() -> dict:
     """``{"versions": {mmctl, pin, numpy, numba, python}, "git_commit": ...}`` (the
-    commit only when the package is a git checkout)."""
+    commit only when the package is a git checkout); computed once per process."""
+    return copy.deepcopy(_provenance())
+
+
+@functools.lru_cache(maxsize=1)
+def _provenance() -> dict:
     from importlib import metadata
     import numba
     import pinocchio
