@@ -41,6 +41,10 @@ EXEMPT = {
     ("simulation", "threads"): "threads of the batched backend: the same numbers",
     ("observer", "h_law"): "two forms of the same law (eq. 8 resolved or solved); "
                            "test_multiagent checks they agree",
+    ("plant", "engine"): "who integrates the same rigid bodies: MuJoCo and Drake agree "
+                         "with the engine to 1e-10 rad (tests/test_outside_plants.py)",
+    ("plant", "dynamics"): "the URDF's <dynamics>: the Table-2 arms declare none; z1's "
+                           "damping changes the run (tests/test_outside_plants.py)",
 }
 
 #: fields that act only under another setting of the same component: the setting
