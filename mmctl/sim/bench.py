@@ -107,16 +107,15 @@ def bench(scenario: Scenario, duration: float | None = None) -> dict:
 def bench_controller(scenario: Scenario, updates: int = 3000) -> dict:
     """``Controller.update`` called from a plain Python loop, as a user's loop calls it:
     ``updates`` periods of the scenario's closed loop (the plant integrated outside the
-    timed call by :class:`~mmctl.plants.PinocchioPlant`); the seconds inside ``update``
+    timed call: semi-implicit Euler on the scenario's own dynamics backend, batched
+    from 100 arms on); the seconds inside ``update``
     only, per call and per arm, and the engine's cost per step on the same horizon in
     the same run (the ratio: what the Python call costs over the fused loop)."""
     from .io_controller import Controller
-    from .plants_factory import make_plant
     system = System(scenario)
     ctrl = Controller(scenario, system=system)
-    plant = make_plant(scenario, "pinocchio", system=system)
+    dyn = system.plant
     q, dq = ctrl.initial_state()
-    plant.reset(q, dq)
     dt = ctrl.dt
     warm = min(50, updates)
     spent = 0.0
@@ -126,7 +125,10 @@ def bench_controller(scenario: Scenario, updates: int = 3000) -> dict:
         tau = ctrl.update(k * dt, q, dq)
         if k >= warm:
             spent += clock() - t0
-        q, dq = plant.step(tau)
+        t = k * dt
+        dq = dq + dt * dyn.forward_dynamics(q, dq, system.apply_faults(tau, t),
+                                            system.disturbance(t))
+        q = q + dt * dq
     T = (updates + warm) * dt
     res = simulate(scenario, duration=T, progress=False, system=System(scenario))
     n = ctrl.n
