@@ -1,15 +1,19 @@
-"""Build the notebooks of this folder from the cell sources below (no outputs).
+"""Build the notebooks of this folder from the cell sources below, executed.
 
-    python notebooks/make_notebooks.py          # (re)write the .ipynb files
-    python notebooks/make_notebooks.py --check  # exit 1 if a notebook differs
+    python notebooks/make_notebooks.py --execute [NAME ...]  # write, run, keep outputs
+    python notebooks/make_notebooks.py [NAME ...]            # write without outputs
+    python notebooks/make_notebooks.py --check               # exit 1 if cells differ
 
-The .ipynb files are generated, never edited by hand: edit the cells here and rerun,
-so the committed notebooks stay reproducible, output-free and diff-friendly (fixed
-cell ids, one source line per JSON line). ``tests/test_notebooks.py`` executes them
-on short horizons and checks that they match this script.
+The cells of the .ipynb files are generated, never edited by hand: edit them here and
+rerun with ``--execute``, which runs each notebook in a fresh kernel (this checkout's
+mmctl on PYTHONPATH, a temporary working directory for the result folders) at its
+full horizon, and writes it with its outputs (figures as PNG) so the committed files
+teach without being run (fixed cell ids, one source line per JSON line).
+``tests/test_notebooks.py`` checks that the committed cells match this script (the
+outputs are not compared) and executes the notebooks on short horizons.
 
 Parameters the tests shorten: ``MMCTL_NB_DURATION`` (simulated seconds) overrides the
-``DURATION`` variable at the top of 02, 03 and 04.
+``DURATION`` variable at the top of 02, 03, 04 and 05.
 """
 from __future__ import annotations
 
@@ -293,6 +297,82 @@ for label, value in rows:
     print(f"{label:40s} {shown}")
 display(JSON(metrics, expanded=False))
 """),
+    md("widget-md", """
+## Try the gains
+
+β0 (`[qppc] beta0`, the funnel's initial width), λ (`[learner] lam`, the critic's
+effort weight) and k12 (`[compensation] k12`, the fault-compensation gain) of a small
+formation: the first three arms of `paper.toml` on a chain graph, 3 s. Each slider
+re-runs the simulation (under a second: the time is printed) and redraws its tracking
+error. Without a widget frontend (a static view of this notebook) the sliders show as
+text and the figure is the first rendering, at the scenario's own gains.
+"""),
+    code("widget", """
+import time
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from mmctl import simulate
+
+WIDGET_DURATION = 3.0     # simulated seconds per slider move
+SMALL = {"formation": {"arms": ["R-1", "R-2", "R-3"]},
+         "graph": {"edges": [[1, 2], [2, 3]], "pinned": [1]}}
+base = load_scenario("paper")
+
+
+def tracking_png(beta0, lam, k12):
+    \"\"\"Run the small formation at these gains; (PNG of its tracking error, seconds).\"\"\"
+    start = time.perf_counter()
+    scen = base.with_overrides({**SMALL, "qppc": {"beta0": beta0}, "learner": {"lam": lam},
+                                "compensation": {"k12": k12}})
+    run = simulate(scen, duration=WIDGET_DURATION, progress=False)
+    seconds = time.perf_counter() - start
+    t = run.traj["t"]
+    err = np.abs(run.traj["q"] - run.traj["q_L"][:, None, :]).max(axis=1)   # worst arm
+    fig = Figure(figsize=(8, 3.2), layout="constrained")
+    ax = fig.subplots()
+    for j in range(err.shape[1]):
+        ax.semilogy(t, err[:, j] + 1e-12, label=f"joint {j + 1}")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("max over arms |q_i − q_L| (rad)")
+    ax.set_title(f"β0 = {beta0:g}, λ = {lam:g}, k12 = {k12:g}: {run.status}, "
+                 f"run {seconds:.2f} s")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    return Image(buf.getvalue(), format="png"), seconds
+
+
+first, seconds = tracking_png(base.qppc.beta0, base.learner.params.lam, base.compensation.k12)
+print(f"widget run: {WIDGET_DURATION:g} s of {len(SMALL['formation']['arms'])} arms "
+      f"in {seconds:.2f} s")
+figure = display(first, display_id=True)          # the first rendering, updated in place
+
+try:
+    import ipywidgets as widgets
+except ImportError:
+    print("ipywidgets is not installed: pip install ipywidgets for the sliders")
+else:
+    sliders = {
+        "beta0": widgets.FloatSlider(value=base.qppc.beta0, min=2.0, max=20.0, step=1.0,
+                                     description="β0", continuous_update=False),
+        "lam": widgets.FloatLogSlider(value=base.learner.params.lam, base=10, min=0, max=2.5,
+                                      description="λ", continuous_update=False),
+        "k12": widgets.FloatSlider(value=base.compensation.k12, min=5.0, max=100.0, step=5.0,
+                                   description="k12", continuous_update=False)}
+    timing = widgets.Label(f"last run: {seconds:.2f} s")
+
+    def redraw(_change=None):
+        png, took = tracking_png(**{k: s.value for k, s in sliders.items()})
+        figure.update(png)
+        timing.value = f"last run: {took:.2f} s"
+
+    for s in sliders.values():
+        s.observe(redraw, names="value")
+    display(widgets.HBox([*sliders.values(), timing]))
+"""),
     md("meshcat-md", """
 ## The formation in Meshcat
 
@@ -321,70 +401,108 @@ if render_run_html is not None:
 # ------------------------------------------------------------------------------ 03
 NB03 = [
     md("title", """
-# 03 · Swap an arm: the controller stack on UR5 arms
+# 03 · Swap an arm: your own 3-link arm in `any-arm`
 
 Nothing in mmctl's control stack is specific to the paper's planar two-link arms: the
 observer, QPPC, sliding surface, learner and fault compensation are vectorised over
-(arms × joints), and the plant comes from Pinocchio. Here the same classes drive a
-formation of four 6-joint UR5 arms from `example-robot-data`, with physical gravity
-(from the URDF's inertias) and model feed-forward.
+(arms × joints), and the plant comes from Pinocchio. This notebook brings **your own
+arm**: it writes a 3-link planar URDF, checks it against a hand-derived closed-form
+model, and runs a formation of four of them on the `any-arm` gain set, through a
+scenario file of five lines that `extends = "any-arm"`.
 
-Short horizon by default (a few seconds of simulated time take a few seconds here): 15 s,
-past the funnel's Ta = 5 s and the 20 % fault on arm 3 from t = 10 s.
+The arm and its closed form are `examples/closed_form_3link.py` (class
+`ThreeLinkPlanar`: M, C, G derived by hand; `urdf()`: the URDF of the same
+parameters). 15 s of simulated time by default: past `any-arm`'s funnel time
+Ta = 5 s and the 20 % actuator fault the scenario file puts on arm 3 at t = 10 s,
+after the transient.
 """),
     code("parameters", """
 import os
 
-DURATION = 15.0   # simulated seconds: past Ta = 5 s and the fault at 10 s of ur5-formation
+DURATION = 15.0   # simulated seconds: past Ta = 5 s and the fault at 10 s
 DURATION = float(os.environ.get("MMCTL_NB_DURATION", DURATION))   # the tests shorten it
 """),
     code("imports", """
+import html as html_lib
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 from matplotlib.figure import Figure
 
+import mmctl
 from mmctl.analysis import figures
-from mmctl.analysis.metrics import compute_metrics
-from mmctl.errors import ScenarioError
-from mmctl.models import load_arm
-from mmctl.sim.engine import System, simulate
+from mmctl.analysis.pipeline import run_and_save
+from mmctl.models import load_arm, load_user_model, validate_user_model
+from mmctl.sim.engine import System
 from mmctl.sim.scenario import load_scenario
 
 """ + SHOW),
-    md("scenario-md", """
-## The scenario
+    md("urdf-md", """
+## Your URDF
 
-The built-in `ur5-formation` scenario if this mmctl has it; otherwise the paper's
-scenario with the arm-dependent sections overridden, which is also how to swap arms in
-your own experiments: every per-joint vector needs one entry per joint of the new arm.
+`urdf()` of the example writes the arm from its parameters (lengths, centres of mass,
+masses, inertias; three revolute joints about z, gravity along −y of the arm's plane,
+said by `<mmctl gravity="0 -9.81 0"/>`). The example lives in the repository's
+`examples/` folder, next to the `mmctl` package of this checkout.
 """),
-    code("overrides", """
-ur5 = load_arm("ur5")
-N = ur5.nv
-print(ur5)
+    code("urdf", """
+EXAMPLE = Path(mmctl.__file__).resolve().parents[1] / "examples" / "closed_form_3link.py"
+spec = importlib.util.spec_from_file_location("closed_form_3link", EXAMPLE)
+example = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(example)
 
-HOME = [0.0, -1.2, 1.2, -1.0, 0.8, 0.0]            # rad, a comfortable UR5 pose
-UR5_OVERRIDES = {
-    "description": "the paper's control stack on 4 x UR5 (overrides of paper.toml)",
-    "formation": {"arms": ["ur5"] * 4, "gravity": "physical",
-                  "base_poses": [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [1.2, 0.0, 0.0, 0.0, 0.0, 0.0],
-                                 [0.0, 1.2, 0.0, 0.0, 0.0, 0.0], [1.2, 1.2, 0.0, 0.0, 0.0, 0.0]]},
-    "graph": {"edges": [[1, 2], [2, 3], [3, 4], [4, 2]], "pinned": [1]},
-    "leader": {"amplitude": [0.3] * N, "omega": 0.5, "offset": HOME},
-    "initial": {"q": [0.3, -1.0, 1.0, -0.8, 1.0, 0.2], "dq": [0.0] * N, "qhat": HOME,
-                "v": [0.0] * N, "h": [0.0] * N},
-    "disturbance": {"amplitude": [0.25] * N, "omega": 3.0, "bias": [0.0] * N},
-    "feedforward": {"kind": "gravity"},
-    "qppc": {"Ta": 5.0},
-    "compensation": {"boundary_floor": 0.5},       # a boundary layer against chatter
-}
+URDF = Path("my_3link.urdf")
+URDF.write_text(example.urdf(), encoding="utf-8")
+arm = load_arm(str(URDF))
+print(f"wrote {URDF} ({URDF.stat().st_size} bytes) from {EXAMPLE.name}'s urdf()")
+print(arm)
+print("parameters:", example.DEFAULT_PARAMS)
+"""),
+    md("validate-md", """
+## Validate it against the closed form
 
-try:
-    scenario = load_scenario("ur5-formation")
-    origin = "built-in scenario 'ur5-formation'"
-except ScenarioError:
-    scenario = load_scenario("paper").with_overrides(UR5_OVERRIDES)
-    origin = "'paper' with UR5_OVERRIDES"
-print(f"using {origin}: {scenario.description}")
+The check `mmctl validate my_3link.urdf --model closed_form_3link.py:ThreeLinkPlanar`
+runs, in Python: M, C, C q̇ and G of Pinocchio (on the URDF) against the hand-derived
+ones, at 200 random states plus edge cases, relative error ≤ 1e-9.
+"""),
+    code("validate", """
+user = load_user_model(f"{EXAMPLE}:ThreeLinkPlanar")
+report = validate_user_model(arm, user, n_random=200, seed=0)
+print(report.format_table())
+print("PASS" if report.passed else "FAIL")
+"""),
+    md("scenario-md", """
+## The scenario: `extends = "any-arm"`
+
+A scenario file holds only what differs from the one it extends: here the arms (your
+URDF, four times, spaced along the joint axis so they do not overlap in the view) and
+one actuator fault. Every per-joint vector of `any-arm` is a scalar or derived from
+the arm, so the same gains fit three joints.
+"""),
+    code("scenario", """
+SCENARIO = '''\\
+extends = "any-arm"
+name = "my-3link"
+description = "4 x my own 3-link planar arm on any-arm's gain set"
+
+[formation]
+arms = ["my_3link.urdf", "my_3link.urdf", "my_3link.urdf", "my_3link.urdf"]
+base_poses = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.8, 0.0, 0.0, 0.0],
+              [0.0, 0.0, 1.6, 0.0, 0.0, 0.0], [0.0, 0.0, 2.4, 0.0, 0.0, 0.0]]
+
+[[faults]]          # arm 3 keeps 80 % of its torque from t = 10 s, plus a bias
+arms = [3]
+Phi = 0.8
+delta_bias = 0.5
+onset = 10.0
+'''
+Path("my_3link.toml").write_text(SCENARIO, encoding="utf-8")
+scenario = load_scenario("my_3link.toml")
+bases = ", ".join(Path(b).stem for b in scenario.extends)
+print(f"{scenario.name}: {scenario.description} (extends {bases})")
+print(f"dt = {scenario.simulation.dt:g} s, Ta = {scenario.qppc.Ta:g} s, fault onsets "
+      f"{[f.onset for f in scenario.faults]} s, horizon here: {DURATION:g} s")
 """),
     md("stack-md", """
 ## Same stack, different plant
@@ -400,26 +518,25 @@ def describe(system):
                                 (system.observer, c.qppc, c.surface, c.learner, c.compensator)),
             "shape (arms, joints)": (system.n, system.N)}
 
-paper_system = System(load_scenario("paper"))
-system = System(scenario)
-for label, s in (("paper", paper_system), ("ur5", system)):
+for label, s in (("paper", System(load_scenario("paper"))), ("my-3link", System(scenario))):
     for key, value in describe(s).items():
-        print(f"{label:6s} {key:20s} {value}")
+        print(f"{label:9s} {key:20s} {value}")
 """),
     md("run-md", """
 ## Run
 """),
     code("run", """
-res = simulate(scenario, duration=DURATION, progress=False, system=system)
-metrics = compute_metrics(res.traj, res.meta, integrals=res.integrals)
+OUT = Path("results") / f"nb03_my_3link_{DURATION:g}s"
+res, metrics, out = run_and_save(scenario, OUT, duration=DURATION, progress=False,
+                                 figures=False)
 print(f"status {res.status}: {res.meta['t_end']:g} of {DURATION:g} s simulated in "
-      f"{res.wall_time_s:.1f} s")
+      f"{res.wall_time_s:.1f} s; results in {out}")
 """),
     md("errors-md", """
 ## Tracking errors
 
-The leader-tracking error q_i − q_L (per joint, worst arm) and the QPPC error
-E = q − q̂ with its envelope (Figure 6 of the paper, for six joints).
+The leader-tracking error q_i − q_L (per joint, worst arm), then Figure 6 of the paper
+for three joints: the QPPC error E = q − q̂ inside its envelope.
 """),
     code("tracking", """
 t = res.traj["t"]
@@ -430,23 +547,78 @@ overall = track.max(axis=(1, 2))
 fig = Figure(figsize=(10, 4.5), layout="constrained")
 ax = fig.subplots()
 for j in range(worst.shape[1]):
-    ax.semilogy(t, worst[:, j] + 1e-12, lw=1.2, label=f"joint {j + 1} ({system.formation.joint_names[0][j]})")
+    ax.semilogy(t, worst[:, j] + 1e-12, lw=1.2, label=f"joint {j + 1}")
 ax.semilogy(t, overall + 1e-12, "k--", lw=1.5, label="max over arms and joints")
+ax.axvline(scenario.qppc.Ta, color="0.5", ls=":", label="Ta")
+for f in scenario.faults:
+    if f.onset < t[-1]:
+        ax.axvline(f.onset, color="C3", ls=":", label="fault onset (arm 3)")
 ax.set_xlabel("time t (s)")
 ax.set_ylabel("max over arms |q_i − q_L| (rad)")
 ax.set_title(f"{scenario.name}: leader tracking error")
 ax.grid(alpha=0.3, which="both")
-ax.legend(fontsize=8, ncol=2)
+ax.legend(fontsize=8, ncol=3)
 show(fig)
 
 initial_error, final_error = float(overall[0]), float(overall[-1])
 print(f"tracking error max |q - q_L|: initial {initial_error:.4f} rad, "
-      f"final {final_error:.4f} rad at t = {t[-1]:g} s")
+      f"final {final_error:.2e} rad at t = {t[-1]:g} s")
 """),
     code("fig06", """
 show(figures.fig06_tracking_errors(res.traj, res.meta))
 print(f"peak |tau_cmd| {metrics['peak_abs_tau']['overall']:.4g} N m, "
       f"envelope violations {metrics['envelope_violations']}")
+"""),
+    md("meshcat-md", """
+## A live Meshcat view
+
+`mmctl.viz.meshcat_live.start_live_visualizer` starts meshcat's server (ZeroMQ and
+web server on the loopback interface only) and returns a `meshcat.Visualizer` on it;
+`replay_scene` sends it the scene mmctl's viz layer builds (`render_run_html`: the
+arms at their base poses, drawn as their kinematic skeleton since this URDF has no
+`<visual>`, the leader's reference as a translucent ghost, animated). The live view
+is at the printed URL while this kernel runs; `vis[...]` takes further meshcat
+commands. Where no server can start within the timeout (a sandbox, no free port),
+the same scene is embedded as the offline page `formation.html`, which needs no
+server.
+"""),
+    code("meshcat", """
+import warnings
+
+from mmctl.viz.meshcat_html import render_run_html
+from mmctl.viz.meshcat_live import LiveViewError, replay_scene, start_live_visualizer
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")              # "links have no <visual>": skeleton drawn
+    html_path = render_run_html(out, fps=20)
+page = html_path.read_text(encoding="utf-8")
+try:
+    vis = start_live_visualizer(timeout=15.0)
+    counts = replay_scene(vis, page)
+except LiveViewError as exc:
+    vis = None
+    print(f"no live Meshcat server ({exc}): the offline page {html_path} "
+          f"({html_path.stat().st_size / 1e6:.2f} MB) instead")
+    display(HTML(f'<div><iframe srcdoc="{html_lib.escape(page, quote=True)}" '
+                 'style="width: 100%; height: 540px; border: 0"></iframe></div>'))
+else:
+    print(f"live Meshcat view at {vis.url()} ({counts['sent']} commands sent, "
+          f"{counts['cloned']} clones); offline copy: {html_path}")
+    display(HTML(f'<div><iframe src="{vis.url()}" '
+                 'style="width: 100%; height: 540px; border: 0"></iframe></div>'))
+"""),
+    code("close", """
+if vis is not None:
+    vis.window.close()          # stops the server this notebook started
+    print("Meshcat server stopped")
+"""),
+    md("next-md", """
+## Your arm next
+
+Any URDF works the same way: `arms = ["path/to/your.urdf", ...]` in a file that
+`extends = "any-arm"` (or `load_scenario("any-arm").with_overrides({"formation":
+{"arms": ["ur10"] * 4}})` for an example-robot-data arm), and `mmctl validate
+your.urdf --model your_model.py:YourClass` if you have its closed form.
 """),
 ]
 
@@ -572,11 +744,157 @@ cluster.close()
 """),
 ]
 
+# ------------------------------------------------------------------------------ 05
+NB05 = [
+    md("title", """
+# 05 · Your own loop: `Controller.update` on a MuJoCo plant
+
+`simulate` runs the controller and the plant in one compiled loop. When the plant is
+yours (a simulator, a robot driver, a ROS node), the controller runs alone:
+`mmctl.Controller` is the formation's control law as an I/O system, one
+`tau = ctrl.update(t, q, dq)` per period `ctrl.dt`. This notebook writes that loop
+around a **MuJoCo** plant (`mmctl.sim.plants_factory.make_plant(scenario, "mujoco")`:
+the same arms, base poses, gravity, faults and disturbance the engine would
+integrate), checks it against `simulate`, then lets MuJoCo use the URDF's own joint
+damping and friction, dynamics the controller's model does not have.
+
+The scenario is `any-arm` on four Unitree z1 arms (6 joints; its URDF has damping 1–2
+and friction 1–2), 8 s by default: past Ta = 5 s, with a 20 % actuator fault on arm 2
+from halfway between Ta and the end (6.5 s), after the transient.
+"""),
+    code("parameters", """
+import os
+
+DURATION = 8.0    # simulated seconds (past Ta = 5 s)
+DURATION = float(os.environ.get("MMCTL_NB_DURATION", DURATION))   # the tests shorten it
+"""),
+    code("imports", """
+import time
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from mmctl import Controller, load_scenario, simulate
+from mmctl.sim.plants_factory import make_plant
+
+""" + SHOW),
+    code("scenario", """
+base = load_scenario("any-arm")
+Ta = base.qppc.Ta
+onset = 0.5 * (Ta + DURATION) if DURATION > Ta else 0.5 * DURATION
+scenario = base.with_overrides({
+    "formation": {"arms": ["z1"] * 4},
+    "faults": [{"arms": [2], "joints": "all", "Phi": 0.8, "onset": onset}]})
+print(f"{scenario.name} on {scenario.formation.arms[0]}: {len(scenario.formation.arms)} arms, "
+      f"dt = {scenario.simulation.dt:g} s, Ta = {Ta:g} s, fault onset {onset:g} s, "
+      f"horizon here: {DURATION:g} s")
+"""),
+    md("loop-md", """
+## The loop
+
+The plant applies the faults and the disturbance (they belong to the plant, not to
+the controller); the controller sees only (t, q, q̇). Every `log_every` periods the loop
+keeps q and the leader's q_L (`ctrl.state`), on the grid `simulate` logs.
+"""),
+    code("loop", """
+def run_loop(scenario, duration, dynamics="rigid"):
+    \"\"\"Controller.update over a MuJoCo plant; (t, q, q_L) every log period, seconds.\"\"\"
+    ctrl = Controller(scenario)
+    plant = make_plant(scenario, "mujoco", dynamics=dynamics)
+    q, dq = ctrl.initial_state()
+    ctrl.reset(q, dq)
+    plant.reset(q, dq)
+    dt, every = ctrl.dt, scenario.simulation.log_every
+    steps = int(round(duration / dt))
+    ts, qs, qLs = [], [], []
+    start = time.perf_counter()
+    for k in range(steps + 1):
+        t = k * dt
+        tau = ctrl.update(t, q, dq)          # the control law: one period
+        if k % every == 0:
+            ts.append(t)
+            qs.append(q.copy())
+            qLs.append(ctrl.state.leader_q)
+        if k < steps:
+            q, dq = plant.step(tau)          # MuJoCo: one mj_step under tau
+    return np.array(ts), np.array(qs), np.array(qLs), time.perf_counter() - start
+
+
+t, q_mine, qL_mine, seconds = run_loop(scenario, DURATION)
+print(f"my loop on MuJoCo (rigid): {len(t) - 1} log periods, "
+      f"{int(round(DURATION / scenario.simulation.dt))} steps in {seconds:.1f} s")
+"""),
+    md("compare-md", """
+## Against `simulate`
+
+`simulate` integrates the same scenario with mmctl's engine (Pinocchio). With
+`dynamics="rigid"` MuJoCo integrates the same rigid-body model (semi-implicit Euler,
+no URDF damping, friction or limits), so the two trajectories differ only by
+floating-point rounding:
+"""),
+    code("compare", """
+res = simulate(scenario, duration=DURATION, progress=False)
+assert res.traj["q"].shape == q_mine.shape, (res.traj["q"].shape, q_mine.shape)
+err_sim = np.abs(res.traj["q"] - res.traj["q_L"][:, None, :]).max(axis=(1, 2))
+err_mine = np.abs(q_mine - qL_mine[:, None, :]).max(axis=(1, 2))
+diff = np.abs(res.traj["q"] - q_mine).max(axis=(1, 2))
+print(f"simulate: status {res.status}, {res.wall_time_s:.1f} s")
+print(f"max |q_mine - q_simulate| over the run: {diff.max():.3e} rad")
+
+fig = Figure(figsize=(10, 5.5), layout="constrained")
+ax, axd = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1.2])
+ax.semilogy(res.traj["t"], err_sim, lw=3, color="0.7", label="simulate (mmctl's engine)")
+ax.semilogy(t, err_mine, "C0--", lw=1.2, label="my loop: Controller.update + MuJoCo")
+ax.axvline(Ta, color="0.5", ls=":", label="Ta")
+ax.set_ylabel("max |q_i − q_L| (rad)")
+ax.set_title("leader tracking error, worst arm and joint")
+ax.legend(fontsize=8)
+ax.grid(alpha=0.3, which="both")
+axd.semilogy(t, diff + 1e-18, "C1")
+axd.set_ylabel("|q_mine − q_sim|")
+axd.set_xlabel("time t (s)")
+axd.grid(alpha=0.3, which="both")
+show(fig)
+"""),
+    md("urdf-md", """
+## The URDF's own dynamics
+
+`dynamics="urdf"`: MuJoCo now applies z1's joint damping and friction loss
+(`docs/plants.md`), unmodelled dynamics the controller has to reject. The same loop:
+"""),
+    code("urdf", """
+t_u, q_urdf, qL_urdf, seconds_u = run_loop(scenario, DURATION, dynamics="urdf")
+err_urdf = np.abs(q_urdf - qL_urdf[:, None, :]).max(axis=(1, 2))
+gap = np.abs(q_urdf - q_mine).max(axis=(1, 2))
+after = t >= min(Ta, t[-1])
+print(f"my loop on MuJoCo (urdf): {seconds_u:.1f} s")
+print(f"max |q_urdf - q_rigid| over the run: {gap.max():.3e} rad "
+      f"(at t = {t[int(np.argmax(gap))]:g} s); from t = {t[after][0]:g} s: {gap[after].max():.3e} rad")
+print(f"final tracking error: rigid {err_mine[-1]:.2e} rad, urdf {err_urdf[-1]:.2e} rad")
+
+fig = Figure(figsize=(10, 5.5), layout="constrained")
+ax, axg = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1.2])
+ax.semilogy(t, err_mine, "C0", label="rigid (mmctl's model)")
+ax.semilogy(t_u, err_urdf, "C3", label="urdf (damping and friction)")
+ax.axvline(Ta, color="0.5", ls=":", label="Ta")
+ax.set_ylabel("max |q_i − q_L| (rad)")
+ax.set_title("leader tracking error on MuJoCo: rigid vs URDF dynamics")
+ax.legend(fontsize=8)
+ax.grid(alpha=0.3, which="both")
+axg.semilogy(t, gap + 1e-18, "C2")
+axg.set_ylabel("|q_urdf − q_rigid|")
+axg.set_xlabel("time t (s)")
+axg.grid(alpha=0.3, which="both")
+show(fig)
+"""),
+]
+
 NOTEBOOKS = {
     "01_model_validation.ipynb": NB01,
     "02_paper_reproduction.ipynb": NB02,
     "03_swap_an_arm.ipynb": NB03,
     "04_campaign.ipynb": NB04,
+    "05_your_own_loop.ipynb": NB05,
 }
 
 
@@ -591,21 +909,69 @@ def render(cells) -> str:
     return nbformat.writes(build(cells))
 
 
-def main(argv: list[str]) -> int:
-    check = "--check" in argv
-    stale = []
-    for name, cells in NOTEBOOKS.items():
-        path = HERE / name
-        text = render(cells)
-        if check:
-            if not path.is_file() or path.read_text(encoding="utf-8") != text:
-                stale.append(name)
+def sources(nb) -> list[tuple[str, str, str]]:
+    """(id, type, source) of every cell: what the generator owns (not the outputs)."""
+    return [(c.get("id"), c.cell_type, c.source) for c in nb.cells]
+
+
+def stale(name: str) -> bool:
+    """True if the committed notebook's cells differ from the generator's."""
+    path = HERE / name
+    if not path.is_file():
+        return True
+    return sources(nbformat.read(path, as_version=4)) != sources(build(NOTEBOOKS[name]))
+
+
+def execute(nb, workdir: Path, timeout: int = 1800):
+    """Run ``nb`` in a fresh kernel in ``workdir`` (its result folders go there), on this
+    checkout's mmctl (PYTHONPATH); returns it with its outputs."""
+    import os
+
+    from nbclient import NotebookClient
+
+    root = str(HERE.parent)
+    old = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join([root] + ([old] if old else []))
+    try:
+        NotebookClient(nb, timeout=timeout, kernel_name=KERNELSPEC["name"],
+                       record_timing=False,
+                       resources={"metadata": {"path": str(workdir)}}).execute()
+    finally:
+        if old is None:
+            os.environ.pop("PYTHONPATH", None)
         else:
-            path.write_text(text, encoding="utf-8")
-            print(f"wrote {path}")
-    if stale:
-        print("out of date (run python notebooks/make_notebooks.py): " + ", ".join(stale))
-        return 1
+            os.environ["PYTHONPATH"] = old
+    return nb
+
+
+def main(argv: list[str]) -> int:
+    import tempfile
+    import time
+
+    check = "--check" in argv
+    run = "--execute" in argv
+    names = [a for a in argv if not a.startswith("--")] or list(NOTEBOOKS)
+    unknown = [n for n in names if n not in NOTEBOOKS]
+    if unknown:
+        print(f"no such notebook: {', '.join(unknown)} (known: {', '.join(NOTEBOOKS)})")
+        return 2
+    if check:
+        bad = [n for n in names if stale(n)]
+        if bad:
+            print("out of date (run python notebooks/make_notebooks.py --execute): "
+                  + ", ".join(bad))
+            return 1
+        return 0
+    for name in names:
+        path = HERE / name
+        nb = build(NOTEBOOKS[name])
+        if run:
+            start = time.perf_counter()
+            with tempfile.TemporaryDirectory(prefix="mmctl-nb-") as tmp:
+                execute(nb, Path(tmp))
+            print(f"executed {name} in {time.perf_counter() - start:.0f} s")
+        path.write_text(nbformat.writes(nb), encoding="utf-8")
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     return 0
 
 

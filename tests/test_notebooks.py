@@ -1,15 +1,21 @@
 """The notebooks in ``notebooks/`` run and show what they claim.
 
-Each notebook is executed with nbclient in a fresh kernel, in a temporary working
-directory (the result folders go there), on a short horizon set through the
-``MMCTL_NB_DURATION`` environment variable the notebooks read. The outputs are then
-checked: the validation error is below 1e-9, the paper run draws Figures 5-9 and
-reports ``status: ok`` metrics (and embeds the Meshcat view), the UR5 formation's
-tracking error ends finite and below its initial value, and the campaign notebook runs
-its sweep and fault campaign on Dask with every run ok, its plots and files.
+The committed notebooks are executed, with their outputs: their cells must be exactly
+what ``notebooks/make_notebooks.py`` writes (ids, types, sources; the outputs are not
+compared), every code cell must have run without an error, each file must stay under
+2 MB and the figures are PNGs.
 
-The committed notebooks must be exactly what ``notebooks/make_notebooks.py`` writes
-(so: no outputs).
+Each notebook is also executed here with nbclient in a fresh kernel on this checkout's
+mmctl (PYTHONPATH; a last cell checks which mmctl the kernel imported), in a temporary
+working directory (the result folders go there), on a short horizon set through the
+``MMCTL_NB_DURATION`` environment variable the notebooks read. The outputs are then
+checked: the validation error is below 1e-9; the paper run draws Figures 5-9, reports
+``status: ok`` metrics, its gains panel re-runs in under a second and it embeds the
+Meshcat view; the user's 3-link URDF passes the closed-form check, its formation's
+tracking error ends below its initial value and it is shown live or offline; the
+campaign notebook runs its sweep and fault campaign on Dask with every run ok; the
+own-loop notebook's MuJoCo loop equals ``simulate`` to < 1e-9 rad and the URDF
+dynamics move it measurably.
 
 Kernel: the ``python3`` kernelspec if it runs this interpreter (same ``bin`` folder);
 otherwise one is installed for this interpreter into a temporary prefix, found through
@@ -34,7 +40,9 @@ nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
-NB_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+ROOT = Path(__file__).resolve().parents[1]
+NB_DIR = ROOT / "notebooks"
+MAX_BYTES = 2_000_000       # a committed notebook, outputs included
 CELL_TIMEOUT = 120          # s, per cell
 STARTUP_TIMEOUT = 60        # s, kernel start
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -45,6 +53,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 DURATION_02 = 2.0
 DURATION_03 = 5.0
 DURATION_04 = 1.0
+DURATION_05 = 1.0
 
 
 # --------------------------------------------------------------------------- kernel
@@ -61,13 +70,16 @@ def _python3_spec_runs_this_interpreter() -> bool:
 
 @pytest.fixture(scope="session")
 def kernel_name(tmp_path_factory):
+    mp = pytest.MonkeyPatch()         # the kernel imports this checkout's mmctl
+    mp.setenv("PYTHONPATH", os.pathsep.join(
+        [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     if _python3_spec_runs_this_interpreter():
         yield "python3"
+        mp.undo()
         return
     from ipykernel.kernelspec import install
     prefix = tmp_path_factory.mktemp("jupyter-prefix")
     install(kernel_name="python3", prefix=str(prefix))   # argv: this sys.executable
-    mp = pytest.MonkeyPatch()
     paths = [str(prefix / "share" / "jupyter")] + \
         [p for p in os.environ.get("JUPYTER_PATH", "").split(os.pathsep) if p]
     mp.setenv("JUPYTER_PATH", os.pathsep.join(paths))
@@ -77,12 +89,17 @@ def kernel_name(tmp_path_factory):
 
 
 # --------------------------------------------------------------------------- helpers
+WHICH_MMCTL = "import mmctl, pathlib; print('mmctl from', pathlib.Path(mmctl.__file__).parent)"
+
+
 def run_notebook(name: str, workdir: Path, kernel: str):
     nb = nbformat.read(NB_DIR / name, as_version=4)
+    nb.cells.append(nbformat.v4.new_code_cell(WHICH_MMCTL, id="which-mmctl"))
     client = nbclient.NotebookClient(nb, kernel_name=kernel, timeout=CELL_TIMEOUT,
                                      startup_timeout=STARTUP_TIMEOUT,
                                      resources={"metadata": {"path": str(workdir)}})
     client.execute()        # raises CellExecutionError (with the traceback) on any error
+    assert stdout(cell(nb, "which-mmctl")).strip() == f"mmctl from {ROOT / 'mmctl'}"
     return nb
 
 
@@ -110,17 +127,24 @@ def pngs(c) -> list[bytes]:
 
 
 # --------------------------------------------------------------------------- tests
-def test_notebooks_are_generated_and_output_free():
+def test_committed_notebooks_are_generated_and_executed():
     spec = importlib.util.spec_from_file_location("make_notebooks", NB_DIR / "make_notebooks.py")
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)
-    assert gen.main(["--check"]) == 0, "notebooks/*.ipynb differ from make_notebooks.py"
+    assert gen.main(["--check"]) == 0, "notebooks/*.ipynb cells differ from make_notebooks.py"
+    assert sorted(gen.NOTEBOOKS) == sorted(p.name for p in NB_DIR.glob("*.ipynb"))
     for name in gen.NOTEBOOKS:
-        nb = nbformat.read(NB_DIR / name, as_version=4)
+        path = NB_DIR / name
+        assert path.stat().st_size < MAX_BYTES, f"{name}: {path.stat().st_size} bytes"
+        nb = nbformat.read(path, as_version=4)
         nbformat.validate(nb)
-        for c in nb.cells:
-            if c.cell_type == "code":
-                assert c.outputs == [] and c.execution_count is None, f"{name}: {c.id} has outputs"
+        codes = [c for c in nb.cells if c.cell_type == "code"]
+        counts = [c.execution_count for c in codes]
+        assert counts == list(range(1, len(codes) + 1)), f"{name}: not executed in order"
+        for c in codes:
+            assert not [o for o in c.outputs if o.output_type == "error"], f"{name}: {c.id}"
+        images = [img for c in codes for img in pngs(c)]
+        assert images, f"{name}: no figure"
 
 
 def test_01_model_validation(tmp_path, kernel_name):
@@ -163,6 +187,14 @@ def test_02_paper_reproduction(tmp_path, kernel_name, monkeypatch):
                  "fig08_observer_errors", "fig09_critic_weights"):
         assert (folder / f"{name}.png").read_bytes().startswith(PNG_MAGIC), name
 
+    widget = cell(nb, "widget")
+    m = re.search(r"^widget run: 3 s of 3 arms in (\S+) s$", stdout(widget), re.M)
+    assert m, stdout(widget)
+    assert float(m.group(1)) < 1.0, stdout(widget)          # a slider move re-runs it
+    assert len(pngs(widget)) == 1                           # the first rendering
+    if importlib.util.find_spec("ipywidgets") is not None:  # the sliders' panel
+        assert len(data_outputs(widget, "application/vnd.jupyter.widget-view+json")) == 1
+
     meshcat = cell(nb, "meshcat")
     if importlib.util.find_spec("mmctl.viz.meshcat_html") is None:
         assert "Meshcat view skipped" in stdout(meshcat)
@@ -179,10 +211,18 @@ def test_02_paper_reproduction(tmp_path, kernel_name, monkeypatch):
 def test_03_swap_an_arm(tmp_path, kernel_name, monkeypatch):
     monkeypatch.setenv("MMCTL_NB_DURATION", str(DURATION_03))
     nb = run_notebook("03_swap_an_arm.ipynb", tmp_path, kernel_name)
+    assert (tmp_path / "my_3link.urdf").read_text() == \
+        (ROOT / "examples" / "three_link.urdf").read_text()     # the example's generator
+    out = stdout(cell(nb, "validate"))
+    assert out.rstrip().endswith("PASS"), out
+    for quantity in ("M", "C", "C_dq", "G"):
+        assert re.search(rf"^\s+{quantity}\s+\S+\s+\S+\s+1e-09\s+ok", out, re.M), out
+    assert "extends any-arm" in stdout(cell(nb, "scenario"))
+
     stack = stdout(cell(nb, "stack"))
-    stacks = re.findall(r"^(paper|ur5)\s+stack\s+(.+)$", stack, re.M)
-    assert [s[0] for s in stacks] == ["paper", "ur5"] and stacks[0][1] == stacks[1][1], stack
-    assert "(4, 6)" in stack
+    stacks = re.findall(r"^(paper|my-3link)\s+stack\s+(.+)$", stack, re.M)
+    assert [s[0] for s in stacks] == ["paper", "my-3link"] and stacks[0][1] == stacks[1][1], stack
+    assert "(4, 3)" in stack
     assert f"status ok: {DURATION_03:g} of {DURATION_03:g} s" in stdout(cell(nb, "run"))
 
     track = cell(nb, "tracking")
@@ -191,10 +231,25 @@ def test_03_swap_an_arm(tmp_path, kernel_name, monkeypatch):
     assert m, stdout(track)
     initial, final, t_end = (float(x) for x in m.groups())
     assert math.isfinite(initial) and math.isfinite(final) and initial > 0
-    assert final < initial, (initial, final)
+    assert final < 0.1 * initial, (initial, final)
     assert t_end == pytest.approx(DURATION_03)
     assert len(pngs(cell(nb, "fig06"))) == 1
     assert "envelope violations 0" in stdout(cell(nb, "fig06"))
+
+    meshcat = cell(nb, "meshcat")
+    frames = data_outputs(meshcat, "text/html")
+    assert len(frames) == 1
+    page = (tmp_path / "results" / f"nb03_my_3link_{DURATION_03:g}s" / "formation.html")
+    if "live Meshcat view at" in stdout(meshcat):           # a server started
+        m = re.search(r"live Meshcat view at (http://127\.0\.0\.1:\d+/static/) "
+                      r"\((\d+) commands sent", stdout(meshcat))
+        assert m and int(m.group(2)) > 10, stdout(meshcat)
+        assert f'<iframe src="{m.group(1)}"' in frames[0]
+        assert "Meshcat server stopped" in stdout(cell(nb, "close"))
+    else:                                                   # the offline page instead
+        assert "no live Meshcat server" in stdout(meshcat), stdout(meshcat)
+        m = re.search(r'<iframe srcdoc="([^"]*)"', frames[0])
+        assert m and html.unescape(m.group(1)) == page.read_text(encoding="utf-8")
 
 
 def test_04_campaign(tmp_path, kernel_name, monkeypatch):
@@ -224,3 +279,26 @@ def test_04_campaign(tmp_path, kernel_name, monkeypatch):
     assert sorted(zip(faults["fault.arm"], faults["fault.joint"])) == \
         [(a, j) for a in (1, 4, 7) for j in (1, 2)]
     assert (tmp_path / "results" / "nb04_faults" / "faults_arms_x_joints.png").is_file()
+
+
+def test_05_your_own_loop(tmp_path, kernel_name, monkeypatch):
+    pytest.importorskip("mujoco")
+    monkeypatch.setenv("MMCTL_NB_DURATION", str(DURATION_05))
+    nb = run_notebook("05_your_own_loop.ipynb", tmp_path, kernel_name)
+    assert f"horizon here: {DURATION_05:g} s" in stdout(cell(nb, "scenario"))
+    assert re.search(r"my loop on MuJoCo \(rigid\): 100 log periods, 2000 steps",
+                     stdout(cell(nb, "loop"))), stdout(cell(nb, "loop"))
+    compare = cell(nb, "compare")
+    assert "simulate: status ok" in stdout(compare)
+    m = re.search(r"max \|q_mine - q_simulate\| over the run: (\S+) rad", stdout(compare))
+    assert m, stdout(compare)
+    assert float(m.group(1)) < 1e-9, stdout(compare)        # the same closed loop
+    assert len(pngs(compare)) == 1
+    urdf = cell(nb, "urdf")
+    m = re.search(r"max \|q_urdf - q_rigid\| over the run: (\S+) rad", stdout(urdf))
+    assert m, stdout(urdf)
+    gap = float(m.group(1))
+    assert math.isfinite(gap) and 1e-6 < gap < 1.0, stdout(urdf)   # damping and friction act
+    m = re.search(r"final tracking error: rigid (\S+) rad, urdf (\S+) rad", stdout(urdf))
+    assert m and all(math.isfinite(float(x)) for x in m.groups()), stdout(urdf)
+    assert len(pngs(urdf)) == 1

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import MmctlError
 
 __all__ = ["RecordingWindow", "recording_visualizer", "build_html", "read_scene_commands",
-           "html_remote_urls", "import_meshcat"]
+           "html_remote_urls", "import_meshcat", "scene_entries"]
 
 _F32 = 0x17  # msgpack ext code meshcat's viewer decodes as Float32Array
 
@@ -262,13 +262,11 @@ def build_html(entries: Sequence[tuple[int, bytes]], *, title: str = "mmctl form
 # geometry helpers
 
 
-def read_scene_commands(html: str) -> list[dict]:
-    """Decode the command stream packed into an HTML page written here: a list of
-    dicts (meshcat commands as msgpack-decoded, float32 arrays as numpy arrays;
-    ``mmctl_clone`` extension commands as JSON). For tests and debugging."""
+def scene_entries(html: str) -> list[tuple[int, bytes]]:
+    """The entries packed into an HTML page written here, as recorded: (0, one meshcat
+    command as msgpack bytes) or (1, one ``mmctl_clone`` extension command as JSON
+    bytes), in order."""
     import re
-
-    import umsgpack
 
     m = re.search(r'<script type="application/octet-stream" id="mmctl-scene" '
                   r'data-encoding="(\w+)">\s*(.*?)\s*</script>', html, flags=re.S)
@@ -277,16 +275,24 @@ def read_scene_commands(html: str) -> list[dict]:
     blob = base64.b64decode("".join(m.group(2).split()))
     if m.group(1) == "gzip":
         blob = gzip.decompress(blob)
-    hooks = {_F32: lambda ext: np.frombuffer(ext.data, dtype="<f4")}
     out, off = [], 0
     while off < len(blob):
         kind, size = struct.unpack_from("<BI", blob, off)
         off += 5
-        chunk = blob[off:off + size]
+        out.append((kind, blob[off:off + size]))
         off += size
-        out.append(umsgpack.unpackb(chunk, ext_handlers=hooks) if kind == 0
-                   else json.loads(chunk.decode()))
     return out
+
+
+def read_scene_commands(html: str) -> list[dict]:
+    """Decode the command stream packed into an HTML page written here: a list of
+    dicts (meshcat commands as msgpack-decoded, float32 arrays as numpy arrays;
+    ``mmctl_clone`` extension commands as JSON). For tests and debugging."""
+    import umsgpack
+
+    hooks = {_F32: lambda ext: np.frombuffer(ext.data, dtype="<f4")}
+    return [umsgpack.unpackb(chunk, ext_handlers=hooks) if kind == 0
+            else json.loads(chunk.decode()) for kind, chunk in scene_entries(html)]
 
 
 def html_remote_urls(html: str) -> list[str]:
