@@ -264,7 +264,7 @@ FIGURES = [("fig05_angle_tracking", figures.fig05_angle_tracking),
            ("fig09_critic_weights", figures.fig09_critic_weights)]
 for name, make in FIGURES:
     fig = make(res.traj, res.meta)
-    show(fig)
+    show(fig, dpi=75)
     figures.save_figure(fig, out / f"{name}.png")
 """),
     md("metrics-md", """
@@ -389,7 +389,7 @@ except ImportError as exc:
     print(f"Meshcat view skipped: mmctl.viz.meshcat_html is not available ({exc})")
 
 if render_run_html is not None:
-    fps = 20 if DURATION <= 60 else 5     # frames per simulated second (keeps long runs small)
+    fps = 10 if DURATION <= 60 else 5     # frames per simulated second (keeps long runs small)
     html_path = render_run_html(out, fps=fps)
     page = html_path.read_text(encoding="utf-8")
     print(f"{html_path}: {html_path.stat().st_size / 1e6:.2f} MB, self-contained")
@@ -425,6 +425,7 @@ DURATION = float(os.environ.get("MMCTL_NB_DURATION", DURATION))   # the tests sh
     code("imports", """
 import html as html_lib
 import importlib.util
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -462,12 +463,14 @@ print("parameters:", example.DEFAULT_PARAMS)
     md("validate-md", """
 ## Validate it against the closed form
 
-The check `mmctl validate my_3link.urdf --model closed_form_3link.py:ThreeLinkPlanar`
-runs, in Python: M, C, C q̇ and G of Pinocchio (on the URDF) against the hand-derived
-ones, at 200 random states plus edge cases, relative error ≤ 1e-9.
+Your model file goes next to your URDF (here: a copy of the example). The check
+`mmctl validate my_3link.urdf --model closed_form_3link.py:ThreeLinkPlanar` runs, in
+Python: M, C, C q̇ and G of Pinocchio (on the URDF) against the hand-derived ones, at
+200 random states plus edge cases, relative error ≤ 1e-9.
 """),
     code("validate", """
-user = load_user_model(f"{EXAMPLE}:ThreeLinkPlanar")
+shutil.copy(EXAMPLE, "closed_form_3link.py")
+user = load_user_model("closed_form_3link.py:ThreeLinkPlanar")
 report = validate_user_model(arm, user, n_random=200, seed=0)
 print(report.format_table())
 print("PASS" if report.passed else "FAIL")
@@ -869,7 +872,8 @@ gap = np.abs(q_urdf - q_mine).max(axis=(1, 2))
 after = t >= min(Ta, t[-1])
 print(f"my loop on MuJoCo (urdf): {seconds_u:.1f} s")
 print(f"max |q_urdf - q_rigid| over the run: {gap.max():.3e} rad "
-      f"(at t = {t[int(np.argmax(gap))]:g} s); from t = {t[after][0]:g} s: {gap[after].max():.3e} rad")
+      f"(at t = {t[int(np.argmax(gap))]:g} s); "
+      f"from t = {t[after][0]:g} s: {gap[after].max():.3e} rad")
 print(f"final tracking error: rigid {err_mine[-1]:.2e} rad, urdf {err_urdf[-1]:.2e} rad")
 
 fig = Figure(figsize=(10, 5.5), layout="constrained")
