@@ -5,6 +5,7 @@ Each raises :class:`mmctl.errors.ParameterError` naming the field and the value.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -77,3 +78,82 @@ def choice(owner: str, name: str, value: Any, options: tuple[str, ...]) -> None:
 
 def _is_real(value: Any) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+# ------------------------------------------------------------------ runs, frames, files
+#: runs of one campaign (``mmctl sweep``) or cases of one robustness matrix
+#: (``mmctl robustness``); ``--max-runs`` raises it on purpose
+MAX_RUNS = 10_000
+#: numbers drawn by one random axis of a campaign (samples x entries of a vector)
+MAX_DRAWN_VALUES = 10_000_000
+#: animation frames of one ``mmctl view`` (duration x fps + 1)
+MAX_VIEW_FRAMES = 100_000
+#: nesting depth of a JSON file mmctl reads back (meta.json, metrics.json: 4 or 5 deep)
+MAX_JSON_DEPTH = 64
+#: bytes of one path component and of a whole path (Linux NAME_MAX and PATH_MAX - 1)
+NAME_MAX, PATH_MAX = 255, 4095
+
+#: characters a folder name may not hold (besides path separators)
+_BAD_NAME_CHARS = "".join(map(chr, range(32))) + "/\\:*?\"<>|"
+_MAX_NAME_CHARS = 100
+
+
+def folder_name_problem(name: Any) -> str | None:
+    """The one rule for a name that becomes a result folder (a scenario's ``name``
+    -> ``results/<name>/``, a campaign's -> ``results/campaigns/<name>/``, a run id):
+    None when ``name`` is a plain folder name (a non-empty string, no path separator or
+    special character, not absolute, not ``.``/``..``, no leading dot, at most 100
+    characters, no leading or trailing spaces), else the problem in words."""
+    if not isinstance(name, str):
+        kind = ("a boolean" if isinstance(name, bool) else "an integer" if isinstance(name, int)
+                else "a float" if isinstance(name, float) else "a list"
+                if isinstance(name, (list, tuple)) else "a table" if isinstance(name, dict)
+                else type(name).__name__)
+        return f"must be a string (a plain folder name), not {kind}"
+    if not name.strip():
+        return "must be a plain folder name, not empty"
+    if any(c in _BAD_NAME_CHARS for c in name) or os.path.isabs(name):
+        return "must be a plain folder name: no path separators or special characters"
+    if name in (".", "..") or name.startswith("."):
+        return "must be a plain folder name, not starting with '.'"
+    if len(name) > _MAX_NAME_CHARS or name != name.strip():
+        return (f"must be a plain folder name of at most {_MAX_NAME_CHARS} characters, no "
+                f"leading or trailing spaces")
+    return None
+
+
+def path_problem(raw: str) -> str | None:
+    """None when the file system can take ``raw`` as a path (no NUL, every component at
+    most NAME_MAX bytes, the whole at most PATH_MAX bytes), else the problem; check it
+    before ``stat``/``open`` so ENAMETOOLONG never reaches the user as a traceback."""
+    if "\x00" in raw:
+        return "a path cannot hold a NUL character"
+    try:
+        data = raw.encode("utf-8", "surrogateescape")
+    except UnicodeEncodeError:
+        return "the path is not valid text"
+    if len(data) > PATH_MAX:
+        return f"the path is too long ({len(data)} bytes, at most {PATH_MAX})"
+    longest = max((len(p) for p in data.split(b"/")), default=0)
+    if longest > NAME_MAX:
+        return f"a component of the path is too long ({longest} bytes, at most {NAME_MAX})"
+    return None
+
+
+def shown(text: str, limit: int = 60) -> str:
+    """``repr(text)`` shortened to about ``limit`` characters (a huge value still gives
+    a readable line)."""
+    if len(text) <= limit:
+        return repr(text)
+    return repr(text[:limit]) + f"... ({len(text)} characters)"
+
+
+def json_depth(obj: Any) -> int:
+    """Nesting depth of parsed JSON (iterative: never a RecursionError)."""
+    depth, stack = 0, [(obj, 1)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, (dict, list)):
+            depth = max(depth, d)
+            stack.extend((v, d + 1) for v in (node.values() if isinstance(node, dict) else node))
+    return depth

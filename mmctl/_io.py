@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._checks import path_problem, shown
 from .errors import ParameterError
 
 
@@ -348,8 +349,9 @@ def _path_text(path: str | os.PathLike, option: str, what: str) -> str:
     raw = os.fspath(path)
     if not raw.strip():
         raise ParameterError(f"{option} {raw!r}: give a {what} name")
-    if "\x00" in raw:
-        raise ParameterError(f"{option} {raw!r}: a path cannot hold a NUL character")
+    problem = path_problem(raw)
+    if problem:
+        raise ParameterError(f"{option} {shown(raw)}: {problem}")
     return raw
 
 

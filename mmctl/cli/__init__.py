@@ -14,6 +14,7 @@ import argparse
 import importlib
 import math
 import os
+import re
 import sys
 
 from ..errors import MmctlError
@@ -34,8 +35,44 @@ def finite_number(text: str) -> float:
     return x
 
 
+#: a value that argparse would take for an option because it starts with '-'
+_NEGATIVE = re.compile(r"^-(\d|\.\d|inf\b|infinity\b|nan\b)", re.IGNORECASE)
+
+
+def _join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``--opt -1e-9`` -> ``--opt=-1e-9`` for the options of the chosen command that take
+    a value: argparse reads a token starting with '-' as an option (and then says
+    "expected one argument") unless it is a plain negative integer or decimal."""
+    sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+    cmd = next((a for a in argv if not a.startswith("-")), None)
+    if sub is None or cmd not in sub.choices:
+        return list(argv)
+    takes_value = {o for a in sub.choices[cmd]._actions if a.option_strings and a.nargs is None
+                   for o in a.option_strings}
+    out, i = [], 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out += argv[i:]
+            break
+        if tok in takes_value and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors (the usage itself is in ``--help``)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="mmctl",
         description="Model-driven fault-tolerant cooperative control of multiple robot arms.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -64,7 +101,8 @@ def _main(argv: list[str] | None) -> int:
                   file=sys.stderr)
             return 2
     parser = build_parser()
-    args, extra = parser.parse_known_args(argv)
+    args, extra = parser.parse_known_args(_join_negative_values(parser, args_in))
+    extra = [a for a in extra if a != "--"]        # a trailing "--" ends nothing: fine
     if extra:
         unknown = [a for a in extra if a.startswith("-")] or extra
         what = "option" if unknown[0].startswith("-") else "argument"

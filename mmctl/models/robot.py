@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .._checks import path_problem
 from ..errors import ModelError
 from .table2 import TABLE2, TABLE2_NAMES, ArmParams, get_params
 from .urdf_checks import (MMCTL_ELEMENT, ModelWarning, captured_c_stderr, check_inertials,
@@ -550,7 +551,8 @@ def load_arm(spec: str | os.PathLike, *,
     if isinstance(spec, str):
         s = spec.strip()
         looks_like_path = (s.startswith("<") or s.lower().endswith((".urdf", ".xml"))
-                           or os.sep in s or "/" in s or Path(s).expanduser().exists())
+                           or os.sep in s or "/" in s or path_problem(s) is not None
+                           or Path(s).expanduser().exists())
         if looks_like_path:
             return ArmModel.from_urdf(spec, locked_joints=locked_joints)
     raise ModelError(

@@ -41,6 +41,7 @@ import numpy as np
 import yourdfpy
 from lxml import etree
 
+from .._checks import path_problem, shown
 from ..errors import ModelError
 
 __all__ = ["ModelWarning", "MMCTL_ELEMENT", "JOINT_TYPES", "captured_c_stderr", "read_source",
@@ -120,8 +121,15 @@ def read_source(path_or_xml: Any) -> tuple[bytes, Path | None, str]:
     if not str(os.fspath(path_or_xml)).strip():
         raise ModelError("the URDF path is empty: give a Table-2 name (R-1..R-7), an "
                          "example-robot-data name (ur5, panda, ...) or a .urdf file")
+    raw = os.fspath(path_or_xml)
+    problem = path_problem(str(raw))
+    if problem:
+        raise ModelError(f"URDF path {shown(str(raw))}: {problem}")
     path = Path(path_or_xml).expanduser()
     label = str(path)
+    if str(raw).endswith(("/", os.sep)) and path.is_file():
+        raise ModelError(f"URDF path {raw}: ends with '/' but {label} is a file, not a "
+                         f"folder (drop the trailing '/')")
     if not path.exists():
         raise ModelError(f"URDF file not found: {label}")
     if not path.is_file():

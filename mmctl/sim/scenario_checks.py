@@ -15,7 +15,8 @@ import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .._checks import MAX_LOG_SAMPLES, MAX_STEPS, MAX_WINDOW_SAMPLES
+from .._checks import (MAX_LOG_SAMPLES, MAX_STEPS, MAX_WINDOW_SAMPLES, folder_name_problem,
+                       path_problem)
 from ..errors import GraphError, ScenarioError
 from ..control.disturbance_observer import MAX_BANDWIDTH_DT
 from ..models.robot import example_robot_names
@@ -26,26 +27,13 @@ if TYPE_CHECKING:  # annotations only (scenario.py imports this module)
     from .scenario import Scenario
     from .scenario_config import FormationConfig
 
-#: characters a result-folder name may not hold (besides path separators)
-_BAD_NAME_CHARS = re.compile(r"[\x00-\x1f/\\:*?\"<>|]")
-
-
 def check_folder_name(name: Any, what: str = "name") -> str:
     """A scenario ``name`` becomes ``results/<name>/``: it must be a plain folder name
-    (a non-empty string, no separator, not ``.``/``..``, no leading dot, at most 100
-    characters), so a file someone sends you writes only into its own folder."""
-    if not isinstance(name, str):
-        raise Bad(f"must be a string (a plain folder name), not {_kind(name)}")
-    if not name.strip():
-        raise Bad("must be a plain folder name, not empty")
-    if os.path.isabs(name) or _BAD_NAME_CHARS.search(name) or os.sep in name or \
-            (os.altsep and os.altsep in name):
-        raise Bad("must be a plain folder name: no path separators or special characters")
-    if name in (".", "..") or name.startswith("."):
-        raise Bad("must be a plain folder name, not starting with '.'")
-    if len(name) > 100 or name != name.strip():
-        raise Bad("must be a plain folder name of at most 100 characters, no leading or "
-                  "trailing spaces")
+    (:func:`mmctl._checks.folder_name_problem`, the rule every command shares), so a
+    file someone sends you writes only into its own folder."""
+    problem = folder_name_problem(name)
+    if problem:
+        raise Bad(problem)
     return name
 
 
@@ -67,7 +55,12 @@ def check_arms(form: FormationConfig) -> None:
         s = spec.strip()
         if s in known:
             continue
-        if s.startswith("<") or Path(s).expanduser().is_file():
+        if s.startswith("<"):
+            continue
+        problem = path_problem(s)
+        if problem:
+            raise ScenarioError(f"[formation] arms[{i}] = {toml_repr(spec)}: {problem}")
+        if Path(s).expanduser().is_file() and not s.endswith(("/", os.sep)):
             continue
         if s.lower().endswith((".urdf", ".xml")) or "/" in s or os.sep in s:
             raise ScenarioError(f"[formation] arms[{i}] = {toml_repr(spec)}: URDF file not found")
