@@ -157,3 +157,5 @@ def json_depth(obj: Any) -> int:
             depth = max(depth, d)
             stack.extend((v, d + 1) for v in (node.values() if isinstance(node, dict) else node))
     return depth
+#: worker processes of one command (``--workers``)
+MAX_WORKERS = 256

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .._checks import MAX_RUNS
 from .._io import atomic_write_json, check_out_dir
 from ..sim import results as rio
 from .executor import RUNS_DIR, Task, run_tasks
@@ -62,16 +63,18 @@ class Campaign:
         self.spec = spec
 
     @classmethod
-    def load(cls, path: str | os.PathLike, *, duration: float | None = None) -> "Campaign":
-        """Read and validate a campaign file (every run resolved and checked)."""
-        return cls(load_campaign(path, duration=duration))
+    def load(cls, path: str | os.PathLike, *, duration: float | None = None,
+             max_runs: int = MAX_RUNS) -> "Campaign":
+        """Read and validate a campaign file (every run resolved and checked; more than
+        ``max_runs`` runs refused before anything is expanded)."""
+        return cls(load_campaign(path, duration=duration, max_runs=max_runs))
 
     @classmethod
     def from_dict(cls, raw: dict, *, path: str = "<campaign>",
-                  duration: float | None = None) -> "Campaign":
+                  duration: float | None = None, max_runs: int = MAX_RUNS) -> "Campaign":
         """A campaign from an already parsed TOML dict (``path`` names it in errors and
         resolves a relative ``scenario`` path)."""
-        return cls(parse_campaign(raw, path=path, duration=duration))
+        return cls(parse_campaign(raw, path=path, duration=duration, max_runs=max_runs))
 
     def __len__(self) -> int:
         return len(self.spec.runs)
@@ -87,7 +90,8 @@ class Campaign:
 
     def with_duration(self, duration: float) -> "Campaign":
         """The same campaign on another horizon (new run ids)."""
-        return Campaign(parse_campaign(self.spec.raw, path=self.spec.path, duration=duration))
+        return Campaign(parse_campaign(self.spec.raw, path=self.spec.path, duration=duration,
+                                       max_runs=self.spec.max_runs))
 
     def tasks(self, *, keep_trajectories: bool = False) -> list[Task]:
         """One :class:`~mmctl.campaign.executor.Task` per run (the resolved scenario

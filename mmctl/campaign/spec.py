@@ -43,58 +43,26 @@ import hashlib
 import itertools
 import json
 import math
+import os
+import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from .._checks import MAX_RUNS, folder_name_problem, path_problem, shown
 from ..errors import MmctlError
-from ..sim.scenario import BUILTIN, Scenario, load_scenario, scenario_from_dict
-from .keys import CampaignError, parse_key, set_key
+from ..sim.schema import toml_repr
+from ..sim.scenario import BUILTIN, Scenario, horizon_steps, load_scenario, scenario_from_dict
+from .axes import (AXIS_KINDS, DISTRIBUTIONS, FAULT_COLUMNS, Axis, Point,  # noqa: F401 (API)
+                   build_axis, dof_of, is_number)
+from .keys import CampaignError, set_key
 
 __all__ = ["CampaignError", "CampaignSpec", "Axis", "Point", "RunPlan", "load_campaign",
            "parse_campaign", "run_id_of", "AXIS_KINDS", "DISTRIBUTIONS"]
 
-AXIS_KINDS = ("grid", "random", "faults")
-DISTRIBUTIONS = ("uniform", "normal", "choice")
 _TOP = ("name", "description", "scenario", "duration", "seed", "axis")
-_AXIS_KEYS = {
-    "grid": ("kind", "key", "values"),
-    "random": ("kind", "key", "distribution", "samples", "low", "high", "mean", "std", "values"),
-    "faults": ("kind", "arms", "joints", "onsets", "Phi", "delta_bias", "delta_amp",
-               "delta_omega"),
-}
-_NEEDS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "choice": ("values",)}
-#: table columns of the faults axis
-FAULT_COLUMNS = ("fault.arm", "fault.joint", "fault.onset", "fault.Phi")
-
-
-@dataclass(frozen=True)
-class Point:
-    """One value of an axis: the keys it sets and the table columns it shows."""
-    settings: tuple[tuple[str, Any], ...]
-    columns: dict = field(hash=False)
-
-
-@dataclass(frozen=True)
-class Axis:
-    """One ``[[axis]]``: ``index`` is 1-based (as in the file)."""
-    index: int
-    kind: str
-    key: str | None
-    points: tuple[Point, ...]
-    seed: tuple[int, int] | None = None
-
-    @property
-    def label(self) -> str:
-        return f"[[axis]] #{self.index}" + (f" (key = {self.key!r})" if self.key else
-                                            f" (kind = {self.kind!r})")
-
-    @property
-    def columns(self) -> tuple[str, ...]:
-        return tuple(self.points[0].columns) if self.points else ()
 
 
 @dataclass(frozen=True)
@@ -122,6 +90,7 @@ class CampaignSpec:
     axes: tuple[Axis, ...]
     runs: list[RunPlan]
     dof: int = 0
+    max_runs: int = MAX_RUNS
 
     @property
     def columns(self) -> list[str]:
@@ -143,40 +112,85 @@ class CampaignSpec:
 
 
 # --------------------------------------------------------------------------- loading
-def load_campaign(path: str | Path, *, duration: float | None = None) -> CampaignSpec:
-    """Read, expand and validate a campaign file (``duration`` overrides the file's)."""
-    if not str(path).strip():
+def load_campaign(path: str | Path, *, duration: float | None = None,
+                  max_runs: int = MAX_RUNS) -> CampaignSpec:
+    """Read, expand and validate a campaign file (``duration`` overrides the file's;
+    more than ``max_runs`` runs is refused before anything is expanded)."""
+    raw_path = str(path)
+    if not raw_path.strip():
         raise CampaignError("the campaign file name is empty")
+    problem = path_problem(raw_path)
+    if problem:
+        raise CampaignError(f"campaign file {shown(raw_path)}: {problem}")
     p = Path(path)
     if p.is_dir():
         raise CampaignError(f"campaign file {str(p)!r} is a folder, not a .toml file")
     if not p.is_file():
         raise CampaignError(f"campaign file {str(p)!r} not found")
+    if raw_path.endswith(("/", os.sep)):
+        raise CampaignError(f"campaign file {raw_path!r} ends with '/' but is a file")
     try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignError(f"{p}: invalid TOML: {exc}") from None
+        data = p.read_bytes()
+    except OSError as exc:
+        raise CampaignError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8-sig")               # a byte-order mark is fine
     except UnicodeDecodeError as exc:
-        raise CampaignError(f"{p}: not UTF-8 text: {exc}") from None
-    return parse_campaign(raw, path=str(p), duration=duration)
+        raise CampaignError(f"{p}: not a UTF-8 text file (byte 0x{data[exc.start]:02x} at "
+                            f"offset {exc.start})") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(f"{p}: invalid TOML: {toml_error(exc, text)}") from None
+    except RecursionError:
+        raise CampaignError(f"{p}: invalid TOML: nested too deeply") from None
+    return parse_campaign(raw, path=str(p), duration=duration, max_runs=max_runs)
 
 
-def parse_campaign(raw: dict, *, path: str = "<campaign>",
-                   duration: float | None = None) -> CampaignSpec:
+def toml_error(exc: Exception, text: str) -> str:
+    """tomllib's message on one line, with the line of the file it points at when it
+    does not say which key (``Cannot overwrite a value (at line 3, column 7)``)."""
+    msg = " ".join(str(exc).split())
+    m = re.search(r"at line (\d+)", msg)
+    if m and ("overwrite" in msg or "declare" in msg):
+        lines = text.splitlines()
+        k = int(m.group(1))
+        if 1 <= k <= len(lines):
+            msg += f": {lines[k - 1].strip()[:80]!r} (a key or table given twice)"
+    return msg
+
+
+def parse_campaign(raw: dict, *, path: str = "<campaign>", duration: float | None = None,
+                   max_runs: int = MAX_RUNS) -> CampaignSpec:
     """:func:`load_campaign` on an already parsed TOML dict."""
     def fail(msg: str):
         raise CampaignError(f"{path}: {msg}")
 
+    if not isinstance(raw, dict):
+        fail(f"a campaign must be a TOML table, got {type(raw).__name__}")
+    if isinstance(max_runs, bool) or not isinstance(max_runs, int) or max_runs < 1:
+        raise CampaignError(f"--max-runs must be an integer >= 1, got {max_runs!r}")
     unknown = sorted(set(raw) - set(_TOP))
     if unknown:
         fail(f"unknown top-level key {unknown[0]!r} (known: {', '.join(_TOP)})")
+    name = raw.get("name", Path(path).stem)
+    problem = folder_name_problem(name)
+    if problem:
+        origin = "" if "name" in raw else " (from the file name; set name = \"...\")"
+        fail(f"name = {toml_repr(name)}{origin}: {problem} (it becomes "
+             f"results/campaigns/<name>/)")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        fail(f"description = {toml_repr(description)}: must be a string")
     spec = raw.get("scenario", "paper")
     if not isinstance(spec, str) or not spec:
         fail(f"scenario must be a built-in name ({', '.join(BUILTIN)}) or a .toml path, "
              f"got {spec!r}")
+    if path_problem(spec):
+        fail(f"scenario = {shown(spec)}: {path_problem(spec)}")
     if spec not in BUILTIN and not Path(spec).is_absolute():
         near = Path(path).parent / spec
-        if near.exists():
+        if not path_problem(str(near)) and near.exists():
             spec = str(near)
     try:
         base = load_scenario(spec)
@@ -186,10 +200,11 @@ def parse_campaign(raw: dict, *, path: str = "<campaign>",
     what = "--duration" if duration is not None else "duration"
     if T is None:
         T = base.simulation.duration
-    if not _is_number(T) or not T > 0:
+    if not is_number(T) or not T > 0:
         fail(f"{what} must be a number of seconds > 0, got {T!r}")
     if T < base.simulation.dt:
         fail(f"{what} = {T!r} is shorter than the scenario's step dt = {base.simulation.dt}")
+    _horizon(base, T, what, fail)
     seed = raw.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         fail(f"seed must be an integer >= 0, got {seed!r}")
@@ -198,17 +213,46 @@ def parse_campaign(raw: dict, *, path: str = "<campaign>",
         axes_raw = [axes_raw]
     if not isinstance(axes_raw, list) or not all(isinstance(a, dict) for a in axes_raw):
         fail("axis must be [[axis]] tables")
-    axes = tuple(_axis(a, k + 1, base, seed, path) for k, a in enumerate(axes_raw))
+    if len(axes_raw) > 32:
+        fail(f"{len(axes_raw)} [[axis]] tables: at most 32")
+    _no_shared_keys(axes_raw, fail)
+    axes = tuple(build_axis(a, k + 1, base, seed, path, max_runs)
+                 for k, a in enumerate(axes_raw))
+    total = math.prod(len(a.points) for a in axes)
+    if total > max_runs:
+        fail(f"{' x '.join(f'{len(a.points):,}' for a in axes)} = {total:,} runs exceeds the "
+             f"limit of {max_runs:,} runs per campaign (mmctl sweep --max-runs N raises it)")
     for ax in axes:
         for pt in ax.points:
-            _resolve(base, (pt,), path, T, culprit=(ax, pt))
-    runs = []
-    for idx, combo in enumerate(itertools.product(*(a.points for a in axes))):
-        runs.append(_resolve(base, combo, path, T, index=idx, axes=axes))
-    return CampaignSpec(path=path, name=str(raw.get("name", Path(path).stem)),
-                        description=str(raw.get("description", "")), raw=raw,
+            _resolve(base, (pt,), path, T, culprit=(ax, pt), what=what)
+    runs = [_resolve(base, combo, path, T, index=idx, axes=axes, what=what)
+            for idx, combo in enumerate(itertools.product(*(a.points for a in axes)))]
+    return CampaignSpec(path=path, name=name, description=description, raw=raw,
                         scenario_spec=spec, base=base, duration=float(T), seed=seed,
-                        axes=axes, runs=runs, dof=_dof(base, fail))
+                        axes=axes, runs=runs, dof=dof_of(base, fail), max_runs=max_runs)
+
+
+def _horizon(scen: Scenario, T: float, what: str, fail) -> None:
+    """The horizon against the step and log limits of :mod:`mmctl._checks`."""
+    try:
+        horizon_steps(scen, T, what=what)
+    except MmctlError as exc:
+        fail(str(exc))
+
+
+def _no_shared_keys(axes_raw: list, fail) -> None:
+    """Two axes on one key: the later one would overwrite the earlier one's value."""
+    seen: dict[str, int] = {}
+    for k, a in enumerate(axes_raw, start=1):
+        key = "faults" if a.get("kind") == "faults" else a.get("key")
+        if not isinstance(key, str):
+            continue
+        key = key.strip()
+        if key in seen:
+            fail(f"[[axis]] #{k} (key = {key!r}): the same key as [[axis]] #{seen[key]} (two "
+                 f"axes on one key: the later one overwrites the earlier; merge their values "
+                 f"into one axis)")
+        seen[key] = k
 
 
 def run_id_of(raw: dict, duration: float) -> str:
@@ -228,7 +272,7 @@ def _json_default(o):
 
 
 def _resolve(base: Scenario, combo, path: str, T: float, *, index: int = 0, axes=(),
-             culprit=None) -> RunPlan:
+             culprit=None, what: str = "duration") -> RunPlan:
     raw = copy.deepcopy(base.raw)
     values: dict = {}
     for k, pt in enumerate(combo):
@@ -240,7 +284,10 @@ def _resolve(base: Scenario, combo, path: str, T: float, *, index: int = 0, axes
                 raise CampaignError(f"{path}: {ax.label}: {exc}") from None
         values.update(pt.columns)
     try:
-        scenario_from_dict(raw, source=base.source, name=base.name)
+        scen = scenario_from_dict(raw, source=base.source, name=base.name)
+        sim, bsim = scen.simulation, base.simulation
+        if (sim.dt, sim.log_dt) != (bsim.dt, bsim.log_dt):      # an axis on dt / log_dt
+            horizon_steps(scen, T, what=what)
     except MmctlError as exc:
         msg = str(exc)
         if msg.startswith(base.source + ": "):
@@ -248,8 +295,8 @@ def _resolve(base: Scenario, combo, path: str, T: float, *, index: int = 0, axes
         if culprit:
             ax, pt = culprit
             raise CampaignError(f"{path}: {ax.label}: value {_show(pt)} is rejected: {msg}") from None
-        shown = ", ".join(f"{c} = {_fmt(v)}" for c, v in values.items())
-        raise CampaignError(f"{path}: run {index + 1} ({shown}) is rejected: {msg}") from None
+        cols = ", ".join(f"{c} = {_fmt(v)}" for c, v in values.items())
+        raise CampaignError(f"{path}: run {index + 1} ({cols}) is rejected: {msg}") from None
     return RunPlan(run_id=run_id_of(raw, T), index=index, values=values, raw=raw, duration=T)
 
 
@@ -263,165 +310,3 @@ def _fmt(v) -> str:
     return json.dumps(v) if isinstance(v, (list, dict)) else repr(v)
 
 
-# --------------------------------------------------------------------------- axes
-def _axis(table: dict, index: int, base: Scenario, seed: int, path: str) -> Axis:
-    kind = table.get("kind")
-    key = table.get("key")
-    where = f"{path}: [[axis]] #{index}" + (f" (key = {key!r})" if isinstance(key, str) else "")
-
-    def fail(msg: str):
-        raise CampaignError(f"{where}: {msg}")
-
-    if kind not in AXIS_KINDS:
-        fail(f"kind must be one of {', '.join(AXIS_KINDS)}, got {kind!r}")
-    known = _AXIS_KEYS[kind]
-    unknown = [k for k in table if k not in known]
-    if unknown:
-        fail(f"unknown key {unknown[0]!r} for kind = {kind!r} (known: {', '.join(known)})")
-    if kind == "faults":
-        return Axis(index, kind, None, _fault_points(table, base, fail))
-    if "key" not in table:
-        fail("key is missing (a dotted scenario path such as \"learner.lam\")")
-    try:
-        parse_key(key)
-    except CampaignError as exc:
-        fail(str(exc))
-    if kind == "grid":
-        values = table.get("values")
-        if not isinstance(values, list):
-            fail(f"values must be a list, got {values!r}")
-        if not values:
-            fail("values is empty (an axis needs at least one value)")
-        return Axis(index, kind, key, tuple(_point(key, v) for v in values))
-    dist = table.get("distribution", "uniform")
-    if dist not in DISTRIBUTIONS:
-        fail(f"distribution must be one of {', '.join(DISTRIBUTIONS)}, got {dist!r}")
-    for k in table:
-        if k in ("low", "high", "mean", "std", "values") and k not in _NEEDS[dist]:
-            fail(f"{k} does not apply to distribution = {dist!r} (it takes "
-                 f"{', '.join(_NEEDS[dist])})")
-    for k in _NEEDS[dist]:
-        if k not in table:
-            fail(f"distribution = {dist!r} needs {k}")
-    n = table.get("samples")
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        fail(f"samples must be an integer >= 1, got {n!r}")
-    ss = (seed, index)
-    rng = np.random.default_rng(np.random.SeedSequence(list(ss)))
-    draws = _draw(rng, dist, table, n, fail)
-    return Axis(index, kind, key, tuple(_point(key, v, draw=i + 1) for i, v in enumerate(draws)),
-                seed=ss)
-
-
-def _draw(rng, dist: str, table: dict, n: int, fail) -> list:
-    if dist == "choice":
-        values = table["values"]
-        if not isinstance(values, list) or not values:
-            fail(f"values must be a non-empty list, got {values!r}")
-        return [copy.deepcopy(values[int(i)]) for i in rng.integers(0, len(values), size=n)]
-    a_name, b_name = _NEEDS[dist]
-    a, b = (_numeric(table[k], k, fail) for k in (a_name, b_name))
-    if a.shape != b.shape:
-        fail(f"{a_name} and {b_name} must have the same shape, got {table[a_name]!r} and "
-             f"{table[b_name]!r}")
-    if dist == "uniform":
-        if np.any(b < a):
-            fail(f"high must be >= low, got low = {table['low']!r}, high = {table['high']!r}")
-        x = rng.uniform(a, b, size=(n,) + a.shape)
-    else:
-        if np.any(b < 0):
-            fail(f"std must be >= 0, got {table['std']!r}")
-        x = rng.normal(a, b, size=(n,) + a.shape)
-    return [v.tolist() for v in x] if a.ndim else [float(v) for v in x]
-
-
-def _numeric(v, name: str, fail) -> np.ndarray:
-    ok = _is_number(v) or (isinstance(v, list) and v and all(_is_number(x) for x in v))
-    if not ok:
-        fail(f"{name} must be a number or a list of numbers, got {v!r}")
-    return np.asarray(v, dtype=float)
-
-
-def _point(key: str, value, *, draw: int | None = None) -> Point:
-    cols = {}
-    if isinstance(value, list) and value and all(_is_number(x) for x in value):
-        for i, x in enumerate(value):
-            cols[f"{key}[{i}]"] = x
-    elif isinstance(value, (list, dict)):
-        cols[key] = json.dumps(value)
-    else:
-        cols[key] = value
-    if draw is not None:
-        cols[f"{key}#draw"] = draw
-    return Point(settings=((key, value),), columns=cols)
-
-
-def _fault_points(table: dict, base: Scenario, fail) -> tuple[Point, ...]:
-    n = base.n
-    dof = _dof(base, fail)
-    arms = _selection(table.get("arms", "all"), n, "arms", "arm", fail)
-    joints = _selection(table.get("joints", "all"), dof, "joints", "joint", fail)
-    lists = {}
-    for name in ("onsets", "Phi"):
-        v = table.get(name)
-        if v is None:
-            fail(f"{name} is missing (a list of numbers)")
-        if _is_number(v):
-            v = [v]
-        if not isinstance(v, list) or not all(_is_number(x) for x in v):
-            fail(f"{name} must be a list of numbers, got {v!r}")
-        if not v:
-            fail(f"{name} is empty (an axis needs at least one value)")
-        lists[name] = v
-    faults = base.raw.get("faults", [])
-    if isinstance(faults, dict):
-        faults = [faults]
-    template = dict(faults[0]) if faults else {}
-    for k in ("delta_bias", "delta_amp", "delta_omega"):
-        if k in table:
-            if not _is_number(table[k]):
-                fail(f"{k} must be a number, got {table[k]!r}")
-            template[k] = table[k]
-    points = []
-    for a, j, onset, phi in itertools.product(arms, joints, lists["onsets"], lists["Phi"]):
-        fault = dict(template, arms=[a], joints=[j], onset=onset, Phi=phi)
-        points.append(Point(settings=(("faults", [fault]),),
-                            columns=dict(zip(FAULT_COLUMNS, (a, j, onset, phi)))))
-    return tuple(points)
-
-
-def _selection(sel, count: int, name: str, what: str, fail) -> list[int]:
-    if sel == "all":
-        return list(range(1, count + 1))
-    if isinstance(sel, int) and not isinstance(sel, bool):
-        sel = [sel]
-    if not isinstance(sel, list) or not all(isinstance(x, int) and not isinstance(x, bool)
-                                            for x in sel):
-        fail(f"{name} must be \"all\" or a list of 1-based {what} numbers, got {sel!r}")
-    if not sel:
-        fail(f"{name} is empty (an axis needs at least one value)")
-    for x in sel:
-        if not 1 <= x <= count:
-            fail(f"{name}: {what} {x} does not exist (the base scenario has {count} "
-                 f"{what}s, numbered from 1)")
-    return list(sel)
-
-
-def _dof(base: Scenario, fail) -> int:
-    """Joints per arm of the base scenario's formation (Pinocchio's nv of each arm)."""
-    from ..models import load_arm
-    f = base.formation
-    dofs = set()
-    for spec in dict.fromkeys(f.arms):
-        try:
-            arm = load_arm(spec, locked_joints=f.locked_joints) if f.locked_joints else load_arm(spec)
-        except MmctlError as exc:
-            fail(f"cannot load arm {spec!r} of the base scenario: {exc}")
-        dofs.add(int(arm.nv))
-    if len(dofs) != 1:
-        fail(f"the base scenario's arms have different joint counts {sorted(dofs)}")
-    return dofs.pop()
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)

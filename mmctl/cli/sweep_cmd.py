@@ -1,9 +1,12 @@
 """``mmctl sweep CAMPAIGN.toml``: a parameter sweep / Monte-Carlo / fault campaign on Dask."""
 from __future__ import annotations
 
+import math
 import os
 import sys
 
+from .._checks import MAX_RUNS, MAX_WORKERS
+from .._io import check_out_dir
 from ..errors import ParameterError
 
 
@@ -31,19 +34,27 @@ def add_parser(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="write into DIR even if it holds files mmctl did not write")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.add_argument("--max-runs", type=int, default=MAX_RUNS, metavar="N",
+                   help=f"refuse a campaign of more than N runs before expanding it "
+                        f"(default {MAX_RUNS:,})")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0, got {args.duration}")
-    if args.workers is not None and args.workers < 0:
-        raise ParameterError(f"--workers must be >= 0, got {args.workers}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError(f"--duration must be a finite number > 0, got {args.duration}")
+    if args.max_runs < 1:
+        raise ParameterError(f"--max-runs must be an integer >= 1, got {args.max_runs}")
+    if args.workers is not None and not 0 <= args.workers <= MAX_WORKERS:
+        raise ParameterError(f"--workers must be in 0..{MAX_WORKERS}, got {args.workers}")
     if args.workers is not None and args.scheduler:
         raise ParameterError("--workers sizes the embedded cluster; with --scheduler the "
                              "cluster's own workers run the campaign")
     from ..campaign import Campaign
-    camp = Campaign.load(args.campaign, duration=args.duration)
+    from ..campaign.runner import CAMPAIGN_FILES
+    camp = Campaign.load(args.campaign, duration=args.duration, max_runs=args.max_runs)
+    check_out_dir(args.out if args.out is not None else camp.default_out_dir(),
+                  ours=CAMPAIGN_FILES, force=args.force)
     where = (args.scheduler if args.scheduler else "one process (no Dask)" if args.workers == 0 else
              f"an embedded LocalCluster ({args.workers or os.cpu_count()} workers)")
     if not args.quiet:
