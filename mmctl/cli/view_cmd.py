@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from .._checks import path_problem
 from .._io import MARKER, check_out_file
 from ..errors import ParameterError
 
@@ -46,16 +47,19 @@ def _number(text: str) -> float:
 
 
 def run(args) -> int:
-    from ..viz.meshcat_html import MAX_FPS, render_run_html
+    from ..viz.meshcat_html import MAX_FPS, default_output, render_run_html
 
     fps = args.fps
     if not math.isfinite(fps) or fps <= 0 or fps > MAX_FPS:
         raise ParameterError(f"--fps must be in (0, {MAX_FPS:g}], got {fps:g}")
-    if args.out is not None and args.out.strip() and Path(args.out).is_dir():
-        raise ParameterError(f"--out {args.out} is a folder; give a file name such as "
-                             f"{Path(args.out) / 'formation.html'}")
     if args.out is not None:
+        if args.out.strip() and not path_problem(args.out) and Path(args.out).is_dir():
+            raise ParameterError(f"--out {args.out} is a folder; give a file name such as "
+                                 f"{Path(args.out) / 'formation.html'}")
         check_out_file(args.out)
+    elif not path_problem(args.result_dir) and Path(args.result_dir).is_dir():
+        check_out_file(default_output(args.result_dir, args.snapshot),
+                       option="the default output (--out)")
     t0 = time.perf_counter()
     out = render_run_html(args.result_dir, out=args.out, fps=fps,
                           snapshot_time=args.snapshot, ghost=args.ghost)

@@ -33,6 +33,7 @@ their ``status`` in ``meta.json`` and ``metrics.json``.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -41,8 +42,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._checks import MAX_JSON_DEPTH, json_depth
 from .._io import (atomic_save_npz, atomic_write_bytes, atomic_write_json,  # noqa: F401
-                   atomic_write_text, read_json)
+                   atomic_write_text, from_jsonable)
 from ..errors import MmctlError, SimulationError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -53,6 +55,8 @@ __all__ = ["SimulationResult", "load_result", "ResultError", "ResultFolderError"
            "begin", "finish", "is_complete", "MARKER"]
 
 MARKER = "COMPLETE"
+#: largest meta.json / metrics.json read back (a run writes a few kB)
+MAX_JSON_BYTES = 64 * 2**20
 
 
 def begin(out_dir: Path) -> Path:
@@ -134,8 +138,8 @@ def _check_arrays(arrays: Mapping, shapes: Mapping[str, tuple[str, ...]], dims: 
         if name not in shapes:
             raise err(f"{where}: unknown {what} {name!r} (known: {', '.join(shapes)})")
         a = np.asarray(value)
-        if not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
-            raise err(f"{where}: {name} must hold numbers, got dtype {a.dtype}")
+        if a.dtype.kind not in "fiu":
+            raise err(f"{where}: {name} must hold real numbers (floats), got dtype {a.dtype}")
         axes = shapes[name]
         ok = a.ndim == len(axes)
         if ok:
@@ -200,6 +204,7 @@ class SimulationResult:
         dims = {"n_all": n_all, "n": (len(sel) if sel is not None else n_all),
                 "N": int(N) if isinstance(N, (int, np.integer)) and not isinstance(N, bool) else None}
         self.traj = _check_arrays(self.traj, TRAJ_SHAPES, dims, where, "trajectory array", err)
+        _check_time(self.traj["t"], where, err)
         self.integrals = _check_arrays(self.integrals, INTEGRAL_SHAPES, dims, where, "integral",
                                        err)
 
@@ -245,11 +250,95 @@ class SimulationResult:
         return self
 
 
+def _check_time(t: np.ndarray, where: str, err) -> None:
+    """``t``: finite and strictly increasing; only a stopped run's last samples may be
+    non-finite (the log after the stop)."""
+    if t.size == 0:
+        return
+    tf = t.astype(float)
+    fin = np.isfinite(tf)
+    if not fin.any():
+        raise err(f"{where}: t has no finite value (all {t.size} samples are nan or inf)")
+    last = int(np.flatnonzero(fin)[-1])
+    if not fin[:last + 1].all():
+        k = int(np.flatnonzero(~fin[:last + 1])[0])
+        raise err(f"{where}: t[{k + 1}] = {tf[k]}: non-finite before the last finite sample "
+                  f"(t[{last + 1}] = {tf[last]:g}); t must be finite")
+    bad = np.flatnonzero(np.diff(tf[:last + 1]) <= 0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise err(f"{where}: t must be strictly increasing, but t[{k + 1}] = {tf[k]:g} s "
+                  f"follows t[{k}] = {tf[k - 1]:g} s (1-based samples)")
+
+
 def _read_json_file(path: Path) -> Any:
+    """A JSON file of a result folder, parsed and bounded (depth, the inf strings)."""
     try:
-        return read_json(path)
+        size = path.stat().st_size
+        if size > MAX_JSON_BYTES:
+            raise ResultFolderError(f"{path}: {size:,} bytes, more than the limit of "
+                                    f"{MAX_JSON_BYTES:,} for a result's JSON file")
+        obj = json.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise ResultFolderError(f"{path}: nested too deeply (at most {MAX_JSON_DEPTH} "
+                                f"levels)") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ResultFolderError(f"{path} is not valid JSON: {exc}") from None
+        raise ResultFolderError(f"{path} is not valid JSON: {' '.join(str(exc).split())}") \
+            from None
+    depth = json_depth(obj)
+    if depth > MAX_JSON_DEPTH:
+        raise ResultFolderError(f"{path}: nested {depth} levels deep, at most "
+                                f"{MAX_JSON_DEPTH}")
+    return from_jsonable(obj)
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _finite_numbers(v) -> bool:
+    return isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                       and math.isfinite(x) for x in v)
+
+
+#: the keys of meta.json that a reader relies on, and the check of each value
+_META_CHECKS = {
+    "arms": (lambda v: isinstance(v, list) and bool(v) and all(
+        isinstance(a, str) and a.strip() for a in v), "a non-empty list of arm names"),
+    "base_poses": (lambda v: isinstance(v, list) and all(
+        _finite_numbers(p) and len(p) in (3, 6) for p in v),
+        "a list of base poses [x, y, z, roll, pitch, yaw] (finite numbers)"),
+    "locked_joints": (lambda v: v is None or (isinstance(v, list) and all(
+        isinstance(j, str) for j in v)), "a list of joint names"),
+    "dof": (lambda v: _is_int(v) and 1 <= v <= 10_000, "an integer in 1..10000"),
+    "n": (lambda v: _is_int(v) and 1 <= v <= 10_000_000, "an integer >= 1"),
+    "status": (lambda v: isinstance(v, str), "a string"),
+    "scenario": (lambda v: isinstance(v, str), "a string"),
+    "partial": (lambda v: isinstance(v, bool), "true or false"),
+    "t_end": (lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)
+                                      and math.isfinite(v)), "a finite number"),
+    "wall_time_s": (lambda v: v is None or (isinstance(v, (int, float))
+                                            and not isinstance(v, bool)), "a number"),
+}
+
+
+def check_meta(meta: dict, path: Path) -> None:
+    """The value types of ``meta.json`` (:data:`_META_CHECKS`), one line naming the
+    file, the key and the value; ``arms`` and ``base_poses`` of one length."""
+    for key, (ok, what) in _META_CHECKS.items():
+        if key in meta and not ok(meta[key]):
+            raise ResultFolderError(f"{path}: {key} = {_short(meta[key])}: must be {what}")
+    arms, poses = meta.get("arms"), meta.get("base_poses")
+    if isinstance(arms, list) and isinstance(poses, list) and len(arms) != len(poses):
+        raise ResultFolderError(f"{path}: arms lists {len(arms)} arms but base_poses "
+                                f"{len(poses)} poses (one per arm)")
+    if isinstance(arms, list) and _is_int(meta.get("n")) and meta["n"] != len(arms):
+        raise ResultFolderError(f"{path}: n = {meta['n']} but arms lists {len(arms)} arms")
+
+
+def _short(v) -> str:
+    text = json.dumps(v, default=repr)
+    return text if len(text) <= 80 else text[:60] + f"... ({len(text)} characters)"
 
 
 def load_result(folder, *, require: Iterable[str] = ("t",)) -> SimulationResult:
@@ -269,6 +358,7 @@ def load_result(folder, *, require: Iterable[str] = ("t",)) -> SimulationResult:
     meta = _read_json_file(d / "meta.json")
     if not isinstance(meta, dict):
         raise ResultFolderError(f"{d / 'meta.json'} must hold a JSON object")
+    check_meta(meta, d / "meta.json")
     metrics = {}
     if (d / "metrics.json").is_file():
         metrics = _read_json_file(d / "metrics.json")

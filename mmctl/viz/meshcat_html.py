@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from .._io import atomic_write_text
-from ..errors import ParameterError
+from .._checks import MAX_VIEW_FRAMES, path_problem, shown
+from ..errors import ModelError, ParameterError
 from ..sim.results import ResultFolderError, SimulationResult, load_result
 from .meshcat_scene import formation_scene_html
 from .page import (RecordingWindow, html_remote_urls, read_scene_commands,  # noqa: F401 (API)
@@ -48,8 +49,12 @@ def select_frames(t: np.ndarray, fps: float, max_frames: int | None = None) -> n
     if t.size == 1:
         return np.zeros(1, dtype=int)
     duration = float(t[-1] - t[0])
-    count = int(math.floor(duration * fps + 1e-9)) + 1
-    if max_frames is not None:
+    if max_frames is None:
+        count = frame_count(duration, fps)
+    else:
+        c = duration * fps
+        count = int(max_frames) if not math.isfinite(c) or c >= max_frames else \
+            int(math.floor(c + 1e-9)) + 1
         count = max(2, min(count, int(max_frames)))
     targets = t[0] + np.arange(count) / fps if max_frames is None or count < max_frames \
         else np.linspace(t[0], t[-1], count)
@@ -58,6 +63,17 @@ def select_frames(t: np.ndarray, fps: float, max_frames: int | None = None) -> n
     idx = np.where(left_closer, idx - 1, idx)
     idx = np.unique(np.concatenate([[0], idx, [t.size - 1]]))
     return idx
+
+
+def frame_count(duration: float, fps: float) -> int:
+    """Frames of an animation of ``duration`` s at ``fps``, checked against
+    :data:`~mmctl._checks.MAX_VIEW_FRAMES` before anything is allocated."""
+    count = duration * fps + 1
+    if not math.isfinite(count) or count > MAX_VIEW_FRAMES:
+        raise ParameterError(f"the run spans {duration:.6g} s: at --fps {fps:g} that is "
+                             f"{count:.3g} frames, more than the limit of "
+                             f"{MAX_VIEW_FRAMES:,} (lower --fps, or use --snapshot T)")
+    return int(math.floor(duration * fps + 1e-9)) + 1
 
 
 def _check_fps(fps) -> float:
@@ -75,12 +91,18 @@ def _viewer_run(result_dir) -> SimulationResult:
     viewer needs checked: ``t`` (non-empty) and ``q`` arrays, and ``arms`` /
     ``base_poses`` in meta.json, one pose per arm. With ``meta["log_arms"]`` the
     logged arms are drawn."""
+    raw = str(result_dir)
+    problem = path_problem(raw)
+    if problem:
+        raise ResultFolderError(f"result folder {shown(raw)}: {problem}")
     res = load_result(result_dir, require=("t", "q"))
     d = Path(result_dir)
     meta = res.meta
     for key in ("arms", "base_poses"):
         if key not in meta:
             raise ResultFolderError(f"{d / 'meta.json'} has no {key!r}")
+    if not isinstance(meta["base_poses"], list) or not isinstance(meta["arms"], list):
+        raise ResultFolderError(f"{d / 'meta.json'}: arms and base_poses must be lists")
     n = len(meta["arms"])
     if len(meta["base_poses"]) != n:
         raise ResultFolderError(f"{d / 'meta.json'}: {n} arms but "
@@ -160,9 +182,23 @@ def render_run_html(result_dir, out=None, fps: float = 20, snapshot_time: float 
     if dropped:
         partial += f" ({dropped} non-finite samples left out)"
     title = f"mmctl: {scenario}{partial}{thinned}"
-    html = formation_scene_html(
-        arm_specs, base_poses, q[idx], t[idx],
-        None if qL is None else qL[idx], mode=mode, ghost=ghost,
-        title=title, compress=compress, locked_joints=tuple(meta.get("locked_joints") or ()))
+    meta_file = Path(result_dir) / "meta.json"
+    for k, spec in zip(arms_drawn, arm_specs):          # the arms the run names, loadable
+        problem = path_problem(spec)
+        if problem:
+            raise ResultFolderError(f"{meta_file}: arms[{k + 1}] = {shown(spec)}: {problem}")
+    try:
+        html = formation_scene_html(
+            arm_specs, base_poses, q[idx], t[idx],
+            None if qL is None else qL[idx], mode=mode, ghost=ghost,
+            title=title, compress=compress, locked_joints=tuple(meta.get("locked_joints") or ()))
+    except (ModelError, ParameterError) as exc:
+        raise ResultFolderError(f"{meta_file}: arms {_short(meta['arms'])} / base_poses: "
+                                f"{exc}") from None
     target = Path(out) if out is not None else default_output(result_dir, snapshot_time)
     return atomic_write_text(target, html)
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 80 else text[:60] + f"... ({len(text)} characters)"
