@@ -112,7 +112,8 @@ def folder_name_problem(name: Any) -> str | None:
         return f"must be a string (a plain folder name), not {kind}"
     if not name.strip():
         return "must be a plain folder name, not empty"
-    if any(c in _BAD_NAME_CHARS for c in name) or os.path.isabs(name):
+    if any(c in _BAD_NAME_CHARS for c in name) or os.path.isabs(name) \
+            or name.startswith("~"):
         return "must be a plain folder name: no path separators or special characters"
     if name in (".", "..") or name.startswith("."):
         return "must be a plain folder name, not starting with '.'"
@@ -159,3 +160,17 @@ def json_depth(obj: Any) -> int:
     return depth
 #: worker processes of one command (``--workers``)
 MAX_WORKERS = 256
+
+
+def toml_error(exc: Exception, text: str) -> str:
+    """tomllib's message on one line, with the line of the file it points at when it
+    does not say which key (``Cannot overwrite a value (at line 3, column 7)``)."""
+    msg = " ".join(str(exc).split())
+    import re
+    m = re.search(r"at line (\d+)", msg)
+    if m and ("overwrite" in msg or "declare" in msg):
+        lines = text.splitlines()
+        k = int(m.group(1))
+        if 1 <= k <= len(lines):
+            msg += f": {lines[k - 1].strip()[:80]!r} (a key or table given twice)"
+    return msg

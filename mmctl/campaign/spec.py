@@ -44,14 +44,13 @@ import itertools
 import json
 import math
 import os
-import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .._checks import MAX_RUNS, folder_name_problem, path_problem, shown
+from .._checks import MAX_RUNS, folder_name_problem, path_problem, shown, toml_error
 from ..errors import MmctlError
 from ..sim.schema import toml_repr
 from ..sim.scenario import BUILTIN, Scenario, horizon_steps, load_scenario, scenario_from_dict
@@ -145,19 +144,6 @@ def load_campaign(path: str | Path, *, duration: float | None = None,
     except RecursionError:
         raise CampaignError(f"{p}: invalid TOML: nested too deeply") from None
     return parse_campaign(raw, path=str(p), duration=duration, max_runs=max_runs)
-
-
-def toml_error(exc: Exception, text: str) -> str:
-    """tomllib's message on one line, with the line of the file it points at when it
-    does not say which key (``Cannot overwrite a value (at line 3, column 7)``)."""
-    msg = " ".join(str(exc).split())
-    m = re.search(r"at line (\d+)", msg)
-    if m and ("overwrite" in msg or "declare" in msg):
-        lines = text.splitlines()
-        k = int(m.group(1))
-        if 1 <= k <= len(lines):
-            msg += f": {lines[k - 1].strip()[:80]!r} (a key or table given twice)"
-    return msg
 
 
 def parse_campaign(raw: dict, *, path: str = "<campaign>", duration: float | None = None,

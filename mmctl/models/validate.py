@@ -34,6 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _checks
+from .._checks import toml_error
 from ..errors import ModelError, ParameterError
 from .closed_form import ClosedFormTwoLink
 from .formation import Formation
@@ -256,8 +257,11 @@ def load_params_file(path: str | os.PathLike) -> ArmParams:
         doc = tomllib.loads(text.decode("utf-8-sig"))
     except UnicodeDecodeError as exc:
         raise ParameterError(f"{label}: not UTF-8 text (byte {exc.start + 1})") from None
+    except RecursionError:
+        raise ParameterError(f"{label}: invalid TOML: nested too deeply") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{label}: invalid TOML: {' '.join(str(exc).split())}") from None
+        raise ParameterError(f"{label}: invalid TOML: "
+                             f"{toml_error(exc, text.decode('utf-8-sig'))}") from None
     unknown = [k for k in doc if k not in PARAM_KEYS and k != "name"]
     if unknown:
         raise ParameterError(f"{label}: unknown key {unknown[0]!r} (expected "

@@ -39,6 +39,7 @@ from ..control.faults import FaultParams
 from ..control.learners import LEARNER_PARAMS
 from ..control.qppc import QPPCParams
 from ..control.surfaces import SURFACE_PARAMS
+from .._checks import toml_error
 from ..errors import MmctlError, ScenarioError
 from ..models.formation import GRAVITY_MODES
 from ..multiagent.graph import CommGraph
@@ -155,7 +156,9 @@ def read_toml(path: Path) -> dict:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+        raise ScenarioError(f"{path}: invalid TOML: {toml_error(exc, text)}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: invalid TOML: nested too deeply") from None
 
 
 def load_scenario(spec: str | Path | None = None) -> Scenario:
