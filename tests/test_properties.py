@@ -229,6 +229,8 @@ _cheap_bad = {   # per command: options whose bad values make it stop before rea
     "bench": ["--duration", "--path"], "view": ["--fps", "--snapshot", "--out"],
     "validate": ["--states", "--seed", "--tolerance"], "model": ["--lock"],
     "urdf": ["--out"],
+    # no campaign file exists in the temporary folder: a sweep never starts a run
+    "sweep": ["--duration", "--out", "--max-runs", "--workers"],
 }
 
 

@@ -270,7 +270,7 @@ def _corrupt(src: Path, dst: Path, meta=None, arrays=None, meta_text=None, metri
     (dict(meta_text="[" * 100000 + "]" * 100000), "meta.json", "nested too deeply"),
     (dict(metrics_text='{"a": ' + "[" * 100 + "]" * 100 + "}"), "metrics.json",
      "nested 101 levels deep, at most 64"),
-    (dict(meta_text='{"arms": NaN}'), "meta.json", "arms = NaN: not strict JSON"),
+    (dict(meta_text='{"arms": NaN}'), "meta.json", "arms = NaN: must be a non-empty list of arm names"),
     (dict(arrays={"q": lambda a: a.astype(complex)}), "trajectory.npz",
      "q must hold real numbers (floats), got dtype complex128"),
     (dict(arrays={"q": lambda a: a > 0}), "trajectory.npz", "q must hold real numbers"),

@@ -278,7 +278,7 @@ def _read_json_file(path: Path) -> Any:
         if size > MAX_JSON_BYTES:
             raise ResultFolderError(f"{path}: {size:,} bytes, more than the limit of "
                                     f"{MAX_JSON_BYTES:,} for a result's JSON file")
-        obj = json.loads(path.read_text(encoding="utf-8"), parse_constant=_Constant)
+        obj = json.loads(path.read_text(encoding="utf-8"))
     except RecursionError:
         raise ResultFolderError(f"{path}: nested too deeply (at most {MAX_JSON_DEPTH} "
                                 f"levels)") from None
@@ -289,30 +289,7 @@ def _read_json_file(path: Path) -> Any:
     if depth > MAX_JSON_DEPTH:
         raise ResultFolderError(f"{path}: nested {depth} levels deep, at most "
                                 f"{MAX_JSON_DEPTH}")
-    where = _find_constant(obj)
-    if where is not None:
-        key, token = where
-        raise ResultFolderError(f"{path}: {key} = {token}: not strict JSON (mmctl writes null "
-                                f"for NaN and \"inf\" / \"-inf\" for infinities)")
     return from_jsonable(obj)
-
-
-class _Constant(str):
-    """A NaN / Infinity token of non-strict JSON, kept to be reported with its key."""
-
-
-def _find_constant(obj) -> tuple[str, str] | None:
-    """(dotted key, token) of the first :class:`_Constant` in parsed JSON (iterative)."""
-    stack = [(obj, "")]
-    while stack:
-        node, key = stack.pop()
-        if isinstance(node, _Constant):
-            return key or "the value", str(node)
-        if isinstance(node, dict):
-            stack.extend((v, f"{key}.{k}" if key else str(k)) for k, v in node.items())
-        elif isinstance(node, list):
-            stack.extend((v, f"{key}[{i + 1}]") for i, v in enumerate(node))
-    return None
 
 
 def _is_int(v) -> bool:
