@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .._checks import MAX_RUNS
 from .._io import atomic_write_json, check_out_dir
 from ..sim import results as rio
 from .executor import RUNS_DIR, Task, run_tasks
@@ -63,17 +64,20 @@ class Campaign:
 
     @classmethod
     def load(cls, path: str | os.PathLike, *, duration: float | None = None,
-             sets=()) -> "Campaign":
-        """Read and validate a campaign file (every run resolved and checked);
-        ``sets``: ``--set SECTION.KEY=VALUE`` options for its base scenario."""
-        return cls(load_campaign(path, duration=duration, sets=sets))
+             max_runs: int = MAX_RUNS, sets=()) -> "Campaign":
+        """Read and validate a campaign file (every run resolved and checked; more than
+        ``max_runs`` runs refused before anything is expanded; ``sets``: ``--set
+        SECTION.KEY=VALUE`` options for its base scenario)."""
+        return cls(load_campaign(path, duration=duration, max_runs=max_runs, sets=sets))
 
     @classmethod
     def from_dict(cls, raw: dict, *, path: str = "<campaign>",
-                  duration: float | None = None, sets=()) -> "Campaign":
+                  duration: float | None = None, max_runs: int = MAX_RUNS,
+                  sets=()) -> "Campaign":
         """A campaign from an already parsed TOML dict (``path`` names it in errors and
         resolves a relative ``scenario`` path)."""
-        return cls(parse_campaign(raw, path=path, duration=duration, sets=sets))
+        return cls(parse_campaign(raw, path=path, duration=duration, max_runs=max_runs,
+                                  sets=sets))
 
     def __len__(self) -> int:
         return len(self.spec.runs)
@@ -90,7 +94,7 @@ class Campaign:
     def with_duration(self, duration: float) -> "Campaign":
         """The same campaign on another horizon (new run ids)."""
         return Campaign(parse_campaign(self.spec.raw, path=self.spec.path, duration=duration,
-                                       sets=self.spec.sets))
+                                       max_runs=self.spec.max_runs, sets=self.spec.sets))
 
     def tasks(self, *, keep_trajectories: bool = False) -> list[Task]:
         """One :class:`~mmctl.campaign.executor.Task` per run (the resolved scenario

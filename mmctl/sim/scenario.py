@@ -39,6 +39,7 @@ from ..control.faults import FaultParams
 from ..control.learners import LEARNER_PARAMS
 from ..control.qppc import QPPCParams
 from ..control.surfaces import SURFACE_PARAMS
+from .._checks import toml_error
 from ..errors import MmctlError, ScenarioError
 from ..models.formation import GRAVITY_MODES
 from ..multiagent.graph import CommGraph

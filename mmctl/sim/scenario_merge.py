@@ -30,6 +30,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from .._checks import toml_error
 from ..errors import ScenarioError
 from .schema import MAX_ARMS, toml_repr
 
@@ -69,7 +70,9 @@ def read_toml(path: Path) -> dict:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+        raise ScenarioError(f"{path}: invalid TOML: {toml_error(exc, text)}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: invalid TOML: nested too deeply") from None
 
 
 def shipped_scenarios() -> list[tuple[str, str]]:
