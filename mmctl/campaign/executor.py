@@ -11,8 +11,10 @@ comparative study can use it with its own worker function)::
   ``overrides`` is ``{section: {key: value}}`` (:meth:`Scenario.with_overrides`).
 * ``client``: a ``distributed.Client`` to submit to; ``None`` starts an embedded
   ``LocalCluster`` (``workers`` processes, default one per core, one thread each) for
-  the call, or connects to ``scheduler="tcp://HOST:8786"`` when given. ``workers=0``
-  runs the tasks in this process, one after the other (no Dask).
+  the call, or connects to ``scheduler="tcp://HOST:8786"`` when given (with
+  ``security``, a ``distributed.security.Security`` for a ``tls://`` address:
+  :mod:`.security`). ``workers=0`` runs the tasks in this process, one after the
+  other (no Dask).
 * ``fn``: the worker function, ``fn(task) -> dict`` (picklable, importable by the
   workers); default :func:`run_task`. With another ``fn`` the tasks are passed to it
   as they are and ``out_dir`` must be None.
@@ -256,11 +258,13 @@ _WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 @contextlib.contextmanager
-def cluster_client(client=None, *, workers: int | None = None, scheduler: str | None = None):
+def cluster_client(client=None, *, workers: int | None = None, scheduler: str | None = None,
+                   security=None):
     """A ``distributed.Client``: ``client`` itself if given (left open), one connected
-    to ``scheduler``, or one on a new embedded ``LocalCluster`` of ``workers``
-    processes (default ``os.cpu_count()``) with one thread each and no dashboard;
-    what this opens it closes."""
+    to ``scheduler`` (with ``security``: a ``distributed.security.Security``, None for
+    Dask's configured defaults), or one on a new embedded ``LocalCluster`` of
+    ``workers`` processes (default ``os.cpu_count()``) with one thread each and no
+    dashboard, on 127.0.0.1; what this opens it closes."""
     if client is not None:
         yield client
         return
@@ -270,9 +274,9 @@ def cluster_client(client=None, *, workers: int | None = None, scheduler: str | 
     from distributed import Client, LocalCluster
     if scheduler is not None:
         try:
-            c = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ParameterError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+            c = Client(scheduler, timeout="20s", security=security)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise ParameterError(_connect_error(scheduler, exc)) from None
         try:
             yield c
         finally:
@@ -296,6 +300,16 @@ def cluster_client(client=None, *, workers: int | None = None, scheduler: str | 
         cluster.close()
 
 
+def _connect_error(scheduler: str, exc: BaseException) -> str:
+    """One line for a failed connection; a refused TLS handshake says so."""
+    text = " ".join(str(exc).split())
+    if "SSL" in text or "TLS expects" in text:
+        reason = text[text.find("SSLError"):] if "SSLError" in text else text
+        return (f"the Dask scheduler {scheduler!r} refused the TLS connection ({reason}): "
+                f"its certificates and --security FILE must come from the same CA")
+    return f"cannot reach the Dask scheduler {scheduler!r}: {type(exc).__name__}: {text}"
+
+
 def _register_warm_up(client, scenario) -> None:
     plugin = WarmUp(scenario)
     register = getattr(client, "register_plugin", None) or client.register_worker_plugin
@@ -304,12 +318,14 @@ def _register_warm_up(client, scenario) -> None:
 
 # --------------------------------------------------------------------------- executor
 def run_tasks(tasks: Sequence, *, client=None, workers: int | None = None,
-              scheduler: str | None = None, progress: bool | Callable | None = None,
+              scheduler: str | None = None, security=None,
+              progress: bool | Callable | None = None,
               out_dir: str | os.PathLike | None = None, fn: Callable | None = None,
               retries: int = 2, label: str = "runs", raise_errors: bool = False) -> list[dict]:
     """Run ``tasks`` and return their results in order (module docstring).
     ``raise_errors``: re-raise the first task that fails for good (after cancelling the
-    others) instead of returning it as a ``failed`` result."""
+    others) instead of returning it as a ``failed`` result. ``security``: the
+    ``distributed.security.Security`` of a ``tls://`` ``scheduler`` (:mod:`.security`)."""
     if fn is not None and out_dir is not None:
         raise ParameterError("run_tasks: out_dir only works with the default worker function")
     items = [as_task(t) for t in tasks] if fn is None else list(tasks)
@@ -349,20 +365,21 @@ def run_tasks(tasks: Sequence, *, client=None, workers: int | None = None,
                 finish(i, r)
         elif todo:
             _run_on_dask(items, todo, fn, finish, client=client, workers=workers,
-                         scheduler=scheduler, retries=retries, raise_errors=raise_errors)
+                         scheduler=scheduler, security=security, retries=retries,
+                         raise_errors=raise_errors)
     finally:
         report.close()
     return results  # type: ignore[return-value]
 
 
-def _run_on_dask(items, todo, fn, finish, *, client, workers, scheduler, retries,
+def _run_on_dask(items, todo, fn, finish, *, client, workers, scheduler, security, retries,
                  raise_errors) -> None:
     from distributed import as_completed
     first = items[todo[0]]
     warm_scenario = first.scenario if isinstance(first, Task) else None
     if isinstance(warm_scenario, dict) and first.overrides:
         warm_scenario = first.resolved()
-    with cluster_client(client, workers=workers, scheduler=scheduler) as c:
+    with cluster_client(client, workers=workers, scheduler=scheduler, security=security) as c:
         _register_warm_up(c, warm_scenario)
         token = uuid.uuid4().hex[:8]
         futures = {}

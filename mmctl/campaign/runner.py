@@ -101,20 +101,21 @@ class Campaign:
 
     def run(self, client=None, *, out_dir: str | os.PathLike | None = None,
             duration: float | None = None, workers: int | None = None,
-            scheduler: str | None = None, keep_trajectories: bool = False,
+            scheduler: str | None = None, security=None, keep_trajectories: bool = False,
             progress=None, plots: bool = True, force: bool = False) -> pd.DataFrame:
         """Run every run not already complete in ``out_dir`` and return the table.
 
         ``client``: a ``distributed.Client`` (None: an embedded LocalCluster of
         ``workers`` processes, or ``scheduler`` when given; ``workers=0``: in this
-        process). ``duration`` overrides the horizon. ``progress``: see
+        process); ``security``: the ``distributed.security.Security`` of a ``tls://``
+        ``scheduler`` (:mod:`.security`). ``duration`` overrides the horizon. ``progress``: see
         :func:`~mmctl.campaign.executor.run_tasks`. Writes the files of the module
         docstring; ``plots=False`` skips the figures. ``out_dir`` is checked first: a
         folder holding files mmctl did not write is refused unless ``force``."""
         if duration is not None:
             return self.with_duration(duration).run(
                 client, out_dir=out_dir, workers=workers, scheduler=scheduler,
-                keep_trajectories=keep_trajectories, progress=progress, plots=plots,
+                security=security, keep_trajectories=keep_trajectories, progress=progress, plots=plots,
                 force=force)
         t0 = time.perf_counter()
         started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
@@ -125,7 +126,7 @@ class Campaign:
         info = self._info(started, workers, scheduler, client)
         atomic_write_json(out / "campaign.json", info)
         results = run_tasks(tasks, client=client, workers=workers, scheduler=scheduler,
-                            progress=progress, out_dir=out, label=f"sweep {self.name}")
+                            security=security, progress=progress, out_dir=out, label=f"sweep {self.name}")
         df = build_table(results, self.spec.columns, self.dof)
         write_table(df, out)
         wall = time.perf_counter() - t0

@@ -34,6 +34,29 @@ def finite_number(text: str) -> float:
     return x
 
 
+def add_scheduler_options(p: argparse.ArgumentParser, default: str) -> None:
+    """``--scheduler ADDRESS`` and ``--security FILE`` (``sweep``, ``compare``)."""
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="submit the runs to an existing Dask scheduler, tls://HOST:8786 "
+                        f"(with --security) or tcp://HOST:8786 (default: {default})")
+    p.add_argument("--security", metavar="FILE",
+                   help="TOML with ca_file, cert and key (paths relative to it) for a "
+                        "tls:// --scheduler: mutual TLS, encryption required "
+                        "(docs/campaigns.md, 'On a shared network')")
+
+
+def check_scheduler(args):
+    """The ``distributed.security.Security`` of ``--scheduler`` / ``--security``
+    (None: Dask's configuration), checked before any work
+    (:func:`mmctl.campaign.security.scheduler_security`); prints its warning for a
+    plain ``tcp://`` address that is not a loopback one."""
+    from ..campaign.security import scheduler_security
+    security, warning = scheduler_security(args.scheduler, args.security)
+    if warning:
+        print(f"mmctl {args.command}: warning: {warning}", file=sys.stderr)
+    return security
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mmctl",

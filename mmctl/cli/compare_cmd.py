@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 
 from ..errors import ParameterError
-from . import finite_number
+from . import add_scheduler_options, check_scheduler, finite_number
 
 def add_parser(sub) -> None:
     from ..study.montecarlo import MC_DEFAULT_N
@@ -37,9 +37,7 @@ def add_parser(sub) -> None:
                    help=f"comma-separated subset of {','.join(STRATEGIES)} (default: all)")
     p.add_argument("--workers", type=int, metavar="N",
                    help=f"parallel processes (default: the number of CPUs, {os.cpu_count()})")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="submit the runs to an existing Dask scheduler (tcp://HOST:8786) "
-                        "instead of an embedded LocalCluster")
+    add_scheduler_options(p, "an embedded LocalCluster")
     p.add_argument("--no-literal", action="store_true",
                    help=f"do not also run the strategies on {LITERAL_SCENARIO}")
     p.add_argument("--monte-carlo", type=int, nargs="?", const=MC_DEFAULT_N, default=None,
@@ -58,6 +56,7 @@ def run(args) -> int:
     from ..study.compare import run_comparison
     from ..study.strategies import STRATEGY_LABELS, parse_strategies
     from ..sim.scenario import horizon_steps, load_scenario
+    security = check_scheduler(args)                   # before any run, as the checks below
     scen = load_scenario(args.scenario)               # fail on a bad file before any run
     if args.duration is not None:
         horizon_steps(scen, args.duration)
@@ -77,7 +76,7 @@ def run(args) -> int:
     res = run_comparison(args.scenario, strategies=strategies, duration=args.duration,
                          out_dir=args.out, workers=args.workers, literal=not args.no_literal,
                          progress=False if args.quiet else None, force=args.force,
-                         scheduler=args.scheduler, monte_carlo=args.monte_carlo,
+                         scheduler=args.scheduler, security=security, monte_carlo=args.monte_carlo,
                          seed=args.seed)
     if not args.quiet:
         _summary(res, STRATEGY_LABELS)

@@ -5,6 +5,7 @@ import os
 import sys
 
 from ..errors import ParameterError
+from . import add_scheduler_options, check_scheduler
 
 
 def add_parser(sub) -> None:
@@ -17,9 +18,7 @@ def add_parser(sub) -> None:
                     "the same DIR skips the runs already complete.")
     p.add_argument("campaign", metavar="CAMPAIGN.toml", help="the campaign file")
     p.add_argument("--out", metavar="DIR", help="result folder (default results/campaigns/<name>/)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="submit to an existing Dask scheduler, e.g. tcp://HOST:8786 "
-                        "(default: start an embedded LocalCluster)")
+    add_scheduler_options(p, "start an embedded LocalCluster")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the embedded cluster (default: one per core; "
                         "0: run in this process)")
@@ -42,6 +41,7 @@ def run(args) -> int:
     if args.workers is not None and args.scheduler:
         raise ParameterError("--workers sizes the embedded cluster; with --scheduler the "
                              "cluster's own workers run the campaign")
+    security = check_scheduler(args)
     from ..campaign import Campaign
     camp = Campaign.load(args.campaign, duration=args.duration)
     where = (args.scheduler if args.scheduler else "one process (no Dask)" if args.workers == 0 else
@@ -51,6 +51,7 @@ def run(args) -> int:
               f"({' x '.join(str(len(a.points)) for a in camp.spec.axes) or '1'}), on "
               f"{where}", file=sys.stderr)
     df = camp.run(out_dir=args.out, workers=args.workers, scheduler=args.scheduler,
+                  security=security,
                   keep_trajectories=args.keep_trajectories,
                   progress=False if args.quiet else None, plots=not args.no_plots,
                   force=args.force)

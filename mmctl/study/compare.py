@@ -69,7 +69,7 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
                    out_dir: str | os.PathLike = "results/compare", workers: int | None = None,
                    literal: bool = True, progress: bool | None = None, *,
                    figures: bool = True, measure_cost: bool = True,
-                   force: bool = False, scheduler: str | None = None,
+                   force: bool = False, scheduler: str | None = None, security=None,
                    monte_carlo: int | None = None, seed: int = 0) -> dict:
     """Run the comparative study and write its files into ``out_dir`` (module docstring).
 
@@ -84,7 +84,8 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
     unit (:func:`mmctl._io.staged_dir`: staged beside ``out_dir``, swapped in at the end;
     ``force`` replaces a folder holding files mmctl did not write). The runs go to the
     campaign machinery (Dask: an embedded ``LocalCluster`` of ``workers`` processes, or
-    the cluster at ``scheduler``). ``monte_carlo``: also run every strategy on that many
+    the cluster at ``scheduler``, with ``security``: a ``distributed.security.Security``
+    for a ``tls://`` address, :mod:`mmctl.campaign.security`). ``monte_carlo``: also run every strategy on that many
     paired draws of the main reading, seeded by ``seed`` (module docstring).
 
     Returns ``{"out_dir", "scenario", "duration", "strategies", "readings":
@@ -133,7 +134,7 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
              f"{', '.join(r for r, _ in readings)}), {T:g} s each, "
              f"{min(workers, len(tasks))} worker(s)")
         results = run_tasks(tasks, workers=min(workers, len(tasks)), progress=emit,
-                            scheduler=scheduler)
+                            scheduler=scheduler, security=security)
         by_reading: dict[str, dict[str, dict]] = {r: {} for r, _ in readings}
         for r in results:
             by_reading[r["reading"]][r["strategy"]] = r
@@ -152,7 +153,8 @@ def run_comparison(scenario="paper", strategies=None, duration: float | None = N
         mc = None
         if monte_carlo is not None:
             mc = run_montecarlo(main_spec, strategies, monte_carlo, seed, T, out / MC_FOLDER,
-                                workers=workers, scheduler=scheduler, emit=emit)
+                                workers=workers, scheduler=scheduler, security=security,
+                                emit=emit)
 
         files: list[Path] = []
         summary_readings = {}

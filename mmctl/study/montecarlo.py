@@ -302,7 +302,7 @@ def attach_mc(claims: Sequence[dict], fractions: Mapping[str, Mapping]) -> list[
 
 # --------------------------------------------------------------------------- running
 def run_montecarlo(spec, strategies: Sequence[str], n_draws: int, seed: int, duration: float,
-                   out: Path, *, workers: int = 1, scheduler: str | None = None,
+                   out: Path, *, workers: int = 1, scheduler: str | None = None, security=None,
                    emit: Callable[[str], None] = lambda line: None,
                    ranges: DrawRanges = DrawRanges()) -> dict:
     """Run every strategy on N paired draws into ``out`` (``runs/<run id>/`` of the
@@ -331,7 +331,8 @@ def run_montecarlo(spec, strategies: Sequence[str], n_draws: int, seed: int, dur
              + (f" ({r['wall_time_s']:.1f} s wall)" if r.get("wall_time_s") else ""))
     local = workers <= 1 and scheduler is None
     results = run_tasks(tasks, workers=0 if local else min(workers, len(tasks)),
-                        scheduler=scheduler, progress=report, out_dir=out, label="draws")
+                        scheduler=scheduler, security=security, progress=report, out_dir=out,
+                        label="draws")
     per_draw: list[dict] = [dict() for _ in draws]
     runs = []
     for task, r in zip(tasks, results):

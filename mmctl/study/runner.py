@@ -98,12 +98,14 @@ def _progress_line(k: int, total: int, r: RunSummary) -> str:
 
 def run_tasks(tasks: Sequence[RunTask], workers: int = 1,
               progress: Callable[[str], None] | None = None, *,
-              scheduler: str | None = None, client=None) -> list[RunSummary]:
+              scheduler: str | None = None, security=None,
+              client=None) -> list[RunSummary]:
     """Run every task (:func:`run_task`) and return their summaries **in task order**,
     on the campaign machinery (:func:`mmctl.campaign.executor.run_tasks`: one pool for
     every multi-run command). ``workers``: Dask worker processes of an embedded
     ``LocalCluster`` (``<= 1``, or a single task: in this process, no Dask);
-    ``scheduler`` / ``client``: an existing Dask cluster instead. ``progress``: called
+    ``scheduler`` (with its ``security``, a ``distributed.security.Security`` for a
+    ``tls://`` address) / ``client``: an existing Dask cluster instead. ``progress``: called
     with one line per finished run (in completion order), or None for silence."""
     from ..campaign.executor import run_tasks as run_many
     tasks = list(tasks)
@@ -113,5 +115,5 @@ def run_tasks(tasks: Sequence[RunTask], workers: int = 1,
     def report(done: int, total: int, r: RunSummary) -> None:
         emit(_progress_line(done, total, r))
     return run_many(tasks, fn=run_task, workers=0 if local else min(workers, len(tasks)),
-                    scheduler=scheduler, client=client, progress=report, label="runs",
+                    scheduler=scheduler, security=security, client=client, progress=report, label="runs",
                     raise_errors=True)
