@@ -92,13 +92,17 @@ def load_security(path: str | Path):
 def check_tls_files(files: dict, names: dict, prefix: str = "") -> None:
     """Check ``files["ca_file"]``, ``files["cert"]`` and ``files["key"]``: each a
     readable PEM file of the right kind, the CA loadable, the key unencrypted and
-    matching the certificate. ``names[k]`` is how a message names each (the key as
+    matching the certificate (``files["key"]`` None: the key is in the certificate
+    file, as Dask allows). ``names[k]`` is how a message names each (the key as
     written, or the Dask setting), after ``prefix`` (the security file). Raises
     :class:`SecurityError`."""
     def fail(msg: str):
         raise SecurityError(prefix + msg)
     texts = {}
     for k in ("ca_file", "cert", "key"):
+        if k == "key" and files.get(k) is None:
+            texts[k], names = texts["cert"], {**names, "key": names["cert"]}
+            continue
         f = Path(files[k])
         shown = f"{names[k]} ({f})" if str(f) not in names[k] else names[k]
         if f.is_dir():
@@ -113,8 +117,8 @@ def check_tls_files(files: dict, names: dict, prefix: str = "") -> None:
                             ("cert", b"-----BEGIN CERTIFICATE-----", "a PEM certificate"),
                             ("key", b"PRIVATE KEY-----", "a PEM private key")):
         if marker not in texts[k]:
-            fail(f"{names[k]} ({files[k]}): not {what} (no {marker.decode().strip('-')} "
-                 f"block)")
+            fail(f"{names[k]} ({files.get(k) or files['cert']}): not {what} (no "
+                 f"{marker.decode().strip('-')} block)")
     if b"ENCRYPTED" in texts["key"]:
         fail(f"{names['key']}: the key is encrypted with a passphrase; a Dask client "
              f"needs an unencrypted key (openssl ... -nodes)")
@@ -127,7 +131,9 @@ def check_tls_files(files: dict, names: dict, prefix: str = "") -> None:
     def no_password():
         fail(f"{names['key']}: the key needs a passphrase")
     try:
-        ctx.load_cert_chain(str(files["cert"]), str(files["key"]), password=no_password)
+        key = files.get("key")
+        ctx.load_cert_chain(str(files["cert"]), str(key) if key is not None else None,
+                            password=no_password)
     except ssl.SSLError as exc:
         if "KEY_VALUES_MISMATCH" in str(exc):
             fail(f"{names['key']} does not match the certificate {names['cert']} "
@@ -188,9 +194,8 @@ def scheduler_security(address: str | None, security_file: str | Path | None):
                 f"--scheduler {address!r} is a TLS address: give --security FILE (ca_file, "
                 f"cert, key), or set {DASK_CONFIG_KEYS['ca_file']} and "
                 f"{DASK_CONFIG_KEYS['cert']} in Dask's configuration")
-        if conf["key"]:   # Dask also allows the key inside the certificate file
-            check_tls_files(conf, {k: f"Dask config {DASK_CONFIG_KEYS[k]} = {v!r}"
-                                   for k, v in conf.items()})
+        check_tls_files(conf, {k: f"Dask config {DASK_CONFIG_KEYS[k]} = {v!r}"
+                               for k, v in conf.items()})
         return None, None
     if scheme in PLAIN_SCHEMES and host is not None and not is_loopback(host):
         return None, (f"--scheduler {address}: a plain {scheme}:// connection is neither "
