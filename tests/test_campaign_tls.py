@@ -193,8 +193,10 @@ def test_client_without_the_certificate_is_refused(tmp_path, tls_cluster, capsys
     assert main(["sweep", str(camp_file), "--scheduler", addr, "--security",
                  str(pki / "stranger.toml"), "--out", str(tmp_path / "a"), "--quiet"]) == 2
     err = one_line_error(capsys)
+    # (the reason depends on timing: the server's "unknown ca" alert, or an EOF when the
+    # client had already sent its part of a TLS 1.3 handshake)
     assert f"the Dask scheduler '{addr}' refused the TLS connection" in err, err
-    assert "unknown ca" in err.lower(), err
+    assert "SSL" in err, err
     # no certificate at all: plain TCP to the TLS port (loopback: no warning)
     plain = addr.replace("tls://", "tcp://")
     assert main(["sweep", str(camp_file), "--scheduler", plain, "--out", str(tmp_path / "b"),
@@ -246,7 +248,7 @@ def _bad_security(d: Path, pki: Path, name: str, body: str) -> Path:
     ('ca_file = "{pki}"\ncert = "{pki}/node.pem"\nkey = "{pki}/node.key"\n',
      r"nope\.toml: ca_file = '.*pki\d*'.*: is a folder, not a PEM file"),
     ('ca_file = "{pki}/ca.pem"\ncert = "{pki}/security.toml"\nkey = "{pki}/node.key"\n',
-     r"nope\.toml: cert = '.*security\.toml' \(.*\): not a PEM certificate"),
+     r"nope\.toml: cert = '.*security\.toml'.*: not a PEM certificate"),
     ('ca_file = "{pki}/ca.pem"\ncert = "{pki}/node.pem"\nkey = "{pki}/stranger.key"\n',
      r"nope\.toml: key = '.*stranger\.key' does not match the certificate cert = '.*node\.pem'"),
     ('ca_file = "{pki}/ca.pem"\ncert = "{pki}/node.pem"\nkey = "{pki}/node.key"\ncertfile = "x"\n',

@@ -3,8 +3,8 @@
 ``from mmctl.campaign import Campaign``; ``df = Campaign.load("sweep.toml").run()``
 (see :mod:`.runner`). The pieces: :mod:`.spec` (campaign files, axes, validation),
 :mod:`.keys` (dotted scenario keys), :mod:`.executor` (:func:`run_tasks`, the Dask
-executor every multi-run command shares), :mod:`.table`, :mod:`.plots`,
-:mod:`.report`. Guide: ``docs/campaigns.md``.
+executor every multi-run command shares), :mod:`.security` (TLS to a remote
+scheduler: ``--security FILE``), :mod:`.table`, :mod:`.plots`, :mod:`.report`. Guide: ``docs/campaigns.md``.
 
 Layer: above ``mmctl.sim`` and ``mmctl.analysis``; nothing below imports it.
 """

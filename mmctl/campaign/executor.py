@@ -48,6 +48,7 @@ import contextlib
 import copy
 import json
 import os
+import re
 import socket
 import threading
 import time
@@ -304,9 +305,11 @@ def _connect_error(scheduler: str, exc: BaseException) -> str:
     """One line for a failed connection; a refused TLS handshake says so."""
     text = " ".join(str(exc).split())
     if "SSL" in text or "TLS expects" in text:
-        reason = text[text.find("SSLError"):] if "SSLError" in text else text
+        m = re.search(r"\bSSL\w*Error\b", text)     # SSLError, SSLEOFError, ...
+        reason = text[m.start():] if m else text
         return (f"the Dask scheduler {scheduler!r} refused the TLS connection ({reason}): "
-                f"its certificates and --security FILE must come from the same CA")
+                f"the client's certificate (--security FILE, or Dask's TLS settings) must "
+                f"be signed by the cluster's CA")
     return f"cannot reach the Dask scheduler {scheduler!r}: {type(exc).__name__}: {text}"
 
 

@@ -98,13 +98,14 @@ def check_tls_files(files: dict, names: dict, prefix: str = "") -> None:
     :class:`SecurityError`."""
     def fail(msg: str):
         raise SecurityError(prefix + msg)
-    texts = {}
+    texts, shown_as = {}, {}
     for k in ("ca_file", "cert", "key"):
         if k == "key" and files.get(k) is None:
             texts[k], names = texts["cert"], {**names, "key": names["cert"]}
+            shown_as[k] = shown_as["cert"]
             continue
         f = Path(files[k])
-        shown = f"{names[k]} ({f})" if str(f) not in names[k] else names[k]
+        shown = shown_as[k] = f"{names[k]} ({f})" if str(f) not in names[k] else names[k]
         if f.is_dir():
             fail(f"{shown}: is a folder, not a PEM file")
         try:
@@ -117,8 +118,7 @@ def check_tls_files(files: dict, names: dict, prefix: str = "") -> None:
                             ("cert", b"-----BEGIN CERTIFICATE-----", "a PEM certificate"),
                             ("key", b"PRIVATE KEY-----", "a PEM private key")):
         if marker not in texts[k]:
-            fail(f"{names[k]} ({files.get(k) or files['cert']}): not {what} (no "
-                 f"{marker.decode().strip('-')} block)")
+            fail(f"{shown_as[k]}: not {what} (no {marker.decode().strip('-')} block)")
     if b"ENCRYPTED" in texts["key"]:
         fail(f"{names['key']}: the key is encrypted with a passphrase; a Dask client "
              f"needs an unencrypted key (openssl ... -nodes)")
