@@ -392,7 +392,9 @@ def _run_on_dask(items, todo, fn, finish, *, client, workers, scheduler, securit
                            retries=retries)
             futures[fut] = i
         try:
-            for fut in as_completed(list(futures)):
+            # on this client's loop: by default as_completed takes default_client(), which
+            # is whichever client a caller has entered (`with Client(...)`), not c
+            for fut in as_completed(list(futures), loop=c.loop):
                 i = futures[fut]
                 finish(i, _result_of(fut, items[i], raise_errors=raise_errors))
                 fut.release()
