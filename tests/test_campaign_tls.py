@@ -5,8 +5,9 @@ a certificate of the CA refused, which configuration wins, and bad security inpu
 refused before any work.
 
 Every process here is started by the test and stopped by it (the module fixture's
-finally); should the test process be killed, the scheduler ends itself after 5 idle
-minutes and the workers 30 s after losing it."""
+finally); should the test process be killed, the scheduler ends itself after 15 idle
+minutes (long: a loaded machine can take minutes between two of these tests, and an
+idle scheduler stops even with clients connected) and the workers 30 s after losing it."""
 from __future__ import annotations
 
 import json
@@ -116,7 +117,7 @@ def tls_cluster(pki, tmp_path_factory):
         procs.append(subprocess.Popen(
             _dask_cli() + ["scheduler", "--protocol", "tls", "--host", "127.0.0.1", "--port", "0",
                            "--no-dashboard", "--scheduler-file", str(sched_file),
-                           "--idle-timeout", "300s"] + _tls_args(pki),
+                           "--idle-timeout", "900s"] + _tls_args(pki),
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             env=dict(os.environ, MPLBACKEND="Agg")))
         deadline = time.time() + 60
@@ -168,9 +169,6 @@ def test_tls_campaign_gives_the_embedded_table(tmp_path, tls_cluster, capsys):
     camp_file = write(tmp_path, SWEEP)
     camp = Campaign.load(camp_file)
     assert len(camp) == 4
-    with cluster_client(workers=1) as c:           # the embedded cluster: loopback only
-        assert c.scheduler.address.startswith("tcp://127.0.0.1:"), c.scheduler.address
-        emb = camp.run(c, out_dir=tmp_path / "emb", progress=False, plots=False)
     out = tmp_path / "tls"
     rc = main(["sweep", str(camp_file), "--scheduler", tls_cluster["address"], "--security",
                str(tls_cluster["pki"] / "security.toml"), "--out", str(out), "--no-plots",
@@ -178,6 +176,9 @@ def test_tls_campaign_gives_the_embedded_table(tmp_path, tls_cluster, capsys):
     err = capsys.readouterr().err
     assert rc == 0, err
     assert "mmctl sweep: warning" not in err, err
+    with cluster_client(workers=1) as c:           # the embedded cluster: loopback only
+        assert c.scheduler.address.startswith("tcp://127.0.0.1:"), c.scheduler.address
+        emb = camp.run(c, out_dir=tmp_path / "emb", progress=False, plots=False)
     got = pd.read_parquet(out / "runs.parquet")
     assert len(got) == 4 and list(got["status"]) == ["ok"] * 4
     pd.testing.assert_frame_equal(got.drop(columns=VOLATILE), emb.drop(columns=VOLATILE),
