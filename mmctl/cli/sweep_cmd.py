@@ -8,7 +8,7 @@ import sys
 from .._checks import MAX_RUNS, MAX_WORKERS
 from .._io import check_out_dir
 from ..errors import ParameterError
-from . import add_set_option, command, scenario_help
+from . import add_scheduler_options, add_set_option, check_scheduler, command, scenario_help
 
 
 def add_parser(sub) -> None:
@@ -28,9 +28,7 @@ def add_parser(sub) -> None:
     add_set_option(p)
     p.add_argument("--out", metavar="DIR",
                    help="result folder (default results/campaigns/<name>/)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="submit to an existing Dask scheduler, e.g. tcp://HOST:8786 "
-                        "(default: start an embedded LocalCluster)")
+    add_scheduler_options(p, "start an embedded LocalCluster")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the embedded cluster (default: one per core; "
                         "0: run in this process)")
@@ -58,6 +56,7 @@ def run(args) -> int:
     if args.workers is not None and args.scheduler:
         raise ParameterError("--workers sizes the embedded cluster; with --scheduler the "
                              "cluster's own workers run the campaign")
+    security = check_scheduler(args)
     from ..campaign import Campaign
     from ..campaign.runner import CAMPAIGN_FILES
     camp = Campaign.load(args.campaign, duration=args.duration, max_runs=args.max_runs,
@@ -71,6 +70,7 @@ def run(args) -> int:
               f"({' x '.join(str(len(a.points)) for a in camp.spec.axes) or '1'}), on "
               f"{where}", file=sys.stderr)
     df = camp.run(out_dir=args.out, workers=args.workers, scheduler=args.scheduler,
+                  security=security,
                   keep_trajectories=args.keep_trajectories,
                   progress=False if args.quiet else None, plots=not args.no_plots,
                   force=args.force)
