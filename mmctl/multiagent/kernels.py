@@ -14,7 +14,7 @@ import math
 from .._jit import njit
 
 __all__ = ["leader_signal", "leader_calc", "observer_calc", "observer_agent_calc",
-           "observer_step"]
+           "observer_network_calc", "observer_step"]
 
 # ---- the leader's kernel-data segment (SinusoidLeader.kernel_data): [A (N), w (N), c (N)]
 # ---- the observer's segments (DistributedObserver.kernel_data), the information
@@ -23,9 +23,11 @@ __all__ = ["leader_signal", "leader_calc", "observer_calc", "observer_agent_calc
 #      int:   [n, coupled, nnz, row pointers (n+1), column indices (nnz), pivots (n)]
 OB_G1, OB_G2, OB_G3, OB_G4, OB_B = range(5)
 IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = range(4)
-#: the last int of the segment selects the law: the whole formation (observer_calc) or
-#: one agent whose neighbours' states arrive as messages (observer_agent_calc)
-OBS_FORMATION, OBS_AGENT = 0, 1
+#: the last int of the segment selects the law: the whole formation (observer_calc),
+#: one agent whose neighbours' states arrive as messages (observer_agent_calc), or the
+#: whole formation whose neighbour terms are the messages the receivers hold
+#: (observer_network_calc: the [network] model, issue 20)
+OBS_FORMATION, OBS_AGENT, OBS_NETWORK = 0, 1, 2
 
 
 @njit
@@ -158,9 +160,54 @@ def observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_d
 
 
 @njit
+def observer_network_calc(seg, iseg, qhat, v, h, held, leader, qhat_dot, v_dot, h_dot):
+    """Eqs. 6-8 (resolved ḣ) for all followers, the neighbour terms from the messages
+    each receiver holds: ``held`` (2 nnz, N), rows 2p and 2p + 1 the q̂_j, v_j that
+    receiver i holds from sender j for the CSR entry p = (i, j) of 𝓗 (written by
+    :func:`mmctl.sim.network_kernels.network_step`; the diagonal entries' rows unused).
+    The sums run in the order of :func:`observer_calc`: with every message delivered at
+    once the same numbers, bit for bit."""
+    n = iseg[IOB_N]
+    nnz = iseg[IOB_NNZ]
+    ptr = iseg[IOB_PTR:IOB_PTR + n + 1]
+    col = iseg[IOB_PTR + n + 1:IOB_PTR + n + 1 + nnz]
+    g1 = seg[OB_G1]
+    g2 = seg[OB_G2]
+    g3 = seg[OB_G3]
+    g4 = seg[OB_G4]
+    b = seg[OB_B:OB_B + n]
+    val = seg[OB_B + n:OB_B + n + nnz]
+    N = qhat.shape[1]
+    for s in range(N):
+        qL = leader[0, s]
+        v0 = leader[1, s]
+        h0 = leader[2, s]
+        j0 = leader[3, s]
+        for i in range(n):
+            sq = 0.0
+            sv = 0.0
+            for p in range(ptr[i], ptr[i + 1]):
+                j = col[p]
+                if j == i:
+                    sq += val[p] * qhat[i, s]
+                    sv += val[p] * v[i, s]
+                else:
+                    sq += val[p] * held[2 * p, s]
+                    sv += val[p] * held[2 * p + 1, s]
+            dq = sq - b[i] * qL
+            dv = sv - b[i] * v0
+            qhat_dot[i, s] = v[i, s] - g1 * dq                         # eq. 6
+            v_dot[i, s] = h[i, s] - g2 * dq - g3 * dv                  # eq. 7
+            h_dot[i, s] = j0 - g4 * (h[i, s] - h0)                     # eq. 8, resolved
+
+
+@njit
 def observer_step(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot):
     """The observer's rates by the law its segment selects (its last int: OBS_*)."""
-    if iseg[iseg.shape[0] - 1] == OBS_AGENT:
+    law = iseg[iseg.shape[0] - 1]
+    if law == OBS_AGENT:
         observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot)
+    elif law == OBS_NETWORK:
+        observer_network_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot)
     else:
         observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot)

@@ -103,12 +103,15 @@ class AgentController:
         #: the followers this agent's messages go to (1-based)
         adj = np.asarray(full.graph.adjacency)
         self.out_neighbours = [int(j) + 1 for j in np.nonzero(adj[:, i])[0] if j != i]
-        own = s.with_overrides({
+        over = {
             "formation": {"arms": [s.formation.arms[i]],
                           "base_poses": [_pose_list(full.dynamics.base_poses[i])]},
             "graph": {"edges": [], "pinned": [1]},
             "faults": [], "disturbance": {"amplitude": 0.0, "bias": 0.0},
-            "simulation": {"log_arms": "all"}})
+            "simulation": {"log_arms": "all"}}
+        if s.network is not None:               # the messages: mmctl.sim.network.Network
+            over["network"] = {"edge": []}
+        own = s.with_overrides(over)
         sysm = System(own)
         sysm.observer = obs
         self.system = sysm

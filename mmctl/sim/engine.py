@@ -48,6 +48,8 @@ from ..models import Formation
 from ..control import step_kernels as cs
 from . import kernels as sk
 from .metrics import run_metrics
+from .network import attach as attach_imperfections
+from .network import network_counts
 from .jit_step import compiled_step
 from .plan import LOG_KEYS_NN, Plan
 from .plant import friction_torque
@@ -172,6 +174,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     T = float(T)
     steps = int(round(T / dt))
     plan = Plan(sysm, steps, _log_arms(s, sysm.n))
+    attach_imperfections(plan)                  # [network], [sensors] (issue 20)
     step, jit_s = compiled_step(plan, announce=progress is not False)
     dyn = sysm.dynamics
     n, N = plan.n, plan.N
@@ -190,6 +193,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     P, IP, XD, W, TH = plan.P, plan.IP, plan.XD, plan.W, plan.TH
     ring, wd, ist, fst, LOG = plan.ring, plan.wd, plan.ist, plan.fst, plan.LOG
     NBR = plan.NBR
+    NETF, NETI, NRING = plan.NETF, plan.NETI, plan.NRING
+    SENF, SENI, SENX = plan.SENF, plan.SENI, plan.SENX
     log_every = plan.log_every
     view = StepView(plan) if monitor is not None else None
     bar = Progress(steps, enabled=progress, label=s.name)       # the clock starts after the JIT
@@ -205,7 +210,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
             ddq0, Minv = aba_minv(qf, dqf, tauf)
             if ff_dyn:
                 ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
-            code = step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, NBR, LOG)
+            code = step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, NBR, LOG,
+                        NETF, NETI, NRING, SENF, SENI, SENX)
             if code:
                 raise_step_error(plan, code, k)
             if monitor is not None:
@@ -232,6 +238,12 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
         meta["plant"]["engine"] = _PLANT_NAMES.get(type(ext).__name__, type(ext).__name__)
         meta["plant"]["dynamics"] = getattr(ext, "dynamics", "rigid")
     meta["cpu_time_s"] = cpu
+    for key in ("network", "sensors"):                         # issue 20, when present
+        cfg = getattr(s, key)
+        if cfg is not None:
+            meta[key] = dataclass_dict(cfg)
+            if key == "network":
+                meta[key]["edge"] = [dataclass_dict(e) for e in cfg.edge]
     meta["effort_limit"] = sysm.actuators.limit.tolist()      # (n, N), N*m
     if sysm.actuators.saturate:                                # seconds at the bound
         meta["saturated_s"] = plan.nn(S[sk.S_TSAT]).tolist()
@@ -249,6 +261,8 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     res = SimulationResult(scenario=s, traj=plan.traj(li), integrals=integrals, meta=meta,
                            status=status, wall_time_s=wall, error=err)
     res.metrics = run_metrics(res)              # the dict metrics.json holds
+    if s.network is not None and res.metrics:  # the messages of the graph (issue 20)
+        res.metrics["network"] = network_counts(NETI)
     return res
 
 

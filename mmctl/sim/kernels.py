@@ -51,16 +51,20 @@ from ..control import step_kernels as _cs
 from ..multiagent import kernels as _mk
 from . import controller_kernels as _ctk
 from . import layout as _layout
+from . import network_kernels as _nk
 
 # this module's cached machine code embeds the kernels below (the composed control step
 # and, through it, the law kernels): recompile when any of them changes
 _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk.__file__,
-                      _iac.__file__, _dob.__file__, _ctk.__file__, _layout.__file__)
+                      _iac.__file__, _dob.__file__, _ctk.__file__, _layout.__file__,
+                      _nk.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
 from ..control.step_kernels import faults_calc  # noqa: E402
 from .controller_kernels import (_iseg, _minv, _seg, control_advance,  # noqa: E402
                                  control_output)
+from .network_kernels import (NI_ACTIVE, SI_ACTIVE, network_step,  # noqa: E402
+                              sensors_measure, sensors_restore)
 
 from .layout import *  # noqa: E402,F401,F403  (the arena layout, named once)
 from .layout import (BLK_W, BLK_X, LOG_BLOCK, LOG_ROW, P_TA,  # noqa: E402
@@ -96,7 +100,8 @@ def disturbance_calc(seg, t, out):
 
 
 @njit
-def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr, LOG):
+def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr, LOG,
+                   NETF, NETI, NRING, SENF, SENI, SENX):
     """One engine step k (t = k dt); returns OK or an error code (IP[H_BAD]: the flat
     index for the domain errors). Leaves the states at step k+1 (unless k is the last
     step or an error occurred before the integration).
@@ -104,7 +109,12 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     The controller step (:func:`~mmctl.sim.controller_kernels.control_output`, then
     :func:`~mmctl.sim.controller_kernels.control_advance`: the kernels
     :class:`~mmctl.sim.io_controller.Controller` runs) around the plant step (actuator
-    faults, semi-implicit Euler), the log and the metrics."""
+    faults, semi-implicit Euler), the log and the metrics. Issue 20 (each skipped when
+    its section is absent): the network moves the observers' messages first
+    (:func:`~mmctl.sim.network_kernels.network_step`: ``nbr`` then holds what each
+    receiver holds, read by the observer's OBS_NETWORK law), and the controller sees
+    the sensors' q, q̇ (:func:`~mmctl.sim.network_kernels.sensors_measure`) while the
+    plant, the log and the metrics keep the true ones."""
     n = IP[H_N]
     N = IP[H_NJ]
     m = n * N
@@ -113,9 +123,19 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     q = X[X_Q]
     dq = X[X_DQ]
 
+    # ---- the network: every receiver's held messages of step k (issue 20)
+    if NETI[NI_ACTIVE] != 0:
+        network_step(k, NETF, NETI, NRING, X[X_OBS].reshape((n, N)),
+                     X[X_OBS + 1].reshape((n, N)), nbr)
+    sensed = SENI[SI_ACTIVE] != 0
+    if sensed:                                                  # the controller's q, q̇
+        sensors_measure(k, dt, SENF, SENI, SENX, q, dq)
+
     # ---- the controller: the command of this period (after the effort limits)
     code, beta, env = control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst,
                                      nbr)
+    if sensed:                                                  # the plant's true state
+        sensors_restore(SENX, q, dq)
     if code != OK:
         return code
     lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))

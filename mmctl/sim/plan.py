@@ -16,6 +16,7 @@ from .._kdata import Arena
 from ..control import step_kernels as cs
 from ..control.faults import faults_kernel_data
 from . import kernels as sk
+from .network import inactive_arrays
 
 __all__ = ["Plan", "LOG_KEYS_NN"]
 
@@ -108,12 +109,18 @@ class Plan:
         #: the neighbours' observer states of a per-agent controller (its inbox, rows
         #: q̂, v per message slot: mmctl.multiagent.kernels.observer_agent_calc)
         self.NBR = np.zeros((2 * int(getattr(sysm.observer, "n_messages", 0)), N))
+        #: issue 20's network and sensor arrays: inactive here (the step skips them);
+        #: the engine's mmctl.sim.network.attach fills them from [network] / [sensors]
+        for name, a in inactive_arrays(m, N).items():
+            setattr(self, name, a)
+        self.net_edges = []
         self.LW = 3 + 3 * N + sk.N_LOGGED * ml + ml * self.KWLOG
         self.LOG, self.log_on_disk = _log_buffer(steps // self.log_every + 1, self.LW)
 
     def args(self, k: int, ddq0, Minv) -> tuple:
         return (k, self.P, self.IP, ddq0, Minv, self.X, self.XD, self.S, self.W, self.TH,
-                self.ring, self.wd, self.ist, self.fst, self.NBR, self.LOG)
+                self.ring, self.wd, self.ist, self.fst, self.NBR, self.LOG, self.NETF,
+                self.NETI, self.NRING, self.SENF, self.SENI, self.SENX)
 
     def nn(self, a: np.ndarray) -> np.ndarray:
         return a.reshape(self.n, self.N)

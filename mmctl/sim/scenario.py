@@ -63,6 +63,8 @@ from .scenario_config import (
     LeaderConfig,
     SimulationConfig,
 )
+from .network_config import (NETWORK_KEYS, SENSORS_KEYS, NetworkConfig,
+                             SensorsConfig, check_network_cross)
 from .schema import Bad, toml_repr
 from .scenario_merge import (  # noqa: F401 (API)
     BUILTIN,
@@ -106,6 +108,10 @@ class Scenario:
         default_factory=DisturbanceObserverParams)
     #: the files this one extends, nearest first (``extends``; empty if none)
     extends: tuple[str, ...] = ()
+    #: issue 20: the message model of the graph and the sensors (None: ideal, as the
+    #: paper; mmctl.sim.network_config)
+    network: NetworkConfig | None = None
+    sensors: SensorsConfig | None = None
 
     @property
     def n(self) -> int:
@@ -176,7 +182,8 @@ def apply_sets(scen: Scenario, sets) -> Scenario:
 
 _TOP_KEYS = ("name", "description", "simulation", "formation", "graph", "leader", "initial",
              "disturbance", "feedforward", "observer", "qppc", "surface", "learner",
-             "compensation", "faults", "actuators", "plant", "disturbance_observer")
+             "compensation", "faults", "actuators", "plant", "disturbance_observer",
+             "network", "sensors")
 
 #: plain sections: TOML table name -> dataclass (keys: mmctl.sim.schema.SECTION_KEYS)
 SECTIONS: dict[str, type] = {
@@ -280,6 +287,19 @@ def _section(raw: dict, name: str):
     cls = SECTIONS[name]
     where = f"[{name}]"
     return _build(cls, _check_table(raw.get(name, {}), where, _field_keys(name, cls)), where)
+
+
+#: sections whose absence means "ideal" (the Scenario field is None): name -> (class, keys)
+OPTIONAL_SECTIONS: dict[str, tuple[type, dict]] = {
+    "network": (NetworkConfig, NETWORK_KEYS), "sensors": (SensorsConfig, SENSORS_KEYS)}
+
+
+def _optional(raw: dict, name: str):
+    if name not in raw:
+        return None
+    cls, keys = OPTIONAL_SECTIONS[name]
+    where = f"[{name}]"
+    return _build(cls, _check_table(raw[name], where, keys), where)
 
 
 def _component(raw: dict, name: str) -> ComponentConfig:
@@ -401,9 +421,11 @@ def _scenario_from_dict(raw: dict, source: str, name: str | None, bases: tuple) 
     n = len(secs["formation"].arms)
     N = check_dims(secs)
     faults = _faults(raw, n, N)
+    optional = {k: _optional(raw, k) for k in OPTIONAL_SECTIONS}
     scen = Scenario(name=name, description=description, source=source, faults=faults,
-                    raw=raw, extends=bases, **secs, **comps)
+                    raw=raw, extends=bases, **secs, **comps, **optional)
     check_cross(scen, N)
+    check_network_cross(scen)
     return scen
 
 

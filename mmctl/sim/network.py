@@ -1,0 +1,240 @@
+"""The ``[network]`` and ``[sensors]`` models as arrays, for the engine and for agents.
+
+* :func:`attach` gives an engine :class:`~mmctl.sim.plan.Plan` its network and sensor
+  arrays (the kernels: :mod:`mmctl.sim.network_kernels`) and switches its observer to
+  the ``OBS_NETWORK`` law, whose neighbour terms are the messages the receivers hold.
+  Without the sections the plan keeps :func:`inactive_arrays` and the fused step runs
+  exactly as before.
+* :class:`Network` runs the same kernel between :class:`~mmctl.sim.agents.AgentController`
+  s: ``deliver(k, messages)`` takes every agent's message of step k and returns each
+  agent's inbox, the messages it holds at step k. Same seed, same draws: the composed
+  agents give ``simulate``'s numbers (``tests/test_network.py``).
+* :class:`Sensors` applies the sensor kernel to a (q, q̇) sequence (tests, studies).
+
+Edges are the off-diagonal entries of the observer's information matrix 𝓗 in its CSR
+order (row i the receiver, columns j the senders, increasing): edge e is the e-th of
+them; its random draws are keyed by e.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..multiagent.kernels import IOB_NNZ, IOB_PTR, OBS_NETWORK
+from . import layout as L
+from . import network_kernels as nk
+from .network_config import period_steps
+
+__all__ = ["attach", "inactive_arrays", "network_arrays", "sensor_arrays", "Network",
+           "Sensors", "network_counts"]
+
+
+def inactive_arrays(m: int, N: int) -> dict:
+    """The arrays of a plan without [network] / [sensors] (the step skips both)."""
+    return {"NETF": np.zeros(nk.NF_HEAD), "NETI": np.zeros(nk.NI_HEAD, dtype=np.int64),
+            "NRING": np.zeros((0, 1, 2 * N)), "SENF": np.zeros(nk.SF_SIZE),
+            "SENI": np.zeros(nk.SI_SIZE, dtype=np.int64), "SENX": np.zeros((nk.SX_ROWS, m))}
+
+
+def _csr(observer_iprm: np.ndarray):
+    n = int(observer_iprm[0])
+    nnz = int(observer_iprm[IOB_NNZ])
+    ptr = observer_iprm[IOB_PTR:IOB_PTR + n + 1]
+    col = observer_iprm[IOB_PTR + n + 1:IOB_PTR + n + 1 + nnz]
+    row = np.repeat(np.arange(n), np.diff(ptr))
+    return n, nnz, row, col
+
+
+def network_arrays(cfg, observer_iprm: np.ndarray, dt: float, N: int) -> dict:
+    """NETF, NETI, NRING of a [network] config over the observer's CSR structure (its
+    int kernel data, layout ``mmctl.multiagent.kernels``)."""
+    n, nnz, row, col = _csr(observer_iprm)
+    pos = np.nonzero(row != col)[0]
+    E = pos.size
+    sender, receiver = col[pos], row[pos]
+    over = {(e.src, e.dst): e for e in cfg.edge}
+    delay = np.full(E, float(cfg.delay))
+    loss = np.full(E, float(cfg.loss))
+    for e in range(E):
+        o = over.get((int(sender[e]) + 1, int(receiver[e]) + 1))
+        if o is not None:
+            if o.delay is not None:
+                delay[e] = o.delay
+            if o.loss is not None:
+                loss[e] = o.loss
+    jitter = np.full(E, float(cfg.jitter))
+    dmax = int(math.ceil((delay + jitter).max() / dt - 1e-9)) if E else 0
+    R = max(dmax, 0) + 1
+    NF = np.concatenate([[dt, cfg.p_gb, cfg.p_bg], delay, jitter, loss]).astype(np.float64)
+    head = np.zeros(nk.NI_HEAD, dtype=np.int64)
+    head[nk.NI_ACTIVE] = 1
+    head[nk.NI_E] = E
+    head[nk.NI_PERIOD] = period_steps(cfg.period, dt)
+    head[nk.NI_R] = R
+    head[nk.NI_MODEL] = nk.LOSS_GE if cfg.loss_model == "gilbert_elliott" else nk.LOSS_BERNOULLI
+    head[nk.NI_SEED] = int(cfg.seed)
+    head[nk.NI_N] = n
+    blocks = [np.zeros(E, dtype=np.int64) for _ in range(nk.N_NB)]
+    blocks[nk.NB_SENDER] = sender.astype(np.int64)
+    blocks[nk.NB_POS] = pos.astype(np.int64)
+    blocks[nk.NB_HELD][:] = -1
+    rings = [np.zeros(E * R, dtype=np.int64), np.full(E * R, -1, dtype=np.int64)]
+    NI = np.concatenate([head, *blocks, *rings]).astype(np.int64)
+    return {"NETF": NF, "NETI": NI, "NRING": np.zeros((E, R, 2 * N)),
+            "edges": [(int(s) + 1, int(r) + 1) for s, r in zip(sender, receiver)],
+            "nnz": nnz}
+
+
+def sensor_arrays(cfg, dt: float, m: int) -> dict:
+    """SENF, SENI, SENX of a [sensors] config."""
+    F = np.zeros(nk.SF_SIZE)
+    F[nk.SF_RES] = 0.0 if cfg.counts_per_rev is None else 2.0 * math.pi / cfg.counts_per_rev
+    F[nk.SF_QN] = cfg.q_noise
+    F[nk.SF_DQN] = cfg.dq_noise
+    diff = cfg.velocity == "differentiated"
+    F[nk.SF_A] = math.exp(-2.0 * math.pi * cfg.velocity_cutoff * dt) if diff else 0.0
+    I = np.zeros(nk.SI_SIZE, dtype=np.int64)
+    I[nk.SI_ACTIVE] = 1
+    I[nk.SI_DIFF] = int(diff)
+    I[nk.SI_SEED] = int(cfg.seed)
+    return {"SENF": F, "SENI": I, "SENX": np.zeros((nk.SX_ROWS, m))}
+
+
+def _held0(qhat0: np.ndarray, v0: np.ndarray, NI: np.ndarray, nnz: int) -> np.ndarray:
+    """The held messages at the start: every receiver holds its senders' initial q̂, v."""
+    N = qhat0.shape[1]
+    E = int(NI[nk.NI_E])
+    held = np.zeros((2 * nnz, N))
+    o = nk.NI_HEAD
+    sender = NI[o + nk.NB_SENDER * E:o + (nk.NB_SENDER + 1) * E]
+    pos = NI[o + nk.NB_POS * E:o + (nk.NB_POS + 1) * E]
+    held[2 * pos] = qhat0[sender]
+    held[2 * pos + 1] = v0[sender]
+    return held
+
+
+def attach(plan) -> None:
+    """Give an engine plan the scenario's [network] / [sensors] arrays (no-op without
+    them): the network's arrays, the held messages as the plan's NBR, the observer's
+    law switched to OBS_NETWORK; the sensors' arrays."""
+    s = plan.sysm.scenario
+    n, N, m, dt = plan.n, plan.N, plan.m, plan.dt
+    if s.network is not None:
+        IP = plan.IP
+        o = int(IP[L.H_TABLE + 4 * L.C_OBSERVER + 2])
+        size = int(IP[L.H_TABLE + 4 * L.C_OBSERVER + 3])
+        iprm = IP[o:o + size]
+        arrs = network_arrays(s.network, iprm, dt, N)
+        plan.NETF, plan.NETI, plan.NRING = arrs["NETF"], arrs["NETI"], arrs["NRING"]
+        plan.net_edges = arrs["edges"]
+        X = plan.X
+        plan.NBR = _held0(X[L.X_OBS].reshape(n, N), X[L.X_OBS + 1].reshape(n, N),
+                          plan.NETI, arrs["nnz"])
+        IP[o + size - 1] = OBS_NETWORK
+    if s.sensors is not None:
+        arrs = sensor_arrays(s.sensors, dt, m)
+        plan.SENF, plan.SENI, plan.SENX = arrs["SENF"], arrs["SENI"], arrs["SENX"]
+
+
+def network_counts(NI: np.ndarray) -> dict:
+    """``{"sent", "lost", "stale"}`` summed over the edges (what metrics.json reports):
+    messages sent, lost by the loss model, and delivered after a newer one from the
+    same sender (dropped: the receiver keeps the newer)."""
+    E = int(NI[nk.NI_E])
+    o = nk.NI_HEAD
+
+    def tot(c):
+        return int(NI[o + c * E:o + (c + 1) * E].sum())
+    return {"sent": tot(nk.NB_SENT), "lost": tot(nk.NB_LOST), "stale": tot(nk.NB_STALE)}
+
+
+class Network:
+    """The [network] model between agents (module docstring)::
+
+        net = Network(ctrl)                              # the formation Controller
+        msgs = {a.id: a.initial_message() for a in agents}
+        for k ...:
+            inbox = net.deliver(k, msgs)                 # what each agent holds at step k
+            for a in agents:
+                tau_i, out[a.id] = a.update(t, q_i, dq_i, inbox[a.id])
+            msgs = out
+
+    A delivered message is stamped with the receiving step k (what the receiver uses at
+    k); ``age(i, j)`` says how many steps old the q̂_j, v_j agent i holds are. ``config``:
+    a NetworkConfig (default: the scenario's [network])."""
+
+    def __init__(self, controller, config=None):
+        s = controller.system.scenario
+        cfg = config if config is not None else s.network
+        if cfg is None:
+            from .network_config import NetworkConfig
+            cfg = NetworkConfig()
+        kd = controller.system.observer.kernel_data()
+        self.n, self.N = controller.n, controller.N
+        self.dt = float(s.simulation.dt)
+        arrs = network_arrays(cfg, kd.iprm, self.dt, self.N)
+        self._NF, self._NI, self._ring = arrs["NETF"], arrs["NETI"], arrs["NRING"]
+        self.edges = arrs["edges"]
+        self._nnz = arrs["nnz"]
+        self._NI0 = self._NI.copy()
+        _, _, row, col = _csr(kd.iprm)
+        #: per receiver (0-based): [(sender id 1-based, CSR entry)] in column order
+        self._rows = [[(int(col[p]) + 1, int(p)) for p in range(row.size)
+                       if row[p] == i and col[p] != i] for i in range(self.n)]
+        self._held = None
+        self._k = None
+
+    def _reset(self, msgs: dict) -> None:
+        qhat0 = np.array([msgs[i + 1].qhat for i in range(self.n)], dtype=float)
+        v0 = np.array([msgs[i + 1].v for i in range(self.n)], dtype=float)
+        self._NI[:] = self._NI0
+        self._ring[...] = 0.0
+        self._held = _held0(qhat0, v0, self._NI, self._nnz)
+
+    def deliver(self, k: int, msgs: dict) -> dict:
+        """Every agent's inbox at step k (``{id: {in-neighbour id: AgentMessage}}``) from
+        every agent's own message of step k (``{id: AgentMessage}``). Step 0 (or the
+        first call) starts the network: the receivers hold the messages of that step."""
+        from .agents import AgentMessage
+        k = int(k)
+        if self._held is None or k == 0:
+            self._reset(msgs)
+        elif k != self._k + 1:
+            from ..errors import ParameterError
+            raise ParameterError(f"Network.deliver: step {k} after step {self._k} (one "
+                                 f"call per step, in order)")
+        self._k = k
+        qhat = np.ascontiguousarray([msgs[i + 1].qhat for i in range(self.n)], dtype=float)
+        v = np.ascontiguousarray([msgs[i + 1].v for i in range(self.n)], dtype=float)
+        nk.network_step(k, self._NF, self._NI, self._ring, qhat, v, self._held)
+        H = self._held
+        return {i + 1: {j: AgentMessage(j, k, H[2 * p].copy(), H[2 * p + 1].copy())
+                        for j, p in self._rows[i]} for i in range(self.n)}
+
+    def age(self, i: int, j: int) -> int:
+        """Steps since agent ``j``'s message that agent ``i`` holds was sent (1-based ids)."""
+        e = self.edges.index((j, i))
+        E = int(self._NI[nk.NI_E])
+        sent = int(self._NI[nk.NI_HEAD + nk.NB_HELD * E + e])
+        return self._k - max(sent, 0)
+
+    @property
+    def counts(self) -> dict:
+        return network_counts(self._NI)
+
+
+class Sensors:
+    """The [sensors] model on its own: ``measure(k, q, dq) -> (q_m, dq_m)`` for flat
+    (m,) arrays at step k (in order from k = 0), with the engine's kernel."""
+
+    def __init__(self, config, dt: float, m: int):
+        arrs = sensor_arrays(config, float(dt), int(m))
+        self._F, self._I, self._X = arrs["SENF"], arrs["SENI"], arrs["SENX"]
+        self.dt = float(dt)
+
+    def measure(self, k: int, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        qm = np.array(q, dtype=float).reshape(-1)
+        dqm = np.array(dq, dtype=float).reshape(-1)
+        nk.sensors_measure(int(k), self.dt, self._F, self._I, self._X, qm, dqm)
+        return qm, dqm
