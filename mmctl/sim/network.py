@@ -165,13 +165,14 @@ class Network:
     a NetworkConfig (default: the scenario's [network])."""
 
     def __init__(self, controller, config=None):
-        s = controller.system.scenario
+        sysm = getattr(controller, "system", controller)     # a Controller or a System
+        s = sysm.scenario
         cfg = config if config is not None else s.network
         if cfg is None:
             from .network_config import NetworkConfig
             cfg = NetworkConfig()
-        kd = controller.system.observer.kernel_data()
-        self.n, self.N = controller.n, controller.N
+        kd = sysm.observer.kernel_data()
+        self.n, self.N = sysm.n, sysm.N
         self.dt = float(s.simulation.dt)
         arrs = network_arrays(cfg, kd.iprm, self.dt, self.N)
         self._NF, self._NI, self._ring = arrs["NETF"], arrs["NETI"], arrs["NRING"]

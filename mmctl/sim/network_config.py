@@ -103,12 +103,12 @@ class _EdgeRows:
 #: the key tables (the loader, mmctl.sim.scenario, checks each key with these)
 NETWORK_KEYS = {"delay": _NONNEG, "jitter": _NONNEG, "period": sc.Number(lo=0.0, lo_open=True),
                 "loss": _RATE, "loss_model": sc.Choice(LOSS_MODELS), "p_gb": _RATE,
-                "p_bg": _RATE, "seed": sc.Integer(lo=0, hi=2 ** 63 - 1), "edge": _EdgeRows()}
-SENSORS_KEYS = {"counts_per_rev": sc.Integer(lo=1, hi=2 ** 62),
+                "p_bg": _RATE, "seed": sc.Integer(lo=0), "edge": _EdgeRows()}
+SENSORS_KEYS = {"counts_per_rev": sc.Integer(lo=1),
                 "q_noise": _NONNEG, "dq_noise": _NONNEG,
                 "velocity": sc.Choice(VELOCITY_MODES),
                 "velocity_cutoff": sc.Number(lo=0.0, lo_open=True),
-                "seed": sc.Integer(lo=0, hi=2 ** 63 - 1)}
+                "seed": sc.Integer(lo=0)}
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,281 @@
+"""Imperfect networks and sensors (issue 20): ``[network]``, ``[sensors]``.
+
+Oracles: messages delayed by hand between the agents of ``Controller.agents()`` (the
+engine's ring buffers must give the same trajectory), the analytic properties of the
+loss models (a binomial interval, the geometric burst length 1/p_bg), the encoder's
+half count, the closed-form response of the filtered finite difference to a sinusoid,
+and the engine's own numbers without the sections (bit for bit)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mmctl import Controller, load_scenario, simulate
+from mmctl.errors import ScenarioError
+from mmctl.sim.agents import AgentMessage
+from mmctl.sim.network import Network, Sensors
+from mmctl.sim.network_config import NetworkConfig, SensorsConfig
+from mmctl.sim.plants_factory import make_plant
+from mmctl.sim.system import System
+
+DT = 1e-3
+DUR = 1.0
+
+
+def _paper(**over):
+    base = {"simulation": {"log_dt": DT, "duration": DUR}}
+    base.update(over)
+    return load_scenario("paper").with_overrides(base)
+
+
+def _compose(scen, inbox_of):
+    """The agents of ``scen``'s controller over a Pinocchio plant; ``inbox_of(k, msgs,
+    hist)`` gives every agent's inbox at step k from the agents' messages of step k
+    (``hist``: every earlier step's). Returns q (steps + 1, n, N)."""
+    ctrl = Controller(scen)
+    agents = ctrl.agents()
+    plant = make_plant(scen, "pinocchio", system=ctrl.system)
+    q, dq = ctrl.initial_state()
+    plant.reset(q, dq)
+    msgs = {a.id: a.initial_message() for a in agents}
+    hist, qs = [], [q.copy()]
+    steps = int(round(scen.simulation.duration / ctrl.dt))
+    for k in range(steps):
+        hist.append(msgs)
+        inbox = inbox_of(k, msgs, hist)
+        tau = np.zeros_like(q)
+        out = {}
+        for i, a in enumerate(agents):
+            tau[i], out[a.id] = a.update(k * ctrl.dt, q[i], dq[i], inbox[a.id])
+        msgs = out
+        q, dq = plant.step(tau)
+        qs.append(q.copy())
+    return np.array(qs), agents
+
+
+def test_a_delay_of_d_steps_equals_messages_delayed_by_hand():
+    D = 7
+    scen = _paper(network={"delay": D * DT})
+    res = simulate(scen, progress=False)
+    assert res.ok, res.status
+
+    def by_hand(k, msgs, hist):              # agent i uses j's message of step k − D
+        old = hist[max(k - D, 0)]
+        return {i: {j: AgentMessage(j, k, old[j].qhat, old[j].v) for j in a_in}
+                for i, a_in in in_nbrs.items()}
+    ctrl = Controller(scen)
+    in_nbrs = {a.id: a.in_neighbours for a in ctrl.agents()}
+    q_hand, _ = _compose(scen, by_hand)
+    assert q_hand.shape == res.traj["q"].shape
+    assert np.abs(q_hand - res.traj["q"]).max() <= 1e-12
+    # and the delay acts: the ideal run differs
+    ideal = simulate(_paper(), progress=False)
+    assert np.abs(ideal.traj["qhat"] - res.traj["qhat"]).max() > 1e-6
+    assert res.metrics["network"] == {"sent": 8 * 1001, "lost": 0, "stale": 0}
+
+
+def test_simulate_and_the_agents_over_network_agree_under_the_same_seed():
+    net = {"delay": 0.004, "jitter": 0.003, "period": 0.002, "loss": 0.2, "seed": 11,
+           "edge": [{"from": 1, "to": 2, "delay": 0.009, "loss": 0.5}]}
+    scen = _paper(network=net)
+    res = simulate(scen, progress=False)
+    assert res.ok, res.status
+    network = Network(Controller(scen))
+    q_net, _ = _compose(scen, lambda k, msgs, hist: network.deliver(k, msgs))
+    assert np.abs(q_net - res.traj["q"]).max() <= 1e-12
+    c = res.metrics["network"]
+    assert c["lost"] > 0 and c["stale"] > 0          # jitter > period: some reordering
+    # the agents' network counted the same messages (its last step is steps − 1)
+    other = simulate(scen, duration=DUR - DT, progress=False).metrics["network"]
+    assert network.counts == other
+
+
+def _messages(n, N, k):
+    """Synthetic messages of step k: q̂_j = 100 j + k, v_j = −(100 j + k)."""
+    return {j: AgentMessage(j, k, np.full(N, 100.0 * j + k), np.full(N, -(100.0 * j + k)))
+            for j in range(1, n + 1)}
+
+
+@pytest.fixture(scope="module")
+def paper_system():
+    return System(load_scenario("paper"))
+
+
+def _run(net, steps):
+    """inbox[k][i][j].qhat[0] for k < steps."""
+    out = []
+    for k in range(steps):
+        box = net.deliver(k, _messages(net.n, net.N, k))
+        out.append({i: {j: float(m.qhat[0]) for j, m in b.items()} for i, b in box.items()})
+    return out
+
+
+def test_a_lost_edge_holds_the_initial_message_forever(paper_system):
+    cfg = NetworkConfig(edge=(_edge(5, 2, loss=1.0),))
+    net = Network(paper_system, cfg)
+    boxes = _run(net, 300)
+    for k, box in enumerate(boxes):
+        assert box[2][5] == 500.0                     # 5 -> 2: the step-0 message
+        assert box[2][1] == 100.0 + k                 # 1 -> 2: delivered at once
+    assert net.counts["lost"] == 300
+
+
+def test_the_period_holds_each_message_for_period_over_dt_steps(paper_system):
+    p = 5
+    net = Network(paper_system, NetworkConfig(period=p * DT))
+    boxes = _run(net, 60)
+    for k, box in enumerate(boxes):
+        for i, b in box.items():
+            for j, x in b.items():
+                assert x == 100.0 * j + p * (k // p)
+    assert net.counts["sent"] == 8 * 12
+
+
+def test_a_delay_and_jitter_deliver_each_message_within_its_window(paper_system):
+    d, jit = 0.003, 0.004          # 3 ms + U(0, 4 ms): at the next step, 4..7 steps later
+    net = Network(paper_system, NetworkConfig(delay=d, jitter=jit, seed=3))
+    ages = []
+    for k in range(2000):
+        net.deliver(k, _messages(net.n, net.N, k))
+        if k >= 10:
+            ages.append(net.age(2, 1))
+    ages = np.array(ages)
+    assert ages.min() >= 4 and ages.max() <= 7          # never older than the worst delay
+    assert set(np.unique(ages)) == {4, 5, 6, 7}
+
+
+def test_bernoulli_losses_are_within_the_binomial_interval(paper_system):
+    p, steps = 0.2, 4000
+    net = Network(paper_system, NetworkConfig(loss=p, seed=5))
+    _run(net, steps)
+    c = net.counts
+    n_msg = 8 * steps
+    assert c["sent"] == n_msg
+    sd = math.sqrt(n_msg * p * (1 - p))
+    assert abs(c["lost"] - n_msg * p) <= 4.0 * sd     # ~1 in 16 000 to fail by chance
+    # a different seed draws other losses, the same seed the same ones
+    again = Network(paper_system, NetworkConfig(loss=p, seed=5))
+    other = Network(paper_system, NetworkConfig(loss=p, seed=6))
+    _run(again, steps)
+    _run(other, steps)
+    assert again.counts == c and other.counts != c
+
+
+def test_gilbert_elliott_bursts_last_one_over_p_bg_on_average(paper_system):
+    p_gb, p_bg, steps = 0.05, 0.25, 8000
+    net = Network(paper_system, NetworkConfig(loss_model="gilbert_elliott", p_gb=p_gb,
+                                              p_bg=p_bg, seed=9))
+    lost = np.zeros((steps, len(net.edges)), dtype=bool)
+    for k in range(steps):
+        net.deliver(k, _messages(net.n, net.N, k))
+        if k:
+            lost[k] = [net.age(i, j) > 0 for (j, i) in net.edges]
+    bursts = []
+    for e in range(lost.shape[1]):
+        run = 0
+        for x in lost[1:, e]:
+            if x:
+                run += 1
+            elif run:
+                bursts.append(run)
+                run = 0
+    b = np.array(bursts)
+    mean, sd = b.mean(), math.sqrt((1 - p_bg) / p_bg ** 2 / b.size)   # geometric
+    assert abs(mean - 1.0 / p_bg) <= 4.0 * sd, (mean, b.size)
+    rate = lost[1:].mean()                                             # stationary
+    assert abs(rate - p_gb / (p_gb + p_bg)) <= 0.02
+
+
+def test_encoder_quantisation_is_within_half_a_count():
+    counts = 4096
+    res = 2 * math.pi / counts
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-10, 10, 5000)
+    sen = Sensors(SensorsConfig(counts_per_rev=counts), DT, q.size)
+    qm, dqm = sen.measure(0, q, np.ones_like(q))
+    err = np.abs(qm - q)
+    assert err.max() <= res / 2 * (1 + 1e-12)
+    assert err.max() > 0.49 * res                     # it quantises
+    assert np.abs(qm / res - np.round(qm / res)).max() < 1e-6
+    assert np.array_equal(dqm, np.ones_like(q))       # the measured q̇ is left alone
+
+
+def test_the_differentiated_velocity_of_a_sinusoid_is_the_filtered_derivative():
+    A, f, fc = 0.7, 1.0, 5.0
+    w, wc = 2 * math.pi * f, 2 * math.pi * fc
+    sen = Sensors(SensorsConfig(velocity="differentiated", velocity_cutoff=fc), DT, 1)
+    t = np.arange(6000) * DT
+    y = np.array([sen.measure(k, [A * math.sin(w * tk)], [0.0])[1][0]
+                  for k, tk in enumerate(t)])
+    late = t >= 2.0                                       # the transient e^{-wc t} gone
+    # exact: the discrete system (1 − a)(1 − z⁻¹) / (dt (1 − a z⁻¹)) at z = e^{iω dt}
+    a = math.exp(-wc * DT)
+    z = np.exp(1j * w * DT)
+    H = (1 - a) * (1 - 1 / z) / (DT * (1 - a / z))
+    exact = A * np.imag(H * np.exp(1j * w * t))
+    assert np.abs(y - exact)[late].max() <= 1e-9
+    # continuous: ωc / (s + ωc) of A ω cos(ω t), to O(ω dt)
+    gain = wc / math.hypot(w, wc)
+    cont = A * w * gain * np.cos(w * t - math.atan2(w, wc))
+    assert np.abs(y - cont)[late].max() <= 0.01 * A * w
+
+
+def test_noise_has_the_given_std_and_is_seeded():
+    sen = Sensors(SensorsConfig(q_noise=0.01, dq_noise=0.2, seed=4), DT, 4000)
+    q = np.zeros(4000)
+    qm, dqm = sen.measure(3, q, q)
+    assert abs(qm.std() - 0.01) < 0.001 and abs(dqm.std() - 0.2) < 0.02
+    again = Sensors(SensorsConfig(q_noise=0.01, dq_noise=0.2, seed=4), DT, 4000)
+    assert np.array_equal(again.measure(3, q, q)[0], qm)
+    assert not np.array_equal(again.measure(4, q, q)[0], qm)
+
+
+def test_perfect_sections_give_todays_numbers_bit_for_bit():
+    ideal = simulate(_paper(), progress=False)
+    both = simulate(_paper(network={"seed": 3}, sensors={"seed": 2}), progress=False)
+    for key in ("q", "dq", "qhat", "v", "tau_cmd", "theta"):
+        assert np.array_equal(ideal.traj[key], both.traj[key]), key
+    assert "network" not in ideal.metrics and "network" not in ideal.meta
+    assert both.metrics["network"]["sent"] == 8 * 1001
+
+
+def test_the_controller_sees_the_encoder_and_the_metrics_the_true_state():
+    counts = 256
+    res = 2 * math.pi / counts
+    r = simulate(_paper(sensors={"counts_per_rev": counts}), progress=False)
+    assert r.ok, r.status
+    seen = r.traj["E"] + r.traj["qhat"]                    # eq. 10: E = q_measured − q̂
+    assert np.abs(seen / res - np.round(seen / res)).max() < 1e-6
+    q = r.traj["q"]                                        # the log keeps the true q
+    assert np.abs(q / res - np.round(q / res)).max() > 0.1
+    assert np.abs(seen - q).max() <= res / 2 * (1 + 1e-9)
+
+
+def _edge(src, dst, delay=None, loss=None):
+    from mmctl.sim.network_config import EdgeOverride
+    return EdgeOverride(src, dst, delay, loss)
+
+
+@pytest.mark.parametrize("over, match", [
+    ({"network": {"delay": -0.01}}, r"\[network\] delay = -0\.01: must be a number >= 0"),
+    ({"network": {"loss": 1.5}}, r"\[network\] loss = 1\.5: must be a number >= 0 and <= 1"),
+    ({"network": {"period": 0.0015}},
+     r"\[network\] period = 0\.0015: must be a whole multiple of \[simulation\] dt = 0\.001"),
+    ({"network": {"edge": [{"from": 3, "to": 4, "delay": 0.01}]}},
+     r"\[network\] edge\[1\] = \{from = 3, to = 4\}: the graph has no edge 3 -> 4"),
+    ({"network": {"edge": [{"from": 1, "to": 2, "loss": -1}]}},
+     r"\[network\] edge\[1\] = .*loss = -1: must be a number >= 0 and <= 1"),
+    ({"network": {"p_gb": 0.1}}, r"\[network\] p_gb = 0\.1: acts only with loss_model"),
+    ({"network": {"loss_model": "burst"}}, r"\[network\] loss_model = \"burst\": must be one of"),
+    ({"sensors": {"counts_per_rev": 0}},
+     r"\[sensors\] counts_per_rev = 0: must be an integer >= 1"),
+    ({"sensors": {"velocity": "differentiated"}}, r"\[sensors\] velocity = .*needs velocity_cutoff"),
+    ({"sensors": {"q_noise": -1.0}}, r"\[sensors\] q_noise = -1\.0: must be a number >= 0"),
+    ({"sensors": {"typo": 1}}, r"\[sensors\]: unknown key 'typo'"),
+])
+def test_bad_input_is_one_line_naming_the_key_and_the_value(over, match):
+    with pytest.raises(ScenarioError, match=match) as exc:
+        load_scenario("paper").with_overrides(over)
+    assert "\n" not in str(exc.value)
