@@ -279,3 +279,41 @@ def test_bad_input_is_one_line_naming_the_key_and_the_value(over, match):
     with pytest.raises(ScenarioError, match=match) as exc:
         load_scenario("paper").with_overrides(over)
     assert "\n" not in str(exc.value)
+
+
+_GE = {"loss_model": "gilbert_elliott", "p_gb": 0.1, "p_bg": 0.3}
+#: (section, key) -> (reference, perturbed): every key must act on the trajectory
+KEY_CASES = {
+    ("network", "delay"): ({}, {"delay": 0.005}),
+    ("network", "jitter"): ({"delay": 0.002}, {"delay": 0.002, "jitter": 0.004}),
+    ("network", "period"): ({}, {"period": 0.005}),
+    ("network", "loss"): ({}, {"loss": 0.3}),
+    ("network", "loss_model"): ({}, _GE),
+    ("network", "p_gb"): (_GE, {**_GE, "p_gb": 0.2}),
+    ("network", "p_bg"): (_GE, {**_GE, "p_bg": 0.6}),
+    ("network", "seed"): ({"loss": 0.3}, {"loss": 0.3, "seed": 1}),
+    ("network", "edge"): ({}, {"edge": [{"from": 1, "to": 2, "delay": 0.02, "loss": 0.5}]}),
+    ("sensors", "counts_per_rev"): ({}, {"counts_per_rev": 1024}),
+    ("sensors", "q_noise"): ({}, {"q_noise": 1e-3}),
+    ("sensors", "dq_noise"): ({}, {"dq_noise": 1e-2}),
+    ("sensors", "velocity"): ({}, {"velocity": "differentiated", "velocity_cutoff": 50.0}),
+    ("sensors", "velocity_cutoff"): ({"velocity": "differentiated", "velocity_cutoff": 50.0},
+                                     {"velocity": "differentiated", "velocity_cutoff": 20.0}),
+    ("sensors", "seed"): ({"q_noise": 1e-3}, {"q_noise": 1e-3, "seed": 1}),
+}
+
+
+def test_every_key_has_a_case():
+    from mmctl.sim.network_config import NETWORK_KEYS, SENSORS_KEYS
+    assert {k for s, k in KEY_CASES if s == "network"} == set(NETWORK_KEYS)
+    assert {k for s, k in KEY_CASES if s == "sensors"} == set(SENSORS_KEYS)
+
+
+@pytest.mark.parametrize("sec, key", list(KEY_CASES), ids=[f"{s}.{k}" for s, k in KEY_CASES])
+def test_every_key_changes_the_trajectory(sec, key):
+    ref, pert = KEY_CASES[(sec, key)]
+    a = simulate(_paper(**{sec: ref}), duration=0.5, progress=False)
+    b = simulate(_paper(**{sec: pert}), duration=0.5, progress=False)
+    assert a.ok and b.ok, (a.status, b.status)
+    assert not np.array_equal(a.traj["qhat" if sec == "network" else "q"],
+                              b.traj["qhat" if sec == "network" else "q"])
