@@ -10,7 +10,10 @@ messages of its in-neighbours for step k; each agent answers with its torque and
 own message of step k + 1; when every torque is in, the plant steps (``PinocchioPlant``:
 the scenario's faults and disturbance) and routes the messages. With every message
 delivered (perfect communication) the run equals the in-process composition of the
-agents (``tests/test_agents.py``: ≤ 1e-12 rad).
+agents (``tests/test_agents.py``: ≤ 1e-12 rad). With ``--network '{"delay": 0.01,
+"loss": 0.05}'`` (a ``[network]`` table as JSON, issue 20) the router delivers through
+:class:`mmctl.sim.network.Network`: each agent gets the messages it holds at step k,
+and the run equals ``simulate`` of the same scenario (``tests/test_network.py``).
 
 The formation is the scenario's first ``--followers`` arms on a chain graph (follower 1
 pinned), so that any count of processes is a valid formation.
@@ -27,8 +30,9 @@ from multiprocessing.connection import Client, Listener
 import numpy as np
 
 
-def formation(scenario: str, followers: int, duration: float):
-    """The scenario, cut to its first ``followers`` arms on a chain graph."""
+def formation(scenario: str, followers: int, duration: float, network: dict | None = None):
+    """The scenario, cut to its first ``followers`` arms on a chain graph (``network``:
+    its [network] table)."""
     from mmctl import load_scenario
     base = load_scenario(scenario)
     arms = list(base.formation.arms)
@@ -38,6 +42,8 @@ def formation(scenario: str, followers: int, duration: float):
     over = {"formation": {"arms": arms[:followers]},
             "graph": {"edges": [[i, i + 1] for i in range(1, followers)], "pinned": [1]},
             "simulation": {"duration": duration}}
+    if network is not None:
+        over["network"] = dict(network)
     if base.formation.base_poses is not None:
         over["formation"]["base_poses"] = [list(p) for p in base.formation.base_poses[:followers]]
     over["faults"] = [_fault_dict(f) for f in base.faults
@@ -57,7 +63,7 @@ def _fault_dict(f) -> dict:
 def agent_main(address, authkey, args, i: int) -> None:
     """Agent i (0-based): connect, announce, then answer every step until told to stop."""
     from mmctl import Controller
-    scen = formation(args["scenario"], args["followers"], args["duration"])
+    scen = formation(args["scenario"], args["followers"], args["duration"], args["network"])
     agent = Controller(scen).agents()[i]
     with Client(address, authkey=authkey) as conn:
         conn.send(("hello", agent.id, agent.initial_message()))
@@ -73,9 +79,11 @@ def agent_main(address, authkey, args, i: int) -> None:
 def plant_main(address_q, authkey, args, result_q) -> None:
     """The plant and the router: listens, steps the plant in lockstep with the agents."""
     from mmctl import Controller
+    from mmctl.sim.network import Network
     from mmctl.sim.plants_factory import make_plant
-    scen = formation(args["scenario"], args["followers"], args["duration"])
+    scen = formation(args["scenario"], args["followers"], args["duration"], args["network"])
     ctrl = Controller(scen)
+    net = Network(ctrl) if scen.network is not None else None
     plant = make_plant(scen, "pinocchio", system=ctrl.system)
     q, dq = ctrl.initial_state()
     plant.reset(q, dq)
@@ -93,9 +101,10 @@ def plant_main(address_q, authkey, args, result_q) -> None:
         t0 = time.perf_counter()
         for k in range(steps):
             t = k * ctrl.dt
+            held = net.deliver(k, inbox) if net is not None else None
             for aid, c in conns.items():
-                c.send(("step", k, t, q[aid - 1], dq[aid - 1],
-                        {j: inbox[j] for j in graph_in[aid - 1]}))
+                box = held[aid] if held is not None else {j: inbox[j] for j in graph_in[aid - 1]}
+                c.send(("step", k, t, q[aid - 1], dq[aid - 1], box))
             tau = np.zeros_like(q)
             nxt = {}
             for aid, c in conns.items():
@@ -113,11 +122,12 @@ def plant_main(address_q, authkey, args, result_q) -> None:
     result_q.put({"q": np.array(qs), "wall_s": wall, "steps": steps})
 
 
-def run(scenario="paper", followers=3, duration=2.0, timeout=600.0) -> dict:
+def run(scenario="paper", followers=3, duration=2.0, timeout=600.0, network=None) -> dict:
     """Start the plant and one process per agent; return {"q": (steps + 1, n, N), ...}."""
     ctx = mp.get_context("spawn")
     authkey = secrets.token_bytes(16)
-    args = {"scenario": scenario, "followers": followers, "duration": duration}
+    args = {"scenario": scenario, "followers": followers, "duration": duration,
+            "network": network}
     address_q, result_q = ctx.Queue(), ctx.Queue()
     plant = ctx.Process(target=plant_main, args=(address_q, authkey, args, result_q))
     plant.start()
@@ -143,8 +153,11 @@ def main(argv=None) -> int:
     ap.add_argument("--followers", type=int, default=3)
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--out", help="save q (steps + 1, n, N) to this .npz")
+    ap.add_argument("--network", help="a [network] table as JSON, e.g. '{\"delay\": 0.01}'")
     a = ap.parse_args(argv)
-    out = run(a.scenario, a.followers, a.duration)
+    import json
+    out = run(a.scenario, a.followers, a.duration,
+              network=json.loads(a.network) if a.network else None)
     if a.out:
         np.savez(a.out, q=out["q"])
     print(f"{a.followers} agent processes + 1 plant process: {out['steps']} steps in "

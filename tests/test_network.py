@@ -317,3 +317,34 @@ def test_every_key_changes_the_trajectory(sec, key):
     assert a.ok and b.ok, (a.status, b.status)
     assert not np.array_equal(a.traj["qhat" if sec == "network" else "q"],
                               b.traj["qhat" if sec == "network" else "q"])
+
+
+def test_the_process_router_delivers_through_the_network(tmp_path):
+    import importlib.util
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    ex_path = Path(__file__).resolve().parents[1] / "examples" / "agents_processes.py"
+    spec = importlib.util.spec_from_file_location("agents_processes", ex_path)
+    ex = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ex)
+    net = {"delay": 0.003, "jitter": 0.002, "loss": 0.3, "period": 0.002, "seed": 2}
+    out = tmp_path / "run.npz"
+    import os                                   # the processes import this checkout's mmctl
+    root = str(ex_path.parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [root] + [x for x in os.environ.get("PYTHONPATH", "").split(os.pathsep) if x])}
+    p = subprocess.run([sys.executable, str(ex_path), "--followers", "3", "--duration", "0.5",
+                        "--network", json.dumps(net), "--out", str(out)],
+                       capture_output=True, text=True, timeout=900, env=env)
+    assert p.returncode == 0, p.stderr
+    scen = ex.formation("paper", 3, 0.5, net).with_overrides(
+        {"simulation": {"log_dt": DT}})
+    res = simulate(scen, progress=False)
+    q_proc = np.load(out)["q"]
+    assert q_proc.shape == res.traj["q"].shape
+    assert np.abs(q_proc - res.traj["q"]).max() <= 1e-12
+    ideal = simulate(ex.formation("paper", 3, 0.5).with_overrides(
+        {"simulation": {"log_dt": DT}}), progress=False)
+    assert np.abs(ideal.traj["qhat"] - res.traj["qhat"]).max() > 1e-6
