@@ -348,3 +348,18 @@ def test_the_process_router_delivers_through_the_network(tmp_path):
     ideal = simulate(ex.formation("paper", 3, 0.5).with_overrides(
         {"simulation": {"log_dt": DT}}), progress=False)
     assert np.abs(ideal.traj["qhat"] - res.traj["qhat"]).max() > 1e-6
+
+
+def test_metrics_json_counts_the_messages(tmp_path):
+    import json
+    from mmctl.analysis.pipeline import save_result
+    res = simulate(_paper(network={"loss": 0.5, "period": 0.002, "seed": 1}), duration=0.2,
+                   progress=False)
+    save_result(res, tmp_path / "run", figures=False, html=False)
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    c = m["network"]
+    assert c["sent"] == 8 * 101                        # steps 0, 2, ..., 200 on 8 edges
+    sd = math.sqrt(c["sent"] * 0.25)
+    assert abs(c["lost"] - 0.5 * c["sent"]) <= 4 * sd and c["stale"] == 0
+    meta = json.loads((tmp_path / "run" / "meta.json").read_text())
+    assert meta["network"]["loss"] == 0.5 and meta["network"]["period"] == 0.002

@@ -25,6 +25,12 @@ sees Ht = 1 and τ = M(q) u + C q̇ + G, M u from the step's M⁻¹), the actuat
 limits with anti-windup (``[actuators]``, :mod:`mmctl.control.actuators`) and the
 QPPC edge law (``[qppc] edge``).
 
+Issue 20 (``[network]``, ``[sensors]``, off unless the sections are present;
+``docs/networks.md``): :func:`mmctl.sim.network.attach` gives the plan per-edge ring
+buffers and the sensors' state; the fused step then moves the observers' messages
+(delay, jitter, period, loss) and hands the controller the measured q, q̇ while the
+plant and the metrics keep the true ones; ``metrics["network"]`` counts the messages.
+
 Every component hands the step its parameters and state as kernel data
 (:mod:`mmctl._kdata`, :mod:`mmctl.sim.plan`); the component classes' ``compute`` /
 ``derivatives`` / ``apply`` methods call the same numba kernels, and the tests use them
