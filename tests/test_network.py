@@ -363,3 +363,21 @@ def test_metrics_json_counts_the_messages(tmp_path):
     assert abs(c["lost"] - 0.5 * c["sent"]) <= 4 * sd and c["stale"] == 0
     meta = json.loads((tmp_path / "run" / "meta.json").read_text())
     assert meta["network"]["loss"] == 0.5 and meta["network"]["period"] == 0.002
+
+
+REALISTIC = {"network": {"delay": 0.01, "jitter": 0.002, "loss": 0.05, "period": 0.01},
+             "sensors": {"counts_per_rev": 2 ** 17, "velocity": "differentiated",
+                         "velocity_cutoff": 50.0}}
+
+
+def test_any_arm_meets_its_target_over_the_issues_realistic_network_and_sensors():
+    # 10 ms + 2 ms jitter, 5 % loss, 100 Hz messages, 2^17 counts/rev, q̇ differentiated
+    # at 50 Hz: in the envelope and max |q − q_L| after Ta < 0.02 rad (measured 0.0052;
+    # ideal 0.00014: the held neighbours' states delay the followers' references)
+    r = simulate(load_scenario("any-arm").with_overrides(REALISTIC), progress=False)
+    assert r.ok, r.status
+    m = r.metrics
+    assert m["envelope_violations"] == 0
+    assert m["max_abs_tracking_error_after_Ta"]["overall"] < 0.02
+    c = m["network"]
+    assert c["sent"] == 3 * 1501 and 0 < c["lost"] < 0.1 * c["sent"]
