@@ -159,7 +159,7 @@ def _lower_bound_cases():
             if p.kind not in ("float", "float?"):
                 continue
             chk = sc.checker_for_field(section, fields[p.name], section.split(".")[0])
-            if chk.lo is None:
+            if getattr(chk, "lo", None) is None:        # no lower bound, or refused outright
                 continue
             out.append((section, p.name, chk.lo - (0 if chk.lo_open else 1), chk.describe()))
     return out

@@ -288,7 +288,8 @@ def test_unused_learner_keys_are_refused(kind, name):
     assert kind == "identifier_actor_critic"
     base = IdentifierActorCriticParams()
     changed = dataclasses.replace(base, **{name: _perturb(getattr(base, name), name)})
-    np.testing.assert_array_equal(changed.vector(1e-3), base.vector(1e-3))
+    from mmctl._params import pack_params
+    np.testing.assert_array_equal(pack_params(changed), pack_params(base))
     value = _perturb(getattr(base, name), name)
     for over, where in (({"learner": {"kind": kind, name: value}}, "[learner]"),
                         ({"learner": {"kind": kind, kind: {name: value}}},
