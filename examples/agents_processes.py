@@ -133,18 +133,35 @@ def run(scenario="paper", followers=3, duration=2.0, timeout=600.0, network=None
     plant.start()
     procs = [plant]
     try:
-        address = address_q.get(timeout=timeout)
+        address = _wait(address_q, procs, timeout)
         for i in range(followers):
             p = ctx.Process(target=agent_main, args=(address, authkey, args, i))
             p.start()
             procs.append(p)
-        out = result_q.get(timeout=timeout)
+        out = _wait(result_q, procs, timeout)
     finally:
         for p in procs:
             p.join(timeout=30)
             if p.is_alive():
                 p.terminate()
     return out
+
+
+def _wait(q, procs, timeout: float):
+    """The next item of ``q``; stops at once (one line) if a process died first, or
+    after ``timeout`` seconds."""
+    import queue
+    t_end = time.monotonic() + timeout
+    while True:
+        try:
+            return q.get(timeout=0.5)
+        except queue.Empty:
+            dead = [p for p in procs if p.exitcode not in (None, 0)]
+            if dead:
+                raise SystemExit(f"agents_processes: {dead[0].name} died (exit code "
+                                 f"{dead[0].exitcode}); see its traceback above")
+            if time.monotonic() > t_end:
+                raise SystemExit(f"agents_processes: no answer in {timeout:g} s")
 
 
 def main(argv=None) -> int:

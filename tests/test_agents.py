@@ -7,6 +7,7 @@ sockets) must equal the in-process composition."""
 from __future__ import annotations
 
 import importlib.util
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -100,7 +101,8 @@ def test_one_process_per_agent_equals_the_in_process_composition(tmp_path):
     spec.loader.exec_module(ex)
     out = tmp_path / "run.npz"
     p = subprocess.run([sys.executable, str(EXAMPLE), "--followers", "3", "--duration", "2",
-                        "--out", str(out)], capture_output=True, text=True, timeout=600)
+                        "--out", str(out)], capture_output=True, text=True,
+                       env=_env_with_this_checkout(), timeout=600)
     assert p.returncode == 0, p.stderr
     q_proc = np.load(out)["q"]
     scen = ex.formation("paper", 3, 2.0)
@@ -111,3 +113,10 @@ def test_one_process_per_agent_equals_the_in_process_composition(tmp_path):
     q_in, _ = _compose(ctrl.agents(), plant, q, dq, int(round(2.0 / ctrl.dt)), ctrl.dt)
     assert q_proc.shape == q_in.shape == (2001, 3, 2)
     assert np.abs(q_proc - q_in).max() <= 1e-12
+
+
+def _env_with_this_checkout() -> dict:
+    """The example's processes import this checkout's mmctl (not another install's)."""
+    root = str(Path(__file__).resolve().parents[1])
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
