@@ -76,10 +76,11 @@ def test_a_plant_object_and_a_joint_mismatch():
         simulate(scen, duration=0.01, system=sysm, plant=other)
 
 
-def test_outside_plant_refuses_model_error_at_load():
-    with pytest.raises(MmctlError, match=r"\[plant\] engine = \"mujoco\""):
-        load_scenario("any-arm").with_overrides({"plant": {"engine": "mujoco",
-                                                           "mass_error": 0.1}})
+def test_outside_plant_refuses_mmctl_friction_at_load():
+    for key in ("viscous", "coulomb"):
+        with pytest.raises(MmctlError, match=rf"\[plant\] {key} = 0.1: .*engine = \"mujoco\""):
+            load_scenario("any-arm").with_overrides({"plant": {"engine": "mujoco",
+                                                               key: 0.1}})
     with pytest.raises(MmctlError, match=r"\[plant\] engine = \"bullet\""):
         load_scenario("any-arm").with_overrides({"plant": {"engine": "bullet"}})
 
@@ -102,3 +103,45 @@ def test_cli_run_on_mujoco_records_the_plant(tmp_path):
 def test_full_paper_run_on_mujoco_matches_the_engine():
     gap, _, _ = _gap(load_scenario("paper"), "mujoco", 350.0)
     assert gap <= 1e-9
+
+
+def _config(q, model):
+    """Pinocchio's configuration of angles q for a model whose joints may be continuous
+    (nq = 2: cos, sin)."""
+    out = []
+    for j in range(1, model.njoints):
+        th = q[model.joints[j].idx_v]
+        out += [np.cos(th), np.sin(th)] if model.joints[j].nq == 2 else [th]
+    return np.array(out)
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "drake"])
+def test_mass_error_perturbs_the_outside_plant_by_the_seeded_urdf_law(engine):
+    """[plant] mass_error on an outside plant: the simulator's M(q) is that of the URDF
+    text perturbed per link (checked by Pinocchio on the same text), the draws are
+    seeded, one per arm, and they move M by the order of the error."""
+    import pinocchio as pin
+    from mmctl.models import load_arm
+    from mmctl.plants.urdf_prep import simulator_urdf
+    from mmctl.sim.plants_factory import make_plant
+    scen = load_scenario("any-arm").with_overrides({
+        "formation": {"arms": ["z1"] * 4},
+        "plant": {"engine": engine, "mass_error": 0.2, "seed": 3}})
+    plant = make_plant(scen, engine)
+    N = plant.N
+    q = np.random.default_rng(0).uniform(-1.5, 1.5, (4, N))
+    M = plant.mass_matrix(q)
+    rng = np.random.default_rng(3)
+    arm = load_arm("z1")
+    blocks = []
+    for i in range(4):
+        model = pin.buildModelFromXML(simulator_urdf(arm, "rigid", mass_error=0.2, rng=rng))
+        Mi = pin.crba(model, model.createData(), _config(q[i], model))
+        blocks.append(np.triu(Mi) + np.triu(Mi, 1).T)
+        np.testing.assert_allclose(M[i * N:(i + 1) * N, i * N:(i + 1) * N], blocks[-1],
+                                   rtol=1e-10, atol=1e-12)
+    nominal = make_plant(scen.with_overrides({"plant": {"mass_error": 0.0}}), engine)
+    M0 = nominal.mass_matrix(q)
+    rel = np.abs(M - M0).max() / np.abs(M0).max()
+    assert 1e-3 < rel < 1.2 ** 3 - 1          # moved, by no more than the law allows
+    assert np.abs(blocks[0] - blocks[1]).max() > 1e-6      # a fresh draw per arm

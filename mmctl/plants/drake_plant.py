@@ -20,7 +20,8 @@ every period, the final time included (a Simulator with a LeafSystem controller
 would not evaluate it there). Only ``integrator="semi-implicit-euler"`` is offered.
 
 Dynamics. ``"rigid"``: no ``<dynamics>`` element (no damping); ``"urdf"``: Drake
-applies the URDF's joint damping (it ignores ``friction``).
+applies the URDF's joint damping (it ignores ``friction``). ``mass_error``, ``seed``:
+the URDF inertials perturbed as for MuJoCo (:func:`~mmctl.plants.urdf_prep.perturb_inertials`).
 """
 from __future__ import annotations
 
@@ -41,7 +42,8 @@ class DrakePlant(Plant):
     """The formation as one discrete MultibodyPlant (module docstring). Arguments as
     :class:`~mmctl.plants.Plant`, plus ``dynamics = "rigid" | "urdf"``."""
 
-    def __init__(self, arms, base_poses=None, *, dynamics: str = "rigid", **kw):
+    def __init__(self, arms, base_poses=None, *, dynamics: str = "rigid",
+                 mass_error: float = 0.0, seed: int = 0, **kw):
         require("pydrake", "drake")
         from pydrake.math import RigidTransform, RotationMatrix
         from pydrake.multibody.parsing import Parser
@@ -54,10 +56,17 @@ class DrakePlant(Plant):
             raise ParameterError(f"DrakePlant: integrator must be semi-implicit-euler "
                                  f"(a discrete MultibodyPlant), got {self.integrator!r}")
         self.dynamics = dynamics
+        if isinstance(mass_error, bool) or not isinstance(mass_error, (int, float)) \
+                or not 0.0 <= mass_error < 1.0:
+            raise ParameterError(f"DrakePlant: mass_error must be a number >= 0 and < 1, "
+                                 f"got {mass_error!r}")
+        #: [plant] mass_error on this plant: its URDF inertials perturbed (urdf_prep)
+        self.mass_error = float(mass_error)
+        rng = np.random.default_rng(seed)           # one draw per arm, formation order
         plant = MultibodyPlant(time_step=self.dt)
         instances = []
         for i, (arm, pose) in enumerate(zip(self.arms, self.base_poses)):
-            urdf = simulator_urdf(arm, dynamics)
+            urdf = simulator_urdf(arm, dynamics, mass_error=self.mass_error, rng=rng)
             try:
                 (inst,) = Parser(plant, f"arm{i}").AddModelsFromString(urdf, "urdf")
                 base = plant.GetBodyByName(root_link(urdf), inst)

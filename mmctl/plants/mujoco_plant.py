@@ -25,6 +25,11 @@ URDF's ``<dynamics damping friction>`` (panda, z1, xarm7: damping 1–10, fricti
 loss 1) as unmodelled dynamics the controller does not know; the constraint solver
 stays on for the friction loss (contacts and limits still off).
 
+Model error. ``mass_error`` > 0 (``[plant] mass_error``): each arm's URDF inertials
+are perturbed before MuJoCo reads them (:func:`~mmctl.plants.urdf_prep.perturb_inertials`,
+``numpy.random.default_rng(seed)``, one draw per arm in formation order, three per
+URDF link), the law of mmctl's own perturbed plant applied per URDF link.
+
 Torque. No URDF declares actuators: τ_applied + Γ(t) (− G) goes into
 ``qfrc_applied`` at each joint's dof address, found by name.
 """
@@ -48,19 +53,28 @@ class MujocoPlant(Plant):
     """The formation as one MjModel (module docstring). Arguments as
     :class:`~mmctl.plants.Plant`, plus ``dynamics = "rigid" | "urdf"``."""
 
-    def __init__(self, arms, base_poses=None, *, dynamics: str = "rigid", **kw):
+    def __init__(self, arms, base_poses=None, *, dynamics: str = "rigid",
+                 mass_error: float = 0.0, seed: int = 0, **kw):
         mujoco = require("mujoco", "mujoco")
         super().__init__(arms, base_poses, **kw)
         if dynamics not in DYNAMICS:
             raise ParameterError(f"MujocoPlant: dynamics must be one of "
                                  f"{', '.join(DYNAMICS)}, got {dynamics!r}")
         self.dynamics = dynamics
+        if isinstance(mass_error, bool) or not isinstance(mass_error, (int, float)) \
+                or not 0.0 <= mass_error < 1.0:
+            raise ParameterError(f"MujocoPlant: mass_error must be a number >= 0 and < 1, "
+                                 f"got {mass_error!r}")
+        #: [plant] mass_error on this plant: its URDF inertials perturbed (urdf_prep)
+        self.mass_error = float(mass_error)
+        rng = np.random.default_rng(seed)           # one draw per arm, formation order
         self._mj = mujoco
         world = mujoco.MjSpec()
         world.modelname = "formation"
         for i, (arm, pose) in enumerate(zip(self.arms, self.base_poses)):
             try:
-                spec = mujoco.MjSpec.from_string(simulator_urdf(arm, dynamics))
+                spec = mujoco.MjSpec.from_string(simulator_urdf(
+                    arm, dynamics, mass_error=self.mass_error, rng=rng))
             except Exception as exc:
                 raise ModelError(f"{arm.source}: MuJoCo cannot read it: {_one_line(exc)}"
                                  ) from None

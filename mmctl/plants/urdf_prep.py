@@ -18,7 +18,17 @@ Both simulators read the URDF mmctl's :class:`~mmctl.models.ArmModel` was built 
 * a root link named ``world`` is renamed ``world_link``: Drake (and URDF convention)
   would weld it to the world at the identity, where mmctl puts the base at its pose;
 * ``dynamics="rigid"`` removes every ``<dynamics>`` element (damping, friction), so
-  the simulator integrates mmctl's rigid-body model; ``"urdf"`` keeps them.
+  the simulator integrates mmctl's rigid-body model; ``"urdf"`` keeps them;
+* ``mass_error`` > 0 (``[plant] mass_error`` on an outside plant, R-9): every
+  ``<link>`` with an ``<inertial>`` gets its mass, its centre-of-mass lever (the
+  ``<origin xyz>`` in the link frame) and its rotational inertia (the six ``ixx`` …
+  ``izz``, about the centre of mass, in the ``<origin rpy>`` frame: a positive scale
+  is frame-free) each scaled by a factor ``1 + U(−mass_error, mass_error)``, three
+  draws per link in document order from the caller's generator: the law of
+  :func:`mmctl.sim.plant.perturbed_model`, applied per URDF link rather than per
+  Pinocchio body (Pinocchio merges links joined by fixed joints into one body, and
+  orders bodies by joint, not by document), so the draws, and the plant, differ
+  from mmctl's own perturbed plant at the same seed.
 """
 from __future__ import annotations
 
@@ -28,7 +38,7 @@ from lxml import etree
 
 from ..models import ArmModel
 
-__all__ = ["simulator_urdf", "root_link", "DYNAMICS"]
+__all__ = ["simulator_urdf", "root_link", "perturb_inertials", "DYNAMICS"]
 
 DYNAMICS = ("rigid", "urdf")
 _DROP = ("visual", "collision", "transmission", "gazebo", "mmctl", "safety_controller",
@@ -78,9 +88,42 @@ def _locked_values(arm: ArmModel) -> dict[str, float]:
     return out
 
 
-def simulator_urdf(arm: ArmModel, dynamics: str = "rigid") -> str:
-    """The URDF text of ``arm`` for MuJoCo / Drake (module docstring)."""
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def perturb_inertials(root, rng: np.random.Generator, err: float) -> int:
+    """Scale, in place, every link's mass, centre-of-mass lever and rotational inertia
+    by independent factors 1 + U(−err, err) (module docstring); the number of links
+    perturbed. ``root``: the parsed ``<robot>`` element."""
+    count = 0
+    for link in root.findall("link"):
+        inert = link.find("inertial")
+        if inert is None:
+            continue
+        fm, fc, fi = (float(x) for x in 1.0 + rng.uniform(-err, err, size=3))
+        m = inert.find("mass")
+        if m is not None:
+            m.set("value", repr(float(float(m.get("value", "0")) * fm)))
+        o = inert.find("origin")
+        if o is not None and o.get("xyz"):
+            o.set("xyz", " ".join(repr(float(v * fc)) for v in _vec(o, "xyz", "0 0 0")))
+        i = inert.find("inertia")
+        if i is not None:
+            for k in _INERTIA_KEYS:
+                if i.get(k) is not None:
+                    i.set(k, repr(float(float(i.get(k)) * fi)))
+        count += 1
+    return count
+
+
+def simulator_urdf(arm: ArmModel, dynamics: str = "rigid", *, mass_error: float = 0.0,
+                   rng: np.random.Generator | None = None) -> str:
+    """The URDF text of ``arm`` for MuJoCo / Drake (module docstring); ``mass_error``
+    > 0 perturbs its inertials with draws from ``rng``."""
     root = etree.fromstring(arm._urdf_xml.encode("utf-8"))   # what Pinocchio parsed
+    if mass_error > 0.0:
+        perturb_inertials(root, rng if rng is not None else np.random.default_rng(0),
+                          float(mass_error))
     for tag in _DROP:
         for el in list(root.iter(tag)):
             el.getparent().remove(el)

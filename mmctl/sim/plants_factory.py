@@ -3,8 +3,10 @@ gravity mode, dt, faults and disturbance the engine would integrate
 (:class:`mmctl.sim.engine.System` builds them), for a controller run outside the
 engine on PinocchioPlant, MujocoPlant or DrakePlant.
 
-A scenario with ``[plant]`` active (perturbed masses, joint friction) has no
-counterpart here yet: the factory refuses it rather than build a different plant.
+``[plant] mass_error`` (with its ``seed``) reaches MuJoCo / Drake as their
+``mass_error`` option: the URDF inertials perturbed by the law of
+:mod:`mmctl.sim.plant`, per URDF link (docs/plants.md); mmctl's friction law
+(``viscous``, ``coulomb``) has no counterpart there and is refused.
 """
 from __future__ import annotations
 
@@ -25,9 +27,17 @@ def make_plant(scenario, kind: str = "pinocchio", *, system=None, **options):
         raise ParameterError(f"plant kind must be one of {', '.join(PLANT_KINDS)}, "
                              f"got {kind!r}")
     sysm = system or System(scenario)
-    if sysm.plant_config.active:
-        raise ParameterError("[plant] (model error, friction) is not available on an "
-                             "outside plant yet: remove the section")
+    cfg = sysm.plant_config
+    if cfg.viscous > 0.0 or cfg.coulomb > 0.0:
+        raise ParameterError("[plant] viscous / coulomb (mmctl's friction law) is not "
+                             "available on an outside plant: set them to 0")
+    if cfg.mass_error > 0.0:
+        if kind == "pinocchio":
+            raise ParameterError("[plant] mass_error: mmctl's own perturbed plant runs "
+                                 "inside simulate(); PinocchioPlant integrates the nominal "
+                                 "model (use kind mujoco or drake, or simulate)")
+        options.setdefault("mass_error", cfg.mass_error)
+        options.setdefault("seed", cfg.seed)
     dyn = sysm.dynamics
     s = sysm.scenario
     integrator = options.pop("integrator", s.simulation.integrator)

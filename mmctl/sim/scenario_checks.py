@@ -159,11 +159,12 @@ def check_cross(s: Scenario, N: int | None) -> None:
                                 f"[simulation] dt (= {sim.dt:g}) is {K * sim.dt:.3g}, must be "
                                 f"<= {MAX_BANDWIDTH_DT:g} (the sampled filter)")
     pl = s.plant
-    if pl.external and pl.active:
-        raise ScenarioError(f"[plant] engine = {toml_repr(pl.engine)}: an outside simulator "
-                            f"integrates the URDF's own model; mass_error, viscous and "
-                            f"coulomb perturb mmctl's engine only (set them to 0, or use "
-                            f"dynamics = \"urdf\" for the URDF's damping and friction)")
+    if pl.external and (pl.viscous > 0.0 or pl.coulomb > 0.0):
+        key = "viscous" if pl.viscous > 0.0 else "coulomb"
+        raise ScenarioError(f"[plant] {key} = {toml_repr(getattr(pl, key))}: the friction "
+                            f"law of mmctl's own plant, not available on engine = "
+                            f"{toml_repr(pl.engine)} (set it to 0; dynamics = \"urdf\" "
+                            f"applies the URDF's own damping and friction there)")
     if pl.engine == "drake" and sim.integrator == "rk4":
         raise ScenarioError("[plant] engine = \"drake\": the Drake plant integrates by "
                             "semi-implicit Euler only; [simulation] integrator = \"rk4\" "
