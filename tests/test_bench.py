@@ -43,3 +43,33 @@ def test_bench_figures_are_consistent():
     assert r["ratio"] == pytest.approx(r["engine_wall_s"] / r["floor_wall_s"])
     assert r["us_per_arm_step"] == pytest.approx(1e6 * r["engine_wall_s"] / 50 / 3)
     assert np.isfinite(r["ratio_cpu"]) and r["peak_rss_mb"] > 0
+
+
+def test_bench_on_a_mujoco_plant_reports_its_ratio_to_the_engine(capsys):
+    """mmctl bench --plant mujoco: the same run on MuJoCo after the engine's, both ok,
+    the ratio is the quotient of the two loops' wall times (and CPU times)."""
+    pytest.importorskip("mujoco")
+    import json
+
+    from mmctl.cli import main
+    assert main(["bench", "--plant", "mujoco", "--duration", "0.2", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["status"] == "ok" and r["plant_status"] == "ok"
+    assert r["plant"] == {"engine": "mujoco", "dynamics": "rigid"}
+    assert r["mujoco_over_engine"] == pytest.approx(r["plant_wall_s"] / r["engine_wall_s"])
+    assert r["mujoco_over_engine_cpu"] == pytest.approx(r["plant_cpu_s"] / r["engine_cpu_s"])
+    assert r["us_per_step_plant"] == pytest.approx(1e6 * r["plant_wall_s"] / r["steps"])
+    assert r["steps"] == 200 and r["plant_wall_s"] > 0
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["--plant", "mujoco:soft"], "rigid or urdf"),
+    (["--plant", "bullet"], "expected pinocchio, mujoco or drake"),
+])
+def test_bench_bad_plant_is_one_line(argv, expect, capsys):
+    from mmctl.cli import main
+    with pytest.raises(SystemExit) as exc:           # argparse's usage error
+        main(["bench", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert expect in err and "Traceback" not in err, err

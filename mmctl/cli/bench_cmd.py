@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from ..errors import ParameterError
-from . import command, finite_number, scenario_help
+from . import command, finite_number, plant_spec, require_plant, scenario_help
 
 #: the keys of ``--json`` (issue 10), then the extra ones
 JSON_KEYS = ("arms", "steps", "build_s", "engine_wall_s", "floor_wall_s", "ratio",
@@ -27,7 +27,8 @@ def add_parser(sub) -> None:
                     "on a --graph.",
         examples=["mmctl bench                                   # paper, 350 s",
                   "mmctl bench any-arm --duration 2",
-                  "mmctl bench --arms 2000 --duration 1 --threads 2 --json"])
+                  "mmctl bench --arms 2000 --duration 1 --threads 2 --json",
+                  "mmctl bench --plant mujoco --json            # + the run on MuJoCo"])
     p.add_argument("scenario", nargs="?", default="paper", metavar="SCENARIO",
                    help=scenario_help())
     p.add_argument("--duration", type=finite_number, metavar="S",
@@ -38,6 +39,10 @@ def add_parser(sub) -> None:
     p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="threads of the batched dynamics (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plant", type=plant_spec, metavar="ENGINE[:DYNAMICS]",
+                   help="also run the scenario on an outside simulator (mujoco, drake; "
+                        ":urdf keeps the URDF's damping and friction) and report its wall "
+                        "time over the engine's (--json: <engine>_over_engine)")
     p.set_defaults(func=run)
 
 def run(args) -> int:
@@ -54,9 +59,18 @@ def run(args) -> int:
         scen = scen.with_overrides({"simulation": {"threads": args.threads}})
     if args.duration is not None:
         horizon_steps(scen, args.duration)       # > 0, >= dt, within the size limits
-    r = bench(scen, duration=args.duration)
+    plant = args.plant if args.plant and args.plant["engine"] != "pinocchio" else None
+    if plant is not None:                       # before any work: installed, and allowed
+        require_plant(plant)
+        scen.with_overrides({"plant": plant})
+    r = bench(scen, duration=args.duration, plant=plant)
+    pkeys = ()
+    if plant is not None:
+        e = plant["engine"]
+        pkeys = ("plant", "plant_wall_s", "plant_cpu_s", "us_per_step_plant", "plant_status",
+                 f"{e}_over_engine", f"{e}_over_engine_cpu")
     if args.json:
-        print(json.dumps({k: r[k] for k in JSON_KEYS + EXTRA_KEYS}))
+        print(json.dumps({k: r[k] for k in JSON_KEYS + EXTRA_KEYS + pkeys}))
         return 0
     steps = r["steps"]
     print(f"scenario {r['scenario']}: {r['arms']} arms, {steps} steps "
@@ -67,4 +81,9 @@ def run(args) -> int:
     print(f"  ratio engine/floor {r['ratio']:.2f} wall, {r['ratio_cpu']:.2f} CPU; "
           f"real-time factor {r['realtime_factor']:.1f}; peak RSS {r['peak_rss_mb']:.0f} MB")
     print(f"  JIT load {r['jit_load_s']:.2f} s; run status: {r['status']}")
+    if plant is not None:
+        e = plant["engine"]
+        print(f"  on {e}:{plant['dynamics']} {r['plant_wall_s']:.2f} s wall "
+              f"({r['us_per_step_plant']:.1f} us/step): {e}/engine {r[e + '_over_engine']:.2f} "
+              f"wall, {r[e + '_over_engine_cpu']:.2f} CPU; run status: {r['plant_status']}")
     return 0

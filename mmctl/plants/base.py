@@ -109,7 +109,7 @@ class Plant(abc.ABC):
     @property
     def t(self) -> float:
         """Time of the current state (s): k dt after k steps since :meth:`reset`."""
-        return self._t
+        return self._t0 + self._k * self._dt
 
     @property
     def dt(self) -> float:
@@ -142,7 +142,7 @@ class Plant(abc.ABC):
         if not self._ready:
             raise ParameterError(f"{type(self).__name__}: step() before reset(q0, dq0)")
         tau = self._check(tau, "tau")
-        t = self._t
+        t = self.t
         tau_a = tau
         for f in self.faults:
             tau_a = f.apply(tau_a, t)
@@ -170,6 +170,18 @@ class Plant(abc.ABC):
 
     def _advance_total(self, total, q_out, dq_out) -> None:
         raise NotImplementedError(f"{type(self).__name__} has no step_total fast path")
+
+    def total_stepper(self, tau_applied: np.ndarray, hold: np.ndarray, q_out: np.ndarray,
+                      dq_out: np.ndarray):
+        """The engine's fast path as one closure ``advance()``: :meth:`step_total` under
+        ``tau_applied + hold`` (both (n N,), read at each call), writing ``q_out``,
+        ``dq_out``. Subclasses may return a leaner closure with the same effect."""
+        total = np.empty_like(tau_applied)
+
+        def advance() -> None:
+            np.add(tau_applied, hold, out=total)
+            self.step_total(total, q_out, dq_out)
+        return advance
 
     @property
     def q(self) -> np.ndarray:

@@ -13,7 +13,9 @@ Options. ``opt.timestep = dt``; ``opt.gravity`` as the mode says (paper and none
 zero; physical: the formation's world gravity vector, not MuJoCo's default −z and
 not the URDF's ``<mmctl gravity>`` element, which MuJoCo ignores); in the paper mode
 the constant −G torque is added to the applied force. Contacts and joint limits are
-disabled. ``integrator="semi-implicit-euler"``: ``mjINT_EULER``, MuJoCo's
+disabled, and so is MuJoCo's auto-reset (on a bad acceleration it would silently
+restart from qpos0; the engine's finite check stops the run instead).
+``integrator="semi-implicit-euler"``: ``mjINT_EULER``, MuJoCo's
 semi-implicit Euler (``q̇ += dt q̈`` then ``q += dt q̇``: the engine's order; with
 zero damping its implicit-damping correction is a no-op); ``"rk4"``: ``mjINT_RK4``
 (MuJoCo holds ``qfrc_applied`` over the four stages, so Γ is held at the step's
@@ -90,7 +92,9 @@ class MujocoPlant(Plant):
                           if self.integrator == "semi-implicit-euler"
                           else mujoco.mjtIntegrator.mjINT_RK4)
         bits = mujoco.mjtDisableBit
-        off = bits.mjDSBL_CONTACT | bits.mjDSBL_LIMIT
+        # no auto-reset: a diverging state must reach the engine's finite check, not
+        # be silently replaced by qpos0 (MuJoCo resets on a bad or > 1e10 qacc)
+        off = bits.mjDSBL_CONTACT | bits.mjDSBL_LIMIT | bits.mjDSBL_AUTORESET
         if dynamics == "rigid":
             off |= bits.mjDSBL_CONSTRAINT
         opt.disableflags = int(off)
@@ -166,6 +170,23 @@ class MujocoPlant(Plant):
         self._mj.mj_step(self.model, self.data)
         np.take(self._qpos, self._qadr, out=q_out)
         np.take(self._qvel, self._vadr, out=dq_out)
+
+    def total_stepper(self, tau_applied, hold, q_out, dq_out):
+        """The engine's fast path (:meth:`Plant.total_stepper`) with nothing but the
+        sum into ``qfrc_applied``, ``mj_step`` and the copies out, when the joints are
+        in MuJoCo's own order (else the generic path)."""
+        if not (self._ready and self._identity):
+            return super().total_stepper(tau_applied, hold, q_out, dq_out)
+        mj_step, m, d = self._mj.mj_step, self.model, self.data
+        qfrc, qpos, qvel, add = self._qfrc, self._qpos, self._qvel, np.add
+
+        def advance() -> None:
+            add(tau_applied, hold, out=qfrc)
+            mj_step(m, d)
+            q_out[:] = qpos
+            dq_out[:] = qvel
+            self._k += 1
+        return advance
 
     # ------------------------------------------------------------------ checks
     def mass_matrix(self, q) -> np.ndarray:

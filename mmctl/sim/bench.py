@@ -6,6 +6,11 @@ matrix; plus the feed-forward's model call where it is state dependent), for the
 number of steps, with no controller. ``ratio = engine / floor`` is the engine's own
 overhead: everything the fused step computes plus the loop.
 
+With an outside plant (``mmctl bench --plant mujoco``) the same scenario also runs on
+MuJoCo (or Drake) right after the engine's run: ``mujoco_over_engine`` is the wall time
+of that loop over the engine's (the controller step is the same; the plant's step
+replaces the fused Euler update), the target of issue 19 ≤ 2.
+
 :func:`tiled_scenario` builds the large formations of ``mmctl bench --arms N``: the
 Table-2 arms R-1..R-7 tiled over N arms, a chain, tree or ring graph, the rest as in
 the base scenario.
@@ -77,9 +82,17 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def bench(scenario: Scenario, duration: float | None = None) -> dict:
+def bench(scenario: Scenario, duration: float | None = None, plant: dict | None = None
+          ) -> dict:
     """Build and run the scenario, then the floor loop; wall times, per-step costs,
-    the ratio, the peak RSS."""
+    the ratio, the peak RSS. ``plant``: ``[plant]`` keys of an outside simulator
+    (``{"engine": "mujoco", "dynamics": "rigid"}``): the same scenario is then run a
+    second time on it, in the same process right after the engine's run, and the result
+    has ``plant_wall_s``, ``plant_cpu_s``, ``<engine>_over_engine`` (wall) and
+    ``<engine>_over_engine_cpu`` (:func:`plant_ratio`)."""
+    if plant is not None and plant.get("engine", "pinocchio") != "pinocchio":
+        scenario = scenario.with_overrides({"plant": {"engine": "pinocchio",
+                                                      "dynamics": "rigid"}})
     t0 = time.perf_counter()
     system = System(scenario)
     build = time.perf_counter() - t0
@@ -91,7 +104,7 @@ def bench(scenario: Scenario, duration: float | None = None) -> dict:
     floor, floor_cpu = floor_loop(system, steps)
     eng, eng_cpu = res.wall_time_s, res.meta.get("cpu_time_s", float("nan"))
     n = system.n
-    return {"scenario": scenario.name, "arms": n, "steps": steps, "simulated_s": T,
+    out = {"scenario": scenario.name, "arms": n, "steps": steps, "simulated_s": T,
             "build_s": build, "engine_wall_s": eng, "floor_wall_s": floor,
             "ratio": eng / floor if floor > 0 else float("inf"),
             "engine_cpu_s": eng_cpu, "floor_cpu_s": floor_cpu,
@@ -102,6 +115,25 @@ def bench(scenario: Scenario, duration: float | None = None) -> dict:
             "us_per_arm_step": 1e6 * eng / steps / n,
             "simulate_call_s": total, "jit_load_s": res.meta.get("jit_load_s", 0.0),
             "peak_rss_mb": peak_rss_mb(), "status": res.status}
+    if plant is not None and plant.get("engine", "pinocchio") != "pinocchio":
+        out.update(plant_ratio(scenario, T, plant, eng, eng_cpu))
+    return out
 
 
-__all__ = ["bench", "floor_loop", "tiled_scenario", "graph_edges", "GRAPHS", "peak_rss_mb"]
+def plant_ratio(scenario: Scenario, T: float, plant: dict, eng_wall: float,
+                eng_cpu: float) -> dict:
+    """Run ``scenario`` for ``T`` s on the outside ``plant`` (the same controller step,
+    then the simulator's step) and compare its loop's wall and CPU time with the
+    engine's (``eng_wall``, ``eng_cpu``, measured just before in this process)."""
+    name = plant["engine"]
+    scen = scenario.with_overrides({"plant": dict(plant)})
+    res = simulate(scen, duration=T, progress=False)
+    wall, cpu = res.wall_time_s, res.meta.get("cpu_time_s", float("nan"))
+    steps = int(round(T / scenario.simulation.dt))
+    return {"plant": dict(plant), "plant_wall_s": wall, "plant_cpu_s": cpu,
+            "us_per_step_plant": 1e6 * wall / steps, "plant_status": res.status,
+            f"{name}_over_engine": wall / eng_wall if eng_wall > 0 else float("inf"),
+            f"{name}_over_engine_cpu": cpu / eng_cpu if eng_cpu > 0 else float("inf")}
+
+
+__all__ = ["bench", "plant_ratio", "floor_loop", "tiled_scenario", "graph_edges", "GRAPHS", "peak_rss_mb"]

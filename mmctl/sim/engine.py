@@ -287,15 +287,15 @@ def _outside_step(plant, plan: Plan):
     qf, dqf = X[sk.X_Q], X[sk.X_DQ]
     tau_a, tau_c = S[sk.S_TAUA], S[sk.S_TAUC]
     hold = np.empty(plan.m)
-    total = np.empty(plan.m)
     assert sk.X_DQ == sk.X_Q + 1
     qdq = X[sk.X_Q:sk.X_DQ + 1].reshape(-1)          # q and q̇: one contiguous view
     n, N = plan.n, plan.N
 
     if plant.supports_total:
+        step_total = plant.total_stepper(tau_a, hold, qf, dqf)   # τ_applied + Γ − G
+
         def advance(plan_, t, dt):
-            np.add(tau_a, hold, out=total)
-            plant.step_total(total, qf, dqf)
+            step_total()
             if not math.isfinite(qdq @ qdq):                    # one dot product a step
                 check_finite(t + dt, q=plan.nn(qf), dq=plan.nn(dqf))
     else:
