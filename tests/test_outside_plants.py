@@ -145,3 +145,26 @@ def test_mass_error_perturbs_the_outside_plant_by_the_seeded_urdf_law(engine):
     rel = np.abs(M - M0).max() / np.abs(M0).max()
     assert 1e-3 < rel < 1.2 ** 3 - 1          # moved, by no more than the law allows
     assert np.abs(blocks[0] - blocks[1]).max() > 1e-6      # a fresh draw per arm
+
+
+# ------------------------------------------------- the sim-to-sim gap (issue 19)
+def test_robustness_slice_on_mujoco_with_the_urdf_dynamics_meets_the_target():
+    """A slice of ``mmctl robustness --plant mujoco:urdf``: ur5 (no URDF damping) and z1
+    (damping 1-2 N m s/rad and friction loss 1-2 N m on every joint, unknown to the
+    controller), the hardest fault case (50 % loss + additive fault on the farthest
+    arm, from 7 s) at disturbance 0.02, 7.5 s: the any-arm targets (the matrix's own
+    verdict: ok, < 0.02 rad after Ta, within the limits, no chatter) hold, and z1's
+    plant is not mmctl's (the URDF friction acts: its error differs from the
+    engine's)."""
+    from mmctl.study import robustness as rb
+    plant = {"engine": "mujoco", "dynamics": "urdf"}
+    tasks = [t for t in rb.cases(["ur5", "z1"], levels=(0.02,), duration=7.5, plant=plant)
+             if t["fault"] == "loss50_additive_farthest"]
+    rows = rb.run_cases(tasks, workers=1)
+    assert [r["arm"] for r in rows] == ["ur5", "z1"]
+    for r in rows:
+        assert rb.verdict(r) == "ok", r
+        assert r["t_end"] == pytest.approx(7.5) and r["max_abs_tracking_error_after_Ta"] < 0.02
+    z1_engine = rb.run_case({**tasks[1], "plant": None})
+    assert abs(z1_engine["max_abs_tracking_error_after_Ta"]
+               - rows[1]["max_abs_tracking_error_after_Ta"]) > 1e-6
