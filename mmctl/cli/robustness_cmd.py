@@ -38,7 +38,7 @@ def add_parser(sub) -> None:
     p.add_argument("--model-error", type=finite_number, default=0.0, metavar="FRACTION",
                    help="error of the simulated arms' masses and inertias, in [0, 1) "
                         "([plant] mass_error; the controller keeps the nominal model; "
-                        "default 0)")
+                        "with --plant mujoco/drake the URDF inertials, per link; default 0)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="parallel processes (default: the number of cores)")
     p.add_argument("--json", action="store_true", help="print the cases as one JSON object")
