@@ -168,3 +168,25 @@ def test_robustness_slice_on_mujoco_with_the_urdf_dynamics_meets_the_target():
     z1_engine = rb.run_case({**tasks[1], "plant": None})
     assert abs(z1_engine["max_abs_tracking_error_after_Ta"]
                - rows[1]["max_abs_tracking_error_after_Ta"]) > 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model_error", [0.0, 0.2])
+def test_full_matrix_on_mujoco_with_the_urdf_dynamics(model_error):
+    """``mmctl robustness --plant mujoco:urdf [--model-error 0.2]``: the claims of
+    docs/reproduction.md "The sim-to-sim gap" (19 arms x 3 fault cases x 4 levels, 15 s;
+    ≈ 20 min on 2 shared workers, benchmarks/README.md): every arm loads in MuJoCo
+    (kinova too), every case at levels <= 0.02 meets the any-arm target (status ok,
+    < 0.02 rad after Ta, within the limits, < 50 reversals/s; under 20 % model error the
+    0.05 rad bound, in fact < 0.02 too), and every run at 0.05 reaches its end."""
+    from mmctl.study import robustness as rb
+    rows = rb.run_cases(rb.cases(rb.default_arms(), model_error=model_error,
+                                 plant={"engine": "mujoco", "dynamics": "urdf"}), workers=2)
+    assert len(rows) == 19 * 3 * 4
+    for r in rows:
+        assert r["status"] == "ok", r                     # no load error, no stop
+        assert r["peak_tau_over_limit"] <= 1.0 + 1e-9, r
+        if r["disturbance"] <= rb.TARGET_LEVEL:
+            assert rb.verdict(r) == "ok", r
+            assert r["max_abs_tracking_error_after_Ta"] < 0.02, r
+            assert r["reversals_per_s"] < 10, r
