@@ -13,7 +13,9 @@ Options. ``opt.timestep = dt``; ``opt.gravity`` as the mode says (paper and none
 zero; physical: the formation's world gravity vector, not MuJoCo's default −z and
 not the URDF's ``<mmctl gravity>`` element, which MuJoCo ignores); in the paper mode
 the constant −G torque is added to the applied force. Contacts and joint limits are
-disabled. ``integrator="semi-implicit-euler"``: ``mjINT_EULER``, MuJoCo's
+disabled, and so is MuJoCo's auto-reset (on a bad acceleration it would silently
+restart from qpos0; the engine's finite check stops the run instead).
+``integrator="semi-implicit-euler"``: ``mjINT_EULER``, MuJoCo's
 semi-implicit Euler (``q̇ += dt q̈`` then ``q += dt q̇``: the engine's order; with
 zero damping its implicit-damping correction is a no-op); ``"rk4"``: ``mjINT_RK4``
 (MuJoCo holds ``qfrc_applied`` over the four stages, so Γ is held at the step's
@@ -24,6 +26,11 @@ armature in the MjModel and the constraint solver off. ``"urdf"``: MuJoCo applie
 URDF's ``<dynamics damping friction>`` (panda, z1, xarm7: damping 1–10, friction
 loss 1) as unmodelled dynamics the controller does not know; the constraint solver
 stays on for the friction loss (contacts and limits still off).
+
+Model error. ``mass_error`` > 0 (``[plant] mass_error``): each arm's URDF inertials
+are perturbed before MuJoCo reads them (:func:`~mmctl.plants.urdf_prep.perturb_inertials`,
+``numpy.random.default_rng(seed)``, one draw per arm in formation order, three per
+URDF link), the law of mmctl's own perturbed plant applied per URDF link.
 
 Torque. No URDF declares actuators: τ_applied + Γ(t) (− G) goes into
 ``qfrc_applied`` at each joint's dof address, found by name.
@@ -48,19 +55,28 @@ class MujocoPlant(Plant):
     """The formation as one MjModel (module docstring). Arguments as
     :class:`~mmctl.plants.Plant`, plus ``dynamics = "rigid" | "urdf"``."""
 
-    def __init__(self, arms, base_poses=None, *, dynamics: str = "rigid", **kw):
+    def __init__(self, arms, base_poses=None, *, dynamics: str = "rigid",
+                 mass_error: float = 0.0, seed: int = 0, **kw):
         mujoco = require("mujoco", "mujoco")
         super().__init__(arms, base_poses, **kw)
         if dynamics not in DYNAMICS:
             raise ParameterError(f"MujocoPlant: dynamics must be one of "
                                  f"{', '.join(DYNAMICS)}, got {dynamics!r}")
         self.dynamics = dynamics
+        if isinstance(mass_error, bool) or not isinstance(mass_error, (int, float)) \
+                or not 0.0 <= mass_error < 1.0:
+            raise ParameterError(f"MujocoPlant: mass_error must be a number >= 0 and < 1, "
+                                 f"got {mass_error!r}")
+        #: [plant] mass_error on this plant: its URDF inertials perturbed (urdf_prep)
+        self.mass_error = float(mass_error)
+        rng = np.random.default_rng(seed)           # one draw per arm, formation order
         self._mj = mujoco
         world = mujoco.MjSpec()
         world.modelname = "formation"
         for i, (arm, pose) in enumerate(zip(self.arms, self.base_poses)):
             try:
-                spec = mujoco.MjSpec.from_string(simulator_urdf(arm, dynamics))
+                spec = mujoco.MjSpec.from_string(simulator_urdf(
+                    arm, dynamics, mass_error=self.mass_error, rng=rng))
             except Exception as exc:
                 raise ModelError(f"{arm.source}: MuJoCo cannot read it: {_one_line(exc)}"
                                  ) from None
@@ -76,7 +92,9 @@ class MujocoPlant(Plant):
                           if self.integrator == "semi-implicit-euler"
                           else mujoco.mjtIntegrator.mjINT_RK4)
         bits = mujoco.mjtDisableBit
-        off = bits.mjDSBL_CONTACT | bits.mjDSBL_LIMIT
+        # no auto-reset: a diverging state must reach the engine's finite check, not
+        # be silently replaced by qpos0 (MuJoCo resets on a bad or > 1e10 qacc)
+        off = bits.mjDSBL_CONTACT | bits.mjDSBL_LIMIT | bits.mjDSBL_AUTORESET
         if dynamics == "rigid":
             off |= bits.mjDSBL_CONSTRAINT
         opt.disableflags = int(off)
@@ -152,6 +170,23 @@ class MujocoPlant(Plant):
         self._mj.mj_step(self.model, self.data)
         np.take(self._qpos, self._qadr, out=q_out)
         np.take(self._qvel, self._vadr, out=dq_out)
+
+    def total_stepper(self, tau_applied, hold, q_out, dq_out):
+        """The engine's fast path (:meth:`Plant.total_stepper`) with nothing but the
+        sum into ``qfrc_applied``, ``mj_step`` and the copies out, when the joints are
+        in MuJoCo's own order (else the generic path)."""
+        if not (self._ready and self._identity):
+            return super().total_stepper(tau_applied, hold, q_out, dq_out)
+        mj_step, m, d = self._mj.mj_step, self.model, self.data
+        qfrc, qpos, qvel, add = self._qfrc, self._qpos, self._qvel, np.add
+
+        def advance() -> None:
+            add(tau_applied, hold, out=qfrc)
+            mj_step(m, d)
+            q_out[:] = qpos
+            dq_out[:] = qvel
+            self._k += 1
+        return advance
 
     # ------------------------------------------------------------------ checks
     def mass_matrix(self, q) -> np.ndarray:
