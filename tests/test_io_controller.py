@@ -165,6 +165,9 @@ def test_update_checks_the_period():
         ctrl.update(3 * dt, q, dq)
     with pytest.raises(ParameterError, match="not finite"):
         ctrl.update(float("nan"), q, dq)
+    for t in (None, "0", True, [0.0]):
+        with pytest.raises(ParameterError, match="t must be a number of seconds"):
+            ctrl.update(t, q, dq)
     with pytest.raises(ParameterError, match="not the next period"):
         ctrl.update(0.0, q, dq)                      # the same period twice
 

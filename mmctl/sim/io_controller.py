@@ -191,7 +191,11 @@ class Controller:
         dqf = self._flat("dq", dq)
         k = self._k + 1
         dt = self.dt
-        if not (abs(t - k * dt) <= 0.5 * dt):           # also refuses NaN
+        try:
+            on_time = abs(t - k * dt) <= 0.5 * dt       # False for NaN
+        except TypeError:                               # not a number: refused below
+            on_time = False
+        if not on_time or isinstance(t, bool):
             k = self._next_period(t)
         p = self._plan
         _, Minv = self._aba_minv(qf, dqf, self._zero)
