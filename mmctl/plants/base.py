@@ -32,7 +32,7 @@ import numpy as np
 from ..errors import MmctlError, ParameterError
 from ..models import ArmModel, Formation, load_arm
 
-__all__ = ["Plant", "MissingExtraError", "require", "load_arms", "INTEGRATORS"]
+__all__ = ["Plant", "MissingExtraError", "require", "load_arms", "one_line", "INTEGRATORS"]
 
 INTEGRATORS = ("semi-implicit-euler", "rk4")
 
@@ -49,6 +49,11 @@ def require(module: str, extra: str):
     except ImportError:
         raise MissingExtraError(f"{module} is not installed: pip install 'mmctl[{extra}]'"
                                 ) from None
+
+
+def one_line(exc: Exception) -> str:
+    """A simulator's error message on one line."""
+    return " ".join(str(exc).split())
 
 
 def load_arms(arms: Any) -> list[ArmModel]:
@@ -152,9 +157,30 @@ class Plant(abc.ABC):
         self._t = self._t0 + self._k * self._dt
         return q, dq
 
-    #: whether the plant takes the engine's fast path (:meth:`step_total`): its
-    #: simulator holds one total generalized force over the step
-    supports_total = False
+    def _urdf_options(self, dynamics: str, mass_error: Any, seed: int) -> np.random.Generator:
+        """Check and keep the options of a plant built from the arms' URDF text (MuJoCo,
+        Drake): ``dynamics`` (``urdf_prep.DYNAMICS``) and ``[plant] mass_error``; returns
+        the generator of the inertial draws (one per arm, formation order)."""
+        from .urdf_prep import DYNAMICS
+        name = type(self).__name__
+        if dynamics not in DYNAMICS:
+            raise ParameterError(f"{name}: dynamics must be one of {', '.join(DYNAMICS)}, "
+                                 f"got {dynamics!r}")
+        if isinstance(mass_error, bool) or not isinstance(mass_error, (int, float)) \
+                or not 0.0 <= mass_error < 1.0:
+            raise ParameterError(f"{name}: mass_error must be a number >= 0 and < 1, "
+                                 f"got {mass_error!r}")
+        self.dynamics = dynamics
+        #: [plant] mass_error on this plant: its URDF inertials perturbed (urdf_prep)
+        self.mass_error = float(mass_error)
+        return np.random.default_rng(seed)
+
+    @property
+    def supports_total(self) -> bool:
+        """Whether the plant takes the engine's fast path (:meth:`step_total`): its
+        simulator holds one total generalized force over the step (the subclass
+        implements ``_advance_total``)."""
+        return type(self)._advance_total is not Plant._advance_total
 
     def step_total(self, total: np.ndarray, q_out: np.ndarray, dq_out: np.ndarray) -> None:
         """The engine's fast path: advance one period under the total generalized force
@@ -162,6 +188,10 @@ class Plant(abc.ABC):
         the engine's compiled step (the same fault and disturbance kernels), and write
         the new q, q̇ into ``q_out``, ``dq_out`` (n N,). Same numbers as :meth:`step`
         for a plant that holds Γ(t) over the step (``supports_total``)."""
+        if not self.supports_total:
+            raise ParameterError(f"{type(self).__name__}: no step_total fast path (its "
+                                 f"simulator does not hold one total force over a step); "
+                                 f"use step(tau)")
         if not self._ready:
             raise ParameterError(f"{type(self).__name__}: step_total() before reset(q0, dq0)")
         self._advance_total(total, q_out, dq_out)
@@ -169,7 +199,8 @@ class Plant(abc.ABC):
         self._t = self._t0 + self._k * self._dt
 
     def _advance_total(self, total, q_out, dq_out) -> None:
-        raise NotImplementedError(f"{type(self).__name__} has no step_total fast path")
+        """Integrate one period under ``total`` into ``q_out``, ``dq_out`` (the subclasses
+        whose simulator holds one force over a step; see :attr:`supports_total`)."""
 
     def total_stepper(self, tau_applied: np.ndarray, hold: np.ndarray, q_out: np.ndarray,
                       dq_out: np.ndarray):

@@ -28,14 +28,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ModelError, ParameterError
-from .base import Plant, require
-from .urdf_prep import DYNAMICS, root_link, simulator_urdf
+from .base import Plant, one_line, require
+from .urdf_prep import root_link, simulator_urdf
 
 __all__ = ["DrakePlant"]
-
-
-def _one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split())
 
 
 class DrakePlant(Plant):
@@ -49,20 +45,10 @@ class DrakePlant(Plant):
         from pydrake.multibody.parsing import Parser
         from pydrake.multibody.plant import MultibodyPlant
         super().__init__(arms, base_poses, **kw)
-        if dynamics not in DYNAMICS:
-            raise ParameterError(f"DrakePlant: dynamics must be one of "
-                                 f"{', '.join(DYNAMICS)}, got {dynamics!r}")
         if self.integrator != "semi-implicit-euler":
             raise ParameterError(f"DrakePlant: integrator must be semi-implicit-euler "
                                  f"(a discrete MultibodyPlant), got {self.integrator!r}")
-        self.dynamics = dynamics
-        if isinstance(mass_error, bool) or not isinstance(mass_error, (int, float)) \
-                or not 0.0 <= mass_error < 1.0:
-            raise ParameterError(f"DrakePlant: mass_error must be a number >= 0 and < 1, "
-                                 f"got {mass_error!r}")
-        #: [plant] mass_error on this plant: its URDF inertials perturbed (urdf_prep)
-        self.mass_error = float(mass_error)
-        rng = np.random.default_rng(seed)           # one draw per arm, formation order
+        rng = self._urdf_options(dynamics, mass_error, seed)
         plant = MultibodyPlant(time_step=self.dt)
         instances = []
         for i, (arm, pose) in enumerate(zip(self.arms, self.base_poses)):
@@ -74,7 +60,7 @@ class DrakePlant(Plant):
                                  RigidTransform(RotationMatrix(pose.rotation),
                                                 np.asarray(pose.translation)))
             except Exception as exc:
-                raise ModelError(f"{arm.source}: Drake cannot read it: {_one_line(exc)}"
+                raise ModelError(f"{arm.source}: Drake cannot read it: {one_line(exc)}"
                                  ) from None
             instances.append(inst)
         plant.SetUseSampledOutputPorts(False)       # the update: one periodic discrete event
@@ -84,7 +70,7 @@ class DrakePlant(Plant):
             plant.Finalize()
         except Exception as exc:
             src = ", ".join(a.source for a in self.arms)
-            raise ModelError(f"{src}: Drake cannot build the formation: {_one_line(exc)}"
+            raise ModelError(f"{src}: Drake cannot build the formation: {one_line(exc)}"
                              ) from None
         self.plant = plant
         want, qadr, vadr = [], [], []
@@ -122,8 +108,6 @@ class DrakePlant(Plant):
         x = self.plant.GetPositionsAndVelocities(self.context)
         return (x[self._qadr].reshape(self._shape).copy(),
                 x[self._nq + self._vadr].reshape(self._shape).copy())
-
-    supports_total = True
 
     def _advance(self, t, tau_a):
         total = (tau_a + self.gamma(t) + self.gravity_torque).reshape(-1)

@@ -41,14 +41,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError, ParameterError
-from .base import Plant, require
-from .urdf_prep import DYNAMICS, simulator_urdf
+from .base import Plant, one_line, require
+from .urdf_prep import simulator_urdf
 
 __all__ = ["MujocoPlant"]
-
-
-def _one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split())
 
 
 class MujocoPlant(Plant):
@@ -59,17 +55,7 @@ class MujocoPlant(Plant):
                  mass_error: float = 0.0, seed: int = 0, **kw):
         mujoco = require("mujoco", "mujoco")
         super().__init__(arms, base_poses, **kw)
-        if dynamics not in DYNAMICS:
-            raise ParameterError(f"MujocoPlant: dynamics must be one of "
-                                 f"{', '.join(DYNAMICS)}, got {dynamics!r}")
-        self.dynamics = dynamics
-        if isinstance(mass_error, bool) or not isinstance(mass_error, (int, float)) \
-                or not 0.0 <= mass_error < 1.0:
-            raise ParameterError(f"MujocoPlant: mass_error must be a number >= 0 and < 1, "
-                                 f"got {mass_error!r}")
-        #: [plant] mass_error on this plant: its URDF inertials perturbed (urdf_prep)
-        self.mass_error = float(mass_error)
-        rng = np.random.default_rng(seed)           # one draw per arm, formation order
+        rng = self._urdf_options(dynamics, mass_error, seed)
         self._mj = mujoco
         world = mujoco.MjSpec()
         world.modelname = "formation"
@@ -78,7 +64,7 @@ class MujocoPlant(Plant):
                 spec = mujoco.MjSpec.from_string(simulator_urdf(
                     arm, dynamics, mass_error=self.mass_error, rng=rng))
             except Exception as exc:
-                raise ModelError(f"{arm.source}: MuJoCo cannot read it: {_one_line(exc)}"
+                raise ModelError(f"{arm.source}: MuJoCo cannot read it: {one_line(exc)}"
                                  ) from None
             quat = pin.Quaternion(pose.rotation).coeffs()         # x, y, z, w
             frame = world.worldbody.add_frame(pos=pose.translation.tolist(),
@@ -103,7 +89,7 @@ class MujocoPlant(Plant):
         except Exception as exc:
             src = ", ".join(a.source for a in self.arms)
             raise ModelError(f"{src}: MuJoCo cannot compile the formation: "
-                             f"{_one_line(exc)}") from None
+                             f"{one_line(exc)}") from None
         m = self.model
         if dynamics == "rigid":           # nothing but the rigid bodies
             m.dof_damping[:] = 0.0
@@ -150,8 +136,6 @@ class MujocoPlant(Plant):
         d = self.data
         return (d.qpos[self._qadr].reshape(self._shape).copy(),
                 d.qvel[self._vadr].reshape(self._shape).copy())
-
-    supports_total = True
 
     def _advance(self, t, tau_a):
         total = (tau_a + self.gamma(t) + self.gravity_torque).reshape(-1)
