@@ -77,6 +77,12 @@ def _minv(Minv, j, jb, a, b, N):
 
 
 @njit
+def leader_view(S, N):
+    """The leader signal (4, N: q_L, v_0, h_0, ḣ_0) in the scratch rows of ``S``."""
+    return S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
+
+
+@njit
 def _dob_on(IP):
     ffi = _iseg(IP, C_FF)
     ff_id = ffi[_cs.IFF_ACTIVE] != 0 and ffi[_cs.IFF_KIND] == _cs.FF_INVERSE_DYNAMICS
@@ -102,7 +108,7 @@ def control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr):
     ff_id = ffi[_cs.IFF_ACTIVE] != 0 and ffi[_cs.IFF_KIND] == _cs.FF_INVERSE_DYNAMICS
 
     # ---- leader and observer (eqs. 6-8)
-    lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
+    lead = leader_view(S, N)
     leader_calc(_seg(P, IP, C_LEADER), t, lead)
     observer_step(_seg(P, IP, C_OBSERVER), _iseg(IP, C_OBSERVER),
                   X[X_OBS].reshape((n, N)), X[X_OBS + 1].reshape((n, N)),

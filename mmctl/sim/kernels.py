@@ -62,7 +62,7 @@ _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk._
 from .._jit import njit  # noqa: E402  (after the dependency registration)
 from ..control.step_kernels import faults_calc  # noqa: E402
 from .controller_kernels import (_iseg, _minv, _seg, control_advance,  # noqa: E402
-                                 control_output)
+                                 control_output, leader_view)
 from .network_kernels import (NI_ACTIVE, SI_ACTIVE, network_step,  # noqa: E402
                               sensors_measure, sensors_restore)
 
@@ -72,7 +72,7 @@ from .layout import (BLK_W, BLK_X, LOG_BLOCK, LOG_ROW, P_TA,  # noqa: E402
                      DS_OMEGA, DS_ONSET, H_KW, H_KWLOG, H_LI, H_LOG_EVERY, H_ML,
                      H_PLANT_EULER, H_SIZE, H_STEPS, N_LOGGED, NON_FINITE, OK, P_DT,
                      S_G, S_IAE, S_ISV, S_ISVFB, S_ITAE, S_MAXE, S_MAXTRK, S_PDTAU,
-                     S_PEAK, S_PEAKTA, S_PTAU, S_REV, S_SCRATCH, S_TAUA, S_TAUC, S_TAUF,
+                     S_PEAK, S_PEAKTA, S_PTAU, S_REV, S_TAUA, S_TAUC, S_TAUF,
                      X_CTRL, X_DQ, X_OBS, X_Q)
 
 
@@ -138,7 +138,7 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
         sensors_restore(SENX, q, dq)
     if code != OK:
         return code
-    lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
+    lead = leader_view(S, N)
     tau_g = W[_cs.CW_TAUG]
     tau_c = S[S_TAUC]
     tau_a = S[S_TAUA]
