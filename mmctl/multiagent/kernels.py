@@ -37,8 +37,9 @@ IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = range(4)
 #: the last int of the segment selects the law: the whole formation (observer_calc),
 #: one agent whose neighbours' states arrive as messages (observer_agent_calc), or the
 #: whole formation whose neighbour terms are the messages the receivers hold
-#: (observer_network_calc: the [network] model, issue 20)
-OBS_FORMATION, OBS_AGENT, OBS_NETWORK = 0, 1, 2
+#: (observer_network_calc: the [network] model, issue 20); OBS_AGENT_HELD: one agent
+#: whose leader signal q_L, v_0 also arrives as a message (the last two rows of nbr)
+OBS_FORMATION, OBS_AGENT, OBS_NETWORK, OBS_AGENT_HELD = 0, 1, 2, 3
 
 
 @njit
@@ -131,14 +132,18 @@ def observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot):
 
 
 @njit
-def observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot):
+def observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, held_leader, qhat_dot, v_dot,
+                        h_dot):
     """Eqs. 6-8 (resolved ḣ) for one follower i whose in-neighbours' q̂_j, v_j arrive as
-    messages: ``nbr`` (2 K, N), rows 2c and 2c + 1 the q̂ and v of message slot c.
+    messages: ``nbr`` (2 K, N, or 2 K + 2), rows 2c and 2c + 1 the q̂ and v of message
+    slot c; ``held_leader``: the b_i q_L, b_i v_0 terms use the leader's message, the
+    last two rows of ``nbr`` (issue 20: the leader edge 0 -> i), else ``leader``'s.
 
     The segment is the formation's row i of 𝓗 (layout as :func:`observer_calc`, with
     n = 1): the row's entries in the formation's column order, a column index c >= 0
     naming message slot c and −1 the follower itself. The sums therefore run in the
-    same order as row i of :func:`observer_calc`: the same numbers, bit for bit."""
+    same order as row i of :func:`observer_calc`: the same numbers, bit for bit. The
+    resolved eq. 8 uses the leader's h_0, ḣ_0 of ``leader`` in both cases."""
     nnz = iseg[IOB_NNZ]
     col = iseg[IOB_PTR + 2:IOB_PTR + 2 + nnz]
     g1 = seg[OB_G1]
@@ -148,9 +153,13 @@ def observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_d
     b = seg[OB_B]
     val = seg[OB_B + 1:OB_B + 1 + nnz]
     N = qhat.shape[1]
+    nl = nbr.shape[0] - 2
     for s in range(N):
         qL = leader[0, s]
         v0 = leader[1, s]
+        if held_leader:
+            qL = nbr[nl, s]
+            v0 = nbr[nl + 1, s]
         h0 = leader[2, s]
         j0 = leader[3, s]
         sq = 0.0
@@ -173,11 +182,13 @@ def observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_d
 @njit
 def observer_network_calc(seg, iseg, qhat, v, h, held, leader, qhat_dot, v_dot, h_dot):
     """Eqs. 6-8 (resolved ḣ) for all followers, the neighbour terms from the messages
-    each receiver holds: ``held`` (2 nnz, N), rows 2p and 2p + 1 the q̂_j, v_j that
-    receiver i holds from sender j for the CSR entry p = (i, j) of 𝓗 (written by
-    :func:`mmctl.sim.network_kernels.network_step`; the diagonal entries' rows unused).
-    The sums run in the order of :func:`observer_calc`: with every message delivered at
-    once the same numbers, bit for bit."""
+    each receiver holds: ``held`` (>= 2 nnz, N), rows 2p and 2p + 1 the q̂_j, v_j that
+    receiver i holds from sender j for the CSR entry p = (i, j) of 𝓗, and on a pinned
+    follower's diagonal entry p = (i, i) the leader's q_L, v_0 it holds (its b_i q_L,
+    b_i v_0 terms; written by :func:`mmctl.sim.network_kernels.network_step`; an
+    unpinned follower's diagonal rows are unused). The resolved eq. 8 uses ``leader``'s
+    h_0, ḣ_0. The sums run in the order of :func:`observer_calc`: with every message
+    delivered at once the same numbers, bit for bit."""
     n = iseg[IOB_N]
     nnz = iseg[IOB_NNZ]
     ptr = iseg[IOB_PTR:IOB_PTR + n + 1]
@@ -197,16 +208,21 @@ def observer_network_calc(seg, iseg, qhat, v, h, held, leader, qhat_dot, v_dot, 
         for i in range(n):
             sq = 0.0
             sv = 0.0
+            qLi = qL
+            v0i = v0
             for p in range(ptr[i], ptr[i + 1]):
                 j = col[p]
                 if j == i:
                     sq += val[p] * qhat[i, s]
                     sv += val[p] * v[i, s]
+                    if b[i] != 0.0:                                    # the leader edge
+                        qLi = held[2 * p, s]
+                        v0i = held[2 * p + 1, s]
                 else:
                     sq += val[p] * held[2 * p, s]
                     sv += val[p] * held[2 * p + 1, s]
-            dq = sq - b[i] * qL
-            dv = sv - b[i] * v0
+            dq = sq - b[i] * qLi
+            dv = sv - b[i] * v0i
             qhat_dot[i, s] = v[i, s] - g1 * dq                         # eq. 6
             v_dot[i, s] = h[i, s] - g2 * dq - g3 * dv                  # eq. 7
             h_dot[i, s] = j0 - g4 * (h[i, s] - h0)                     # eq. 8, resolved
@@ -216,8 +232,9 @@ def observer_network_calc(seg, iseg, qhat, v, h, held, leader, qhat_dot, v_dot, 
 def observer_step(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot):
     """The observer's rates by the law its segment selects (its last int: OBS_*)."""
     law = iseg[iseg.shape[0] - 1]
-    if law == OBS_AGENT:
-        observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot)
+    if law == OBS_AGENT or law == OBS_AGENT_HELD:
+        observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, law == OBS_AGENT_HELD,
+                            qhat_dot, v_dot, h_dot)
     elif law == OBS_NETWORK:
         observer_network_calc(seg, iseg, qhat, v, h, nbr, leader, qhat_dot, v_dot, h_dot)
     else:

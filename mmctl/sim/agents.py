@@ -25,7 +25,10 @@ so the numbers agree to rounding of the per-arm Pinocchio models
 
 The leader's trajectory is known to every agent (its q_L, v_0, h_0, ḣ_0 in closed form,
 Table 3); the resolved ḣ law (``[observer] h_law = "closed"``, eq. 8) needs nothing
-else of the others. The coupled form solves one linear system over the whole graph
+else of the others. Over an imperfect network (issue 20, ``[network]``) a pinned
+agent's q_L, v_0 (its b_i q_L, b_i v_0 terms of eqs. 6-7) come as a message too: the
+inbox's entry ``0`` (:class:`mmctl.sim.network.Network` sends the leader's); without it
+the agent uses the closed form. h_0, ḣ_0 of the resolved eq. 8 stay the closed form. The coupled form solves one linear system over the whole graph
 and cannot be split: ``agents()`` refuses it.
 """
 from __future__ import annotations
@@ -36,8 +39,8 @@ import numpy as np
 
 from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
-from ..multiagent.kernels import OBS_AGENT
-from .layout import X_OBS
+from ..multiagent.kernels import OBS_AGENT, OBS_AGENT_HELD
+from .layout import C_OBSERVER, H_TABLE, X_OBS
 from .system import System, _pose_list
 
 __all__ = ["AgentController", "AgentMessage", "AgentObserver", "agent_controllers"]
@@ -45,7 +48,8 @@ __all__ = ["AgentController", "AgentMessage", "AgentObserver", "agent_controller
 
 class AgentMessage(NamedTuple):
     """What agent ``sender`` (1-based id) sends its out-neighbours: its observer states
-    q̂_i, v_i (N,) valid at ``step``."""
+    q̂_i, v_i (N,) valid at ``step``. Sender 0 is the leader: ``qhat``, ``v`` are its
+    q_L, v_0."""
     sender: int
     step: int
     qhat: np.ndarray
@@ -75,7 +79,10 @@ class AgentObserver:
         self._local = np.array([-1 if j == i else slot[int(j)] for j in cols], dtype=np.int64)
         self._vals = H[i, cols]
         self._b = float(np.asarray(observer.graph.pinned, dtype=float)[i])
-        self.n_messages = len(self.in_neighbours)
+        #: whether the follower is pinned (b_i > 0): it may hold a leader message
+        self.pinned = self._b != 0.0
+        #: message slots: the in-neighbours', then the leader's if pinned (the last)
+        self.n_messages = len(self.in_neighbours) + int(self.pinned)
 
     def kernel_data(self, n=None, N=None, dt=None) -> KernelData:
         p = self.params
@@ -88,7 +95,7 @@ class AgentController:
     """Follower ``id`` (1-based) of a formation controller, as its own controller (module
     docstring). ``update(t, q_i, dq_i, inbox) -> (tau_i, message)``; ``q_i``, ``dq_i``
     and ``tau_i`` are (N,); ``inbox`` maps each in-neighbour's id to its message of this
-    step. ``in_neighbours``: the ids it listens to; ``controller``: its one-arm
+    step (and, optionally for a pinned agent, ``0`` to the leader's q_L, v_0 it holds). ``in_neighbours``: the ids it listens to; ``controller``: its one-arm
     :class:`~mmctl.sim.io_controller.Controller`."""
 
     def __init__(self, formation_ctrl, i: int):
@@ -100,6 +107,8 @@ class AgentController:
         obs = AgentObserver(full.observer, i)
         #: the in-neighbours' ids (1-based), in message-slot order
         self.in_neighbours = [j + 1 for j in obs.in_neighbours]
+        #: whether it is pinned (b_i > 0): the leader's message (inbox id 0) counts
+        self.pinned = obs.pinned
         #: the followers this agent's messages go to (1-based)
         adj = np.asarray(full.graph.adjacency)
         self.out_neighbours = [int(j) + 1 for j in np.nonzero(adj[:, i])[0] if j != i]
@@ -154,6 +163,20 @@ class AgentController:
                                      f"({'stale' if msg.step < k else 'early'})")
             nbr[2 * c] = msg.qhat
             nbr[2 * c + 1] = msg.v
+        lead = inbox.get(0)
+        if lead is not None:                        # the leader's q_L, v_0 as a message
+            if not self.pinned:
+                raise ParameterError(f"agent {self.id}: the inbox has a leader message (id "
+                                     f"0), but follower {self.id} is not pinned")
+            if lead.step != k:
+                raise ParameterError(f"agent {self.id}: the leader's message (id 0) is for "
+                                     f"step {lead.step}, this update is step {k} "
+                                     f"({'stale' if lead.step < k else 'early'})")
+            nbr[-2] = lead.qhat
+            nbr[-1] = lead.v
+        law = OBS_AGENT if lead is None else OBS_AGENT_HELD
+        IP = ctrl._plan.IP
+        IP[IP[H_TABLE + 4 * C_OBSERVER + 2] + IP[H_TABLE + 4 * C_OBSERVER + 3] - 1] = law
         tau = ctrl.update(t, np.asarray(q_i, dtype=float).reshape(1, self.N),
                           np.asarray(dq_i, dtype=float).reshape(1, self.N))
         return tau[0], self._message(ctrl._k + 1)

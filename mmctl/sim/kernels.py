@@ -61,6 +61,7 @@ _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk._
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
 from ..control.step_kernels import faults_calc  # noqa: E402
+from ..multiagent.kernels import leader_calc  # noqa: E402
 from .controller_kernels import (_iseg, _minv, _seg, control_advance,  # noqa: E402
                                  control_output, leader_view)
 from .network_kernels import (NI_ACTIVE, SI_ACTIVE, network_step,  # noqa: E402
@@ -110,7 +111,8 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     :func:`~mmctl.sim.controller_kernels.control_advance`: the kernels
     :class:`~mmctl.sim.io_controller.Controller` runs) around the plant step (actuator
     faults, semi-implicit Euler), the log and the metrics. Issue 20 (each skipped when
-    its section is absent): the network moves the observers' messages first
+    its section is absent): the network moves the observers' messages and the leader's
+    signal to the pinned followers first
     (:func:`~mmctl.sim.network_kernels.network_step`: ``nbr`` then holds what each
     receiver holds, read by the observer's OBS_NETWORK law), and the controller sees
     the sensors' q, q̇ (:func:`~mmctl.sim.network_kernels.sensors_measure`) while the
@@ -124,9 +126,11 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     dq = X[X_DQ]
 
     # ---- the network: every receiver's held messages of step k (issue 20)
-    if NETI[NI_ACTIVE] != 0:
+    if NETI[NI_ACTIVE] != 0:                                    # (the leader's signal of
+        lead = leader_view(S, N)                                # step k for its edges)
+        leader_calc(_seg(P, IP, C_LEADER), t, lead)
         network_step(k, NETF, NETI, NRING, X[X_OBS].reshape((n, N)),
-                     X[X_OBS + 1].reshape((n, N)), nbr)
+                     X[X_OBS + 1].reshape((n, N)), lead, nbr)
     sensed = SENI[SI_ACTIVE] != 0
     if sensed:                                                  # the controller's q, q̇
         sensors_measure(k, dt, SENF, SENI, SENX, q, dq)

@@ -13,7 +13,10 @@
 
 Edges are the off-diagonal entries of the observer's information matrix 𝓗 in its CSR
 order (row i the receiver, columns j the senders, increasing): edge e is the e-th of
-them; its random draws are keyed by e.
+them; then one leader edge 0 -> i per pinned follower i (b_i > 0), in follower order,
+carrying the leader's q_L, v_0 (eqs. 6-7's b_i q_L, b_i v_0). Edge e's random draws are
+keyed by e, so the leader edges, numbered after the graph's, change no graph edge's
+draws.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ import math
 
 import numpy as np
 
-from ..multiagent.kernels import IOB_NNZ, IOB_PTR, OBS_NETWORK
+from ..multiagent.kernels import IOB_NNZ, IOB_PTR, OB_B, OBS_NETWORK, leader_calc
 from . import layout as L
 from . import network_kernels as nk
 from .network_config import period_steps
@@ -46,13 +49,22 @@ def _csr(observer_iprm: np.ndarray):
     return n, nnz, row, col
 
 
-def network_arrays(cfg, observer_iprm: np.ndarray, dt: float, N: int) -> dict:
+def network_arrays(cfg, observer_kd, leader_prm: np.ndarray, dt: float, N: int) -> dict:
     """NETF, NETI, NRING of a [network] config over the observer's CSR structure (its
-    int kernel data, layout ``mmctl.multiagent.kernels``)."""
-    n, nnz, row, col = _csr(observer_iprm)
-    pos = np.nonzero(row != col)[0]
-    E = pos.size
-    sender, receiver = col[pos], row[pos]
+    kernel data, layout ``mmctl.multiagent.kernels``) and the leader's segment
+    (``[A (N), ω (N), c (N)]``): the graph's edges, then the pinned followers' leader
+    edges (module docstring)."""
+    n, nnz, row, col = _csr(observer_kd.iprm)
+    b = np.asarray(observer_kd.prm[OB_B:OB_B + n], dtype=float)
+    off = np.nonzero(row != col)[0]
+    EG = off.size
+    pinned = np.nonzero(b != 0.0)[0]
+    diag = np.array([int(np.nonzero((row == i) & (col == i))[0][0]) for i in pinned],
+                    dtype=np.int64)
+    E = EG + pinned.size
+    sender = np.concatenate([col[off], np.full(pinned.size, -1)]).astype(np.int64)
+    receiver = np.concatenate([row[off], pinned]).astype(np.int64)
+    entry = np.concatenate([off, diag]).astype(np.int64)    # the CSR entry it feeds
     over = {(e.src, e.dst): e for e in cfg.edge}
     delay = np.full(E, float(cfg.delay))
     loss = np.full(E, float(cfg.loss))
@@ -66,7 +78,9 @@ def network_arrays(cfg, observer_iprm: np.ndarray, dt: float, N: int) -> dict:
     jitter = np.full(E, float(cfg.jitter))
     dmax = int(math.ceil((delay + jitter).max() / dt - 1e-9)) if E else 0
     R = max(dmax, 0) + 1
-    NF = np.concatenate([[dt, cfg.p_gb, cfg.p_bg], delay, jitter, loss]).astype(np.float64)
+    lead = np.asarray(leader_prm, dtype=float)
+    NF = np.concatenate([[dt, cfg.p_gb, cfg.p_bg], delay, jitter, loss,
+                         lead[N:2 * N], lead[2 * N:3 * N]]).astype(np.float64)
     head = np.zeros(nk.NI_HEAD, dtype=np.int64)
     head[nk.NI_ACTIVE] = 1
     head[nk.NI_E] = E
@@ -75,15 +89,21 @@ def network_arrays(cfg, observer_iprm: np.ndarray, dt: float, N: int) -> dict:
     head[nk.NI_MODEL] = nk.LOSS_GE if cfg.loss_model == "gilbert_elliott" else nk.LOSS_BERNOULLI
     head[nk.NI_SEED] = int(cfg.seed)
     head[nk.NI_N] = n
+    head[nk.NI_EG] = EG
+    predict = np.concatenate([np.full(EG, bool(cfg.neighbour_prediction)),
+                              np.full(pinned.size, bool(cfg.leader_prediction))])
     blocks = [np.zeros(E, dtype=np.int64) for _ in range(nk.N_NB)]
-    blocks[nk.NB_SENDER] = sender.astype(np.int64)
-    blocks[nk.NB_POS] = pos.astype(np.int64)
+    blocks[nk.NB_SENDER] = sender
+    # a predicted edge's message arrives in a row pair of its own (nnz + e), the
+    # prediction writes the CSR entry's; otherwise it arrives in the CSR entry's
+    blocks[nk.NB_POS] = np.where(predict, nnz + np.arange(E), entry).astype(np.int64)
+    blocks[nk.NB_USE] = np.where(predict, entry, -1).astype(np.int64)
     blocks[nk.NB_HELD][:] = -1
     rings = [np.zeros(E * R, dtype=np.int64), np.full(E * R, -1, dtype=np.int64)]
     NI = np.concatenate([head, *blocks, *rings]).astype(np.int64)
     return {"NETF": NF, "NETI": NI, "NRING": np.zeros((E, R, 2 * N)),
             "edges": [(int(s) + 1, int(r) + 1) for s, r in zip(sender, receiver)],
-            "nnz": nnz}
+            "entry": entry, "nnz": nnz}
 
 
 def sensor_arrays(cfg, dt: float, m: int) -> dict:
@@ -101,16 +121,24 @@ def sensor_arrays(cfg, dt: float, m: int) -> dict:
     return {"SENF": F, "SENI": I, "SENX": np.zeros((nk.SX_ROWS, m))}
 
 
-def _held0(qhat0: np.ndarray, v0: np.ndarray, NI: np.ndarray, nnz: int) -> np.ndarray:
-    """The held messages at the start: every receiver holds its senders' initial q̂, v."""
+def _held0(qhat0: np.ndarray, v0: np.ndarray, lead0: np.ndarray, NI: np.ndarray,
+           nnz: int) -> np.ndarray:
+    """The held messages at the start: every receiver holds its senders' initial q̂, v,
+    and a pinned follower the leader's q_L, v_0 at step 0 (``lead0`` rows 0, 1)."""
     N = qhat0.shape[1]
     E = int(NI[nk.NI_E])
-    held = np.zeros((2 * nnz, N))
+    held = np.zeros((2 * (nnz + E), N))
     o = nk.NI_HEAD
-    sender = NI[o + nk.NB_SENDER * E:o + (nk.NB_SENDER + 1) * E]
-    pos = NI[o + nk.NB_POS * E:o + (nk.NB_POS + 1) * E]
-    held[2 * pos] = qhat0[sender]
-    held[2 * pos + 1] = v0[sender]
+
+    def blk(c):
+        return NI[o + c * E:o + (c + 1) * E]
+    sender, pos, use = blk(nk.NB_SENDER), blk(nk.NB_POS), blk(nk.NB_USE)
+    for e in range(E):
+        j = int(sender[e])
+        x = (lead0[0], lead0[1]) if j < 0 else (qhat0[j], v0[j])
+        for p in (int(pos[e]), int(use[e])):
+            if p >= 0:
+                held[2 * p], held[2 * p + 1] = x
     return held
 
 
@@ -124,23 +152,31 @@ def attach(plan) -> None:
         IP = plan.IP
         o = int(IP[L.H_TABLE + 4 * L.C_OBSERVER + 2])
         size = int(IP[L.H_TABLE + 4 * L.C_OBSERVER + 3])
-        iprm = IP[o:o + size]
-        arrs = network_arrays(s.network, iprm, dt, N)
+        obs_kd = plan.sysm.observer.kernel_data(n, N, dt)
+        lead_prm = plan.sysm.leader.kernel_data(n, N, dt).prm
+        arrs = network_arrays(s.network, obs_kd, lead_prm, dt, N)
         plan.NETF, plan.NETI, plan.NRING = arrs["NETF"], arrs["NETI"], arrs["NRING"]
         plan.net_edges = arrs["edges"]
         X = plan.X
         plan.NBR = _held0(X[L.X_OBS].reshape(n, N), X[L.X_OBS + 1].reshape(n, N),
-                          plan.NETI, arrs["nnz"])
+                          _leader_at(lead_prm, 0.0, N), plan.NETI, arrs["nnz"])
         IP[o + size - 1] = OBS_NETWORK
     if s.sensors is not None:
         arrs = sensor_arrays(s.sensors, dt, m)
         plan.SENF, plan.SENI, plan.SENX = arrs["SENF"], arrs["SENI"], arrs["SENX"]
 
 
+def _leader_at(lead_prm: np.ndarray, t: float, N: int) -> np.ndarray:
+    """The leader's (4, N) signal at t by the engine's kernel (the same bits)."""
+    out = np.empty((4, N))
+    leader_calc(np.ascontiguousarray(lead_prm, dtype=float), float(t), out)
+    return out
+
+
 def network_counts(NI: np.ndarray) -> dict:
-    """``{"sent", "lost", "stale"}`` summed over the edges (what metrics.json reports):
-    messages sent, lost by the loss model, and delivered after a newer one from the
-    same sender (dropped: the receiver keeps the newer)."""
+    """``{"sent", "lost", "stale"}`` summed over the edges, the graph's and the leader's
+    (what metrics.json reports): messages sent, lost by the loss model, and delivered
+    after a newer one from the same sender (dropped: the receiver keeps the newer)."""
     E = int(NI[nk.NI_E])
     o = nk.NI_HEAD
 
@@ -160,9 +196,14 @@ class Network:
                 tau_i, out[a.id] = a.update(t, q_i, dq_i, inbox[a.id])
             msgs = out
 
-    A delivered message is stamped with the receiving step k (what the receiver uses at
-    k); ``age(i, j)`` says how many steps old the q̂_j, v_j agent i holds are. ``config``:
-    a NetworkConfig (default: the scenario's [network])."""
+    The leader is not an agent: the network sends its q_L, v_0 of step k (t = k dt, the
+    scenario's leader, known to the network as to the engine) on the leader edges
+    itself, and a pinned agent's inbox holds it under the id 0 (``AgentMessage(0, k,
+    q_L, v_0)``; with ``leader_prediction`` already predicted to step k, as the
+    receiver would). A delivered message is stamped with the receiving step k (what
+    the receiver uses at k); ``age(i, j)`` says how many steps old the q̂_j, v_j (j = 0:
+    the q_L, v_0) agent i holds are. ``config``: a NetworkConfig (default: the
+    scenario's [network])."""
 
     def __init__(self, controller, config=None):
         sysm = getattr(controller, "system", controller)     # a Controller or a System
@@ -174,15 +215,19 @@ class Network:
         kd = sysm.observer.kernel_data()
         self.n, self.N = sysm.n, sysm.N
         self.dt = float(s.simulation.dt)
-        arrs = network_arrays(cfg, kd.iprm, self.dt, self.N)
+        self._lead_prm = np.ascontiguousarray(sysm.leader.kernel_data().prm, dtype=float)
+        arrs = network_arrays(cfg, kd, self._lead_prm, self.dt, self.N)
         self._NF, self._NI, self._ring = arrs["NETF"], arrs["NETI"], arrs["NRING"]
         self.edges = arrs["edges"]
         self._nnz = arrs["nnz"]
         self._NI0 = self._NI.copy()
-        _, _, row, col = _csr(kd.iprm)
-        #: per receiver (0-based): [(sender id 1-based, CSR entry)] in column order
-        self._rows = [[(int(col[p]) + 1, int(p)) for p in range(row.size)
-                       if row[p] == i and col[p] != i] for i in range(self.n)]
+        entry = arrs["entry"]
+        #: per receiver (0-based): [(sender id 1-based, 0: the leader; the CSR entry it
+        #: reads)] in column order, the leader last
+        self._rows = [[(j, int(entry[e])) for e, (j, r) in enumerate(self.edges) if r == i + 1
+                       and j > 0] + [(0, int(entry[e])) for e, (j, r) in enumerate(self.edges)
+                                     if r == i + 1 and j == 0] for i in range(self.n)]
+        self._lead = np.empty((4, self.N))
         self._held = None
         self._k = None
 
@@ -191,12 +236,14 @@ class Network:
         v0 = np.array([msgs[i + 1].v for i in range(self.n)], dtype=float)
         self._NI[:] = self._NI0
         self._ring[...] = 0.0
-        self._held = _held0(qhat0, v0, self._NI, self._nnz)
+        self._held = _held0(qhat0, v0, _leader_at(self._lead_prm, 0.0, self.N), self._NI,
+                            self._nnz)
 
     def deliver(self, k: int, msgs: dict) -> dict:
-        """Every agent's inbox at step k (``{id: {in-neighbour id: AgentMessage}}``) from
-        every agent's own message of step k (``{id: AgentMessage}``). Step 0 (or the
-        first call) starts the network: the receivers hold the messages of that step."""
+        """Every agent's inbox at step k (``{id: {in-neighbour id: AgentMessage}}``, and
+        for a pinned agent ``0``: the leader's) from every agent's own message of step k
+        (``{id: AgentMessage}``). Step 0 (or the first call) starts the network: the
+        receivers hold the messages of that step."""
         from .agents import AgentMessage
         k = int(k)
         if self._held is None or k == 0:
@@ -208,13 +255,15 @@ class Network:
         self._k = k
         qhat = np.ascontiguousarray([msgs[i + 1].qhat for i in range(self.n)], dtype=float)
         v = np.ascontiguousarray([msgs[i + 1].v for i in range(self.n)], dtype=float)
-        nk.network_step(k, self._NF, self._NI, self._ring, qhat, v, self._held)
+        leader_calc(self._lead_prm, k * self.dt, self._lead)   # the engine's t = k dt
+        nk.network_step(k, self._NF, self._NI, self._ring, qhat, v, self._lead, self._held)
         H = self._held
         return {i + 1: {j: AgentMessage(j, k, H[2 * p].copy(), H[2 * p + 1].copy())
                         for j, p in self._rows[i]} for i in range(self.n)}
 
     def age(self, i: int, j: int) -> int:
-        """Steps since agent ``j``'s message that agent ``i`` holds was sent (1-based ids)."""
+        """Steps since the message agent ``i`` holds from ``j`` was sent (1-based ids;
+        ``j = 0``: the leader's)."""
         e = self.edges.index((j, i))
         E = int(self._NI[nk.NI_E])
         sent = int(self._NI[nk.NI_HEAD + nk.NB_HELD * E + e])

@@ -5,7 +5,8 @@ neighbour's state at once, always, at the control rate; exact q, q̇), bit for b
 before. The model and its equations: ``docs/networks.md``; the kernels:
 :mod:`mmctl.sim.network_kernels`; the engine's arrays: :mod:`mmctl.sim.network`.
 
-``[network]`` (applied to every message of the graph: the observers' neighbour terms)::
+``[network]`` (applied to every message of the graph, the observers' neighbour terms,
+and to the leader's signal q_L, v_0 to each pinned follower: the leader edges 0 -> i)::
 
     delay = 0.01          # s, every edge (a constant ...)
     jitter = 0.002        # s, ... plus U(0, jitter) per message
@@ -15,7 +16,10 @@ before. The model and its equations: ``docs/networks.md``; the kernels:
     p_gb = 0.01
     p_bg = 0.25
     seed = 0
-    [[network.edge]]      # per-edge overrides of delay / loss
+    leader_prediction = false     # true: the pinned receiver predicts q_L, v_0 over the
+                                  # held sample's age with the leader's model (Table 3)
+    neighbour_prediction = false  # true: q̂_j + v_j * age (first-order hold), v_j held
+    [[network.edge]]      # per-edge overrides of delay / loss (from = 0: the leader)
     from = 1
     to = 2
     delay = 0.05
@@ -51,7 +55,8 @@ _RATE = sc.Number(lo=0.0, hi=1.0)
 @dataclass(frozen=True)
 class EdgeOverride:
     """One ``[[network.edge]]`` row: the edge ``src -> dst`` (1-based followers, as in
-    ``[graph] edges``), its own delay (s) and / or loss rate (None: the section's)."""
+    ``[graph] edges``; ``src = 0``: the leader's edge to the pinned follower ``dst``),
+    its own delay (s) and / or loss rate (None: the section's)."""
     src: int
     dst: int
     delay: float | None = None
@@ -61,7 +66,8 @@ class EdgeOverride:
 class _EdgeRows:
     """``[[network.edge]]``: a list of tables with ``from``, ``to`` (required) and
     ``delay``, ``loss`` (optional); one row per edge."""
-    _ROW = {"from": sc.Integer(lo=1, what="a follower number (an integer >= 1)"),
+    _ROW = {"from": sc.Integer(lo=0, what="a follower number (an integer >= 1) or 0 (the "
+                                          "leader)"),
             "to": sc.Integer(lo=1, what="a follower number (an integer >= 1)"),
             "delay": _NONNEG, "loss": _RATE}
 
@@ -89,7 +95,8 @@ class _EdgeRows:
                               value=row) from None
             for key in ("from", "to"):
                 if key not in row:
-                    raise Bad(f"needs {key} (the edge's follower numbers)", index=k, value=row)
+                    raise Bad(f"needs {key} (the edge's follower numbers; from = 0: the leader)",
+                          index=k, value=row)
             pair = (int(row["from"]), int(row["to"]))
             if pair in seen:
                 raise Bad(f"the same edge as edge[{seen[pair]}]", index=k, value=row)
@@ -103,7 +110,8 @@ class _EdgeRows:
 #: the key tables (the loader, mmctl.sim.scenario, checks each key with these)
 NETWORK_KEYS = {"delay": _NONNEG, "jitter": _NONNEG, "period": sc.Number(lo=0.0, lo_open=True),
                 "loss": _RATE, "loss_model": sc.Choice(LOSS_MODELS), "p_gb": _RATE,
-                "p_bg": _RATE, "seed": sc.Integer(lo=0), "edge": _EdgeRows()}
+                "p_bg": _RATE, "seed": sc.Integer(lo=0), "leader_prediction": sc.Bool(),
+                "neighbour_prediction": sc.Bool(), "edge": _EdgeRows()}
 SENSORS_KEYS = {"counts_per_rev": sc.Integer(lo=1),
                 "q_noise": _NONNEG, "dq_noise": _NONNEG,
                 "velocity": sc.Choice(VELOCITY_MODES),
@@ -113,8 +121,11 @@ SENSORS_KEYS = {"counts_per_rev": sc.Integer(lo=1),
 
 @dataclass(frozen=True)
 class NetworkConfig:
-    """[network]: the message model of every edge (module docstring). ``period`` None:
-    a message every control step."""
+    """[network]: the message model of every edge, the graph's and the leader's (module
+    docstring). ``period`` None: a message every control step. ``leader_prediction``:
+    the pinned receivers evaluate the leader's model (Table 3) forward from the held,
+    time-stamped q_L, v_0 to their own time; ``neighbour_prediction``: the receivers use
+    q̂_j + v_j * age for the held q̂_j (a first-order hold; v_j held as it is)."""
     delay: float = 0.0
     jitter: float = 0.0
     period: float | None = None
@@ -123,6 +134,8 @@ class NetworkConfig:
     p_gb: float = 0.0
     p_bg: float = 1.0
     seed: int = 0
+    leader_prediction: bool = False
+    neighbour_prediction: bool = False
     edge: tuple[EdgeOverride, ...] = ()
 
     def __post_init__(self):
@@ -175,7 +188,8 @@ def period_steps(period: float | None, dt: float) -> int:
 
 def check_network_cross(s) -> None:
     """What spans sections: the period against [simulation] dt, the edge rows against
-    [graph] edges, the observer's law (messages carry q̂, v: the resolved ḣ only)."""
+    [graph] edges (``from = 0``: against [graph] pinned), the observer's law (messages
+    carry q̂, v: the resolved ḣ only)."""
     net = s.network
     if net is None:
         return
@@ -186,9 +200,16 @@ def check_network_cross(s) -> None:
         raise ScenarioError(f"[network] period = {toml_repr(net.period)}: must be a whole "
                             f"multiple of [simulation] dt = {dt:g} s") from None
     edges = {(int(a), int(b)) for a, b in s.graph.edges}
+    pinned = sorted(int(i) for i in s.graph.pinned)
     for k, e in enumerate(net.edge, start=1):
-        if (e.src, e.dst) not in edges:
-            row = {"from": e.src, "to": e.dst}
+        row = {"from": e.src, "to": e.dst}
+        if e.src == 0:
+            if e.dst not in pinned:
+                raise ScenarioError(f"[network] edge[{k}] = {toml_repr(row)}: follower "
+                                    f"{e.dst} is not pinned, the leader sends to "
+                                    f"{', '.join(map(str, pinned)) or 'none'} ([graph] "
+                                    f"pinned)")
+        elif (e.src, e.dst) not in edges:
             raise ScenarioError(f"[network] edge[{k}] = {toml_repr(row)}: the graph has no "
                                 f"edge {e.src} -> {e.dst} ([graph] edges)")
     if s.observer.h_law != "closed":

@@ -1,13 +1,20 @@
 """Numba kernels of the imperfect network and sensors (issue 20; ``docs/networks.md``).
 
-:func:`network_step` moves the observers' messages over the graph for one control step
-k: every sender's q̂_j, v_j is sent every T_c (``period`` steps), each message is lost
+:func:`network_step` moves the observers' messages over the graph, and the leader's
+signal to the pinned followers, for one control step k: every sender's q̂_j, v_j (the
+leader's q_L, v_0 on a leader edge 0 -> i) is sent every T_c (``period`` steps), each message is lost
 (Bernoulli, or the Gilbert–Elliott two-state chain) or delayed by a whole number of
 steps (the edge's delay plus U(0, jitter), rounded up to the next step) and put in the
 edge's ring buffer at the slot of its arrival step; the message arriving at step k, if
 newer than the one the receiver holds, replaces it (zero-order hold; an older one is
 dropped and counted *stale*). The receivers' held messages are the rows the observer's
-``OBS_NETWORK`` law reads (:func:`mmctl.multiagent.kernels.observer_network_calc`).
+``OBS_NETWORK`` law reads (:func:`mmctl.multiagent.kernels.observer_network_calc`): per
+CSR entry (i, j) of 𝓗 the q̂_j, v_j receiver i holds, and on the diagonal entry (i, i)
+of a pinned follower the leader's q_L, v_0 it holds. With a prediction on (an edge's
+``use`` entry >= 0) the message arrives in a row of its own and every step the
+receiver's row is the held sample predicted over its age τ = (k − stamp) dt: the
+leader's model q_L − c, v_0 / ω rotated by ω τ (exact for the sinusoid of Table 3), or
+q̂_j + v_j τ, v_j for a neighbour (first-order hold).
 Cost: O(edges) a step, memory O(edges x ring length).
 
 :func:`sensors_measure` turns the true q, q̇ into what the controller measures: additive
@@ -21,13 +28,17 @@ the calls, so the engine's fused step and a Python loop over agents
 
 Layouts (built by :mod:`mmctl.sim.network`):
 
-* network ints ``NI`` (int64): header ``NI_*``, then per edge e (E of them, in the
-  order of the observer's CSR off-diagonal entries) the blocks ``sender``, ``pos`` (the
-  CSR entry), ``ge`` (Gilbert–Elliott state: 0 good, 1 bad), ``held`` (send step of the
-  held message, −1: the initial one), ``sent``, ``lost``, ``stale``, then the rings'
-  send steps and arrival steps (E x R each);
+* network ints ``NI`` (int64): header ``NI_*``, then per edge e (E of them: the graph's
+  ``NI_EG`` in the order of the observer's CSR off-diagonal entries, then one leader
+  edge per pinned follower, in follower order) the blocks ``sender`` (−1: the leader),
+  ``pos`` (the held row pair the message arrives in: the CSR entry, or nnz + e with a
+  prediction), ``ge`` (Gilbert–Elliott state: 0 good, 1 bad), ``held`` (send step, the
+  stamp, of the held message, −1: the initial one), ``sent``, ``lost``, ``stale``,
+  ``use`` (the CSR entry the prediction writes, −1: none), then the rings' send steps
+  and arrival steps (E x R each);
 * network floats ``NF``: ``[dt, p_gb, p_bg]``, then per edge ``delay`` (s), ``jitter``
-  (s), ``loss`` (the Bernoulli rate; the good state's rate under Gilbert–Elliott);
+  (s), ``loss`` (the Bernoulli rate; the good state's rate under Gilbert–Elliott), then
+  the leader's ω (N) and offset c (N) (its prediction);
 * ``NRING`` (E, R, 2 N): the messages in flight (q̂ then v);
 * sensor floats ``SF`` (``SF_*``), ints ``SI`` (``SI_*``), state ``SX`` (4, m): the true
   q, q̇ of the step (restored after the controller), the previous measured q and the
@@ -41,14 +52,14 @@ import numpy as np
 
 from .._jit import njit
 
-__all__ = ["uniform", "gauss", "network_step", "sensors_measure"]
+__all__ = ["uniform", "gauss", "network_step", "leader_predict", "sensors_measure"]
 
 # ---- network int header
-(NI_ACTIVE, NI_E, NI_PERIOD, NI_R, NI_MODEL, NI_SEED, NI_N) = range(7)
-NI_HEAD = 7
+(NI_ACTIVE, NI_E, NI_PERIOD, NI_R, NI_MODEL, NI_SEED, NI_N, NI_EG) = range(8)
+NI_HEAD = 8
 #: the per-edge int blocks after the header, in order
-(NB_SENDER, NB_POS, NB_GE, NB_HELD, NB_SENT, NB_LOST, NB_STALE) = range(7)
-N_NB = 7
+(NB_SENDER, NB_POS, NB_GE, NB_HELD, NB_SENT, NB_LOST, NB_STALE, NB_USE) = range(8)
+N_NB = 8
 # ---- network float header
 NF_DT, NF_PGB, NF_PBG = range(3)
 NF_HEAD = 3
@@ -105,11 +116,14 @@ def _blk(NI, E, c):
 
 
 @njit
-def network_step(k, NF, NI, NRING, qhat, v, held):
-    """Step k of the network: send (every period), lose or delay, deliver, hold.
+def network_step(k, NF, NI, NRING, qhat, v, lead, held):
+    """Step k of the network: send (every period), lose or delay, deliver, hold, predict.
 
-    ``qhat``, ``v`` (n, N): the senders' observer states at step k; ``held`` (2 nnz, N):
-    the receivers' held messages per CSR entry (rows 2p, 2p + 1), updated in place."""
+    ``qhat``, ``v`` (n, N): the senders' observer states at step k; ``lead`` (>= 2, N):
+    the leader's q_L, v_0 at step k (rows 0, 1); ``held`` (2 (nnz + E), N): the
+    receivers' held messages per CSR entry (rows 2p, 2p + 1; a pinned follower's
+    diagonal entry: the leader's), then the raw held samples of the predicted edges,
+    updated in place."""
     E = NI[NI_E]
     if E == 0:
         return
@@ -129,6 +143,10 @@ def network_step(k, NF, NI, NRING, qhat, v, held):
     sent = _blk(NI, E, NB_SENT)
     lost = _blk(NI, E, NB_LOST)
     stale = _blk(NI, E, NB_STALE)
+    use = _blk(NI, E, NB_USE)
+    EG = NI[NI_EG]
+    lw = NF[NF_HEAD + 3 * E:NF_HEAD + 3 * E + qhat.shape[1]]
+    lc = NF[NF_HEAD + 3 * E + qhat.shape[1]:NF_HEAD + 3 * E + 2 * qhat.shape[1]]
     o = NI_HEAD + N_NB * E
     rsend = NI[o:o + E * R].reshape((E, R))
     rarr = NI[o + E * R:o + 2 * E * R].reshape((E, R))
@@ -161,9 +179,14 @@ def network_step(k, NF, NI, NRING, qhat, v, held):
                 if rarr[e, slot] == a:                  # an older one arrives then too
                     stale[e] += 1
                 j = sender[e]
-                for s in range(N):
-                    NRING[e, slot, s] = qhat[j, s]
-                    NRING[e, slot, N + s] = v[j, s]
+                if j < 0:                               # a leader edge: q_L, v_0
+                    for s in range(N):
+                        NRING[e, slot, s] = lead[0, s]
+                        NRING[e, slot, N + s] = lead[1, s]
+                else:
+                    for s in range(N):
+                        NRING[e, slot, s] = qhat[j, s]
+                        NRING[e, slot, N + s] = v[j, s]
                 rsend[e, slot] = k
                 rarr[e, slot] = a
         slot = k % R
@@ -177,6 +200,41 @@ def network_step(k, NF, NI, NRING, qhat, v, held):
                     held[2 * p + 1, s] = NRING[e, slot, N + s]
             else:
                 stale[e] += 1
+        u = use[e]
+        if u >= 0:                                      # the receiver's prediction
+            p = pos[e]
+            age = k - max(hstep[e], 0)
+            if age == 0:
+                for s in range(N):
+                    held[2 * u, s] = held[2 * p, s]
+                    held[2 * u + 1, s] = held[2 * p + 1, s]
+            elif e >= EG:
+                leader_predict(held[2 * p], held[2 * p + 1], lw, lc, age * dt,
+                               held[2 * u], held[2 * u + 1])
+            else:
+                tau = age * dt
+                for s in range(N):
+                    held[2 * u, s] = held[2 * p, s] + held[2 * p + 1, s] * tau
+                    held[2 * u + 1, s] = held[2 * p + 1, s]
+
+
+@njit
+def leader_predict(q, v, omega, offset, tau, q_out, v_out):
+    """The leader's q_L, v_0 a time ``tau`` after the sample ``q``, ``v`` (N,), by its
+    model q_L = A sin(ω t) + c (Table 3): x = q − c and v / ω rotate by ω τ,
+    x(τ) = x cos ωτ + (v / ω) sin ωτ, v(τ) = v cos ωτ − ω x sin ωτ (ω = 0: v τ). Uses
+    the sample and the model's ω, c only (not the leader's clock or amplitude)."""
+    for s in range(q.shape[0]):
+        w = omega[s]
+        x = q[s] - offset[s]
+        if w == 0.0:
+            q_out[s] = q[s] + v[s] * tau
+            v_out[s] = v[s]
+        else:
+            cs = math.cos(w * tau)
+            sn = math.sin(w * tau)
+            q_out[s] = x * cs + (v[s] / w) * sn + offset[s]
+            v_out[s] = v[s] * cs - w * x * sn
 
 
 @njit
