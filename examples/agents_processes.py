@@ -10,10 +10,18 @@ messages of its in-neighbours for step k; each agent answers with its torque and
 own message of step k + 1; when every torque is in, the plant steps (``PinocchioPlant``:
 the scenario's faults and disturbance) and routes the messages. With every message
 delivered (perfect communication) the run equals the in-process composition of the
-agents (``tests/test_agents.py``: ≤ 1e-12 rad). With ``--network '{"delay": 0.01,
-"loss": 0.05}'`` (a ``[network]`` table as JSON, issue 20) the router delivers through
-:class:`mmctl.sim.network.Network`: each agent gets the messages it holds at step k,
-and the run equals ``simulate`` of the same scenario (``tests/test_network.py``).
+agents (``tests/test_agents.py``: ≤ 1e-12 rad).
+
+Over an imperfect network (issue 20)::
+
+    python examples/agents_processes.py --delay 0.01 --loss 0.05 --period 0.01
+
+(s, rate, s; ``--jitter``, ``--seed``, ``--leader-prediction`` too, or any ``[network]``
+table as JSON: ``--network '{"delay": 0.01, "loss_model": "gilbert_elliott", ...}'``,
+the flags overriding its keys) the router applies the scenario's ``[network]`` model on
+the sockets: it delivers through :class:`mmctl.sim.network.Network`, so each agent gets
+the messages it holds at step k, the pinned ones also the leader's q_L, v_0 (inbox id
+0), and the run equals ``simulate`` of the same scenario (``tests/test_network.py``).
 
 The formation is the scenario's first ``--followers`` arms on a chain graph (follower 1
 pinned), so that any count of processes is a valid formation.
@@ -164,6 +172,38 @@ def _wait(q, procs, timeout: float):
                 raise SystemExit(f"agents_processes: no answer in {timeout:g} s")
 
 
+def network_table(a) -> dict | None:
+    """The [network] table of the command line: --network's JSON, then the flags."""
+    import json
+    net = {}
+    if a.network:
+        try:
+            net = json.loads(a.network)
+        except json.JSONDecodeError as exc:
+            _refuse(f"--network {a.network!r}: not JSON ({exc})")
+        if not isinstance(net, dict):
+            _refuse(f"--network {a.network!r}: must be a JSON object (a [network] table)")
+    for key in ("delay", "jitter", "loss", "period", "seed"):
+        if getattr(a, key) is not None:
+            net[key] = getattr(a, key)
+    if a.leader_prediction:
+        net["leader_prediction"] = True
+    if not net and not a.network:
+        return None
+    from mmctl.errors import MmctlError
+    try:                        # bad values: one line, before any process starts
+        formation(a.scenario, a.followers, a.duration, net)
+    except MmctlError as exc:   # the loader's one line (file, [network] key, value)
+        _refuse(str(exc))
+    return net
+
+
+def _refuse(line: str) -> None:
+    """Bad input: one line on stderr, exit status 2 (as the mmctl CLI)."""
+    print(f"agents_processes: {line}", file=sys.stderr)
+    raise SystemExit(2)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="paper")
@@ -171,10 +211,16 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--out", help="save q (steps + 1, n, N) to this .npz")
     ap.add_argument("--network", help="a [network] table as JSON, e.g. '{\"delay\": 0.01}'")
+    ap.add_argument("--delay", type=float, help="[network] delay: s, every edge's")
+    ap.add_argument("--jitter", type=float, help="[network] jitter: s, + U(0, jitter)")
+    ap.add_argument("--loss", type=float, help="[network] loss: the Bernoulli loss rate")
+    ap.add_argument("--period", type=float, help="[network] period: s, a message every "
+                                                 "period (a multiple of dt)")
+    ap.add_argument("--seed", type=int, help="[network] seed: the draws")
+    ap.add_argument("--leader-prediction", action="store_true",
+                    help="[network] leader_prediction = true")
     a = ap.parse_args(argv)
-    import json
-    out = run(a.scenario, a.followers, a.duration,
-              network=json.loads(a.network) if a.network else None)
+    out = run(a.scenario, a.followers, a.duration, network=network_table(a))
     if a.out:
         np.savez(a.out, q=out["q"])
     print(f"{a.followers} agent processes + 1 plant process: {out['steps']} steps in "

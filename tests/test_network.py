@@ -55,34 +55,82 @@ def _compose(scen, inbox_of):
     return np.array(qs), agents
 
 
-def test_a_delay_of_d_steps_equals_messages_delayed_by_hand():
+def _leader_by_hand(scen):
+    """The leader's q_L(t), v_0(t) in closed form (Table 3), independent of the kernels."""
+    L = scen.leader
+    A, w, c = np.broadcast_arrays(np.asarray(L.amplitude, float), float(L.omega),
+                                  np.asarray(L.offset, float))
+    return lambda t: (A * np.sin(w * t) + c, A * w * np.cos(w * t))
+
+
+@pytest.mark.parametrize("predict", [False, True], ids=["held", "leader_prediction"])
+def test_a_delay_of_d_steps_equals_messages_delayed_by_hand(predict):
+    # the neighbours' q̂_j, v_j of step k − D, and the pinned followers' q_L, v_0 of step
+    # k − D, or (leader_prediction) the leader's model evaluated at the receiver's own
+    # time k dt: the closed form, what a sinusoid's prediction from any sample gives
     D = 7
-    scen = _paper(network={"delay": D * DT})
+    scen = _paper(network={"delay": D * DT, "leader_prediction": predict})
     res = simulate(scen, progress=False)
     assert res.ok, res.status
+    leader = _leader_by_hand(scen)
 
-    def by_hand(k, msgs, hist):              # agent i uses j's message of step k − D
+    def by_hand(k, msgs, hist):
         old = hist[max(k - D, 0)]
-        return {i: {j: AgentMessage(j, k, old[j].qhat, old[j].v) for j in a_in}
-                for i, a_in in in_nbrs.items()}
+        box = {i: {j: AgentMessage(j, k, old[j].qhat, old[j].v) for j in a_in}
+               for i, a_in in in_nbrs.items()}
+        qL, v0 = leader(k * DT if predict else max(k - D, 0) * DT)
+        for i in pinned:
+            box[i][0] = AgentMessage(0, k, qL, v0)
+        return box
     ctrl = Controller(scen)
     in_nbrs = {a.id: a.in_neighbours for a in ctrl.agents()}
+    pinned = [a.id for a in ctrl.agents() if a.pinned]
+    assert pinned == [1, 4] == list(scen.graph.pinned)
     q_hand, _ = _compose(scen, by_hand)
     assert q_hand.shape == res.traj["q"].shape
     assert np.abs(q_hand - res.traj["q"]).max() <= 1e-12
     # and the delay acts: the ideal run differs
     ideal = simulate(_paper(), progress=False)
     assert np.abs(ideal.traj["qhat"] - res.traj["qhat"]).max() > 1e-6
-    assert res.metrics["network"] == {"sent": 8 * 1001, "lost": 0, "stale": 0}
+    # 8 graph edges + 2 leader edges, a message each step 0..1000
+    assert res.metrics["network"] == {"sent": 10 * 1001, "lost": 0, "stale": 0}
 
 
-def test_simulate_and_the_agents_over_network_agree_under_the_same_seed():
+def test_the_leader_edges_carry_the_leader_the_neighbour_edges_do_not():
+    # only the leader edges delayed (from = 0 rows): the pinned observers' q̂ lags by the
+    # delay's ~ v_0 d, the graph's messages arrive at once; the same held q_L by hand
+    D = 20
+    net = {"edge": [{"from": 0, "to": 1, "delay": D * DT}, {"from": 0, "to": 4, "delay": D * DT}]}
+    scen = _paper(network=net)
+    res = simulate(scen, progress=False)
+    assert res.ok, res.status
+    leader = _leader_by_hand(scen)
+    ctrl = Controller(scen)
+    in_nbrs = {a.id: a.in_neighbours for a in ctrl.agents()}
+
+    def by_hand(k, msgs, hist):
+        box = {i: {j: msgs[j] for j in a_in} for i, a_in in in_nbrs.items()}
+        qL, v0 = leader(max(k - D, 0) * DT)
+        for i in (1, 4):
+            box[i][0] = AgentMessage(0, k, qL, v0)
+        return box
+    q_hand, _ = _compose(scen, by_hand)
+    assert np.abs(q_hand - res.traj["q"]).max() <= 1e-12
+    ideal = simulate(_paper(), progress=False)
+    assert np.abs(ideal.traj["qhat"] - res.traj["qhat"]).max() > 1e-6
+
+
+@pytest.mark.parametrize("predict", [False, True], ids=["held", "predicted"])
+def test_simulate_and_the_agents_over_network_agree_under_the_same_seed(predict):
     net = {"delay": 0.004, "jitter": 0.003, "period": 0.002, "loss": 0.2, "seed": 11,
-           "edge": [{"from": 1, "to": 2, "delay": 0.009, "loss": 0.5}]}
+           "leader_prediction": predict, "neighbour_prediction": predict,
+           "edge": [{"from": 1, "to": 2, "delay": 0.009, "loss": 0.5},
+                    {"from": 0, "to": 4, "delay": 0.006, "loss": 0.4}]}
     scen = _paper(network=net)
     res = simulate(scen, progress=False)
     assert res.ok, res.status
     network = Network(Controller(scen))
+    assert network.edges[-2:] == [(0, 1), (0, 4)]     # after the graph's 8
     q_net, _ = _compose(scen, lambda k, msgs, hist: network.deliver(k, msgs))
     assert np.abs(q_net - res.traj["q"]).max() <= 1e-12
     c = res.metrics["network"]
@@ -104,11 +152,12 @@ def paper_system():
 
 
 def _run(net, steps):
-    """inbox[k][i][j].qhat[0] for k < steps."""
+    """inbox[k][i][j].qhat[0] for k < steps (the followers' messages; not the leader's)."""
     out = []
     for k in range(steps):
         box = net.deliver(k, _messages(net.n, net.N, k))
-        out.append({i: {j: float(m.qhat[0]) for j, m in b.items()} for i, b in box.items()})
+        out.append({i: {j: float(m.qhat[0]) for j, m in b.items() if j}
+                    for i, b in box.items()})
     return out
 
 
@@ -130,7 +179,81 @@ def test_the_period_holds_each_message_for_period_over_dt_steps(paper_system):
         for i, b in box.items():
             for j, x in b.items():
                 assert x == 100.0 * j + p * (k // p)
-    assert net.counts["sent"] == 8 * 12
+    assert net.counts["sent"] == (8 + 2) * 12
+
+
+def test_the_pinned_followers_hold_the_leaders_signal(paper_system):
+    # 0 -> 1 lost: follower 1 holds q_L(0), v_0(0) forever; 0 -> 4 delayed 5 steps: the
+    # leader's signal of step k − 5; unpinned followers get no leader message
+    D = 5
+    cfg = NetworkConfig(edge=(_edge(0, 1, loss=1.0), _edge(0, 4, delay=D * DT)))
+    net = Network(paper_system, cfg)
+    assert net.edges[8:] == [(0, 1), (0, 4)]
+    leader = _leader_by_hand(paper_system.scenario)
+    for k in range(200):
+        box = net.deliver(k, _messages(net.n, net.N, k))
+        assert [i for i, b in box.items() if 0 in b] == [1, 4]
+        m1, m4 = box[1][0], box[4][0]
+        assert m1.sender == m4.sender == 0 and m1.step == m4.step == k
+        for m, t in ((m1, 0.0), (m4, max(k - D, 0) * DT)):
+            qL, v0 = leader(t)
+            assert np.abs(m.qhat - qL).max() <= 1e-15 and np.abs(m.v - v0).max() <= 1e-15
+        assert net.age(1, 0) == k and net.age(4, 0) == min(k, D)
+    c = net.counts
+    assert c["sent"] == 10 * 200 and c["lost"] == 200
+
+
+def test_leader_prediction_restores_the_leader_after_any_delay_jitter_and_loss(paper_system):
+    # the stamped sample rotated by the model over its age: the exact q_L(k dt), v_0(k dt)
+    # (a sinusoid's prediction is exact), whatever the sample's age
+    cfg = NetworkConfig(delay=0.006, jitter=0.004, loss=0.4, period=0.002, seed=7,
+                        leader_prediction=True)
+    net = Network(paper_system, cfg)
+    held = Network(paper_system, NetworkConfig(delay=0.006, jitter=0.004, loss=0.4,
+                                               period=0.002, seed=7))
+    leader = _leader_by_hand(paper_system.scenario)
+    ages = []
+    for k in range(3000):
+        msgs = _messages(net.n, net.N, k)
+        box, hbox = net.deliver(k, msgs), held.deliver(k, msgs)
+        qL, v0 = leader(k * DT)
+        for i in (1, 4):
+            age = net.age(i, 0)
+            ages.append(age)
+            assert np.abs(box[i][0].qhat - qL).max() <= 1e-14
+            assert np.abs(box[i][0].v - v0).max() <= 1e-14
+            assert held.age(i, 0) == age                 # the same draws, the same sample
+            q_old, v_old = leader((k - age) * DT)         # held: the sample as it is
+            assert np.abs(hbox[i][0].qhat - q_old).max() <= 1e-15
+            assert np.abs(hbox[i][0].v - v_old).max() <= 1e-15
+            for j, m in box[i].items():                   # the neighbours: held as they are
+                if j:
+                    assert np.array_equal(m.qhat, hbox[i][j].qhat)
+    assert max(ages) >= 10                                # some samples were old
+
+
+def test_neighbour_prediction_is_exact_for_a_ramp(paper_system):
+    # q̂_j(k) = j + 3 j k dt, v_j = 3 j (its derivative): a first-order hold of any held
+    # sample gives today's q̂_j; held as it is, the sample of its send step
+    cfg = dict(delay=0.004, jitter=0.003, loss=0.3, period=0.002, seed=2)
+    net = Network(paper_system, NetworkConfig(**cfg, neighbour_prediction=True))
+    held = Network(paper_system, NetworkConfig(**cfg))
+    N = net.N
+
+    def ramp(k):
+        return {j: AgentMessage(j, k, np.full(N, j + 3.0 * j * k * DT), np.full(N, 3.0 * j))
+                for j in range(1, net.n + 1)}
+    for k in range(2000):
+        box, hbox = net.deliver(k, ramp(k)), held.deliver(k, ramp(k))
+        for i, b in box.items():
+            for j, m in b.items():
+                if j == 0:
+                    continue
+                age = held.age(i, j)
+                assert np.abs(m.qhat - (j + 3.0 * j * k * DT)).max() <= 1e-12
+                assert np.array_equal(m.v, np.full(N, 3.0 * j))
+                assert np.abs(hbox[i][j].qhat - (j + 3.0 * j * (k - age) * DT)).max() <= 1e-12
+    assert net.counts == held.counts and net.counts["lost"] > 0
 
 
 def test_a_delay_and_jitter_deliver_each_message_within_its_window(paper_system):
@@ -151,7 +274,7 @@ def test_bernoulli_losses_are_within_the_binomial_interval(paper_system):
     net = Network(paper_system, NetworkConfig(loss=p, seed=5))
     _run(net, steps)
     c = net.counts
-    n_msg = 8 * steps
+    n_msg = (8 + 2) * steps                           # the graph's 8, the leader's 2
     assert c["sent"] == n_msg
     sd = math.sqrt(n_msg * p * (1 - p))
     assert abs(c["lost"] - n_msg * p) <= 4.0 * sd     # ~1 in 16 000 to fail by chance
@@ -234,11 +357,18 @@ def test_noise_has_the_given_std_and_is_seeded():
 
 def test_perfect_sections_give_todays_numbers_bit_for_bit():
     ideal = simulate(_paper(), progress=False)
-    both = simulate(_paper(network={"seed": 3}, sensors={"seed": 2}), progress=False)
+    both = simulate(_paper(network={"seed": 3, "jitter": 0.0}, sensors={"seed": 2}),
+                    progress=False)
     for key in ("q", "dq", "qhat", "v", "tau_cmd", "theta"):
         assert np.array_equal(ideal.traj[key], both.traj[key]), key
     assert "network" not in ideal.metrics and "network" not in ideal.meta
-    assert both.metrics["network"]["sent"] == 8 * 1001
+    assert both.metrics["network"]["sent"] == 10 * 1001        # 8 graph + 2 leader edges
+    # a prediction over a zero age is the held sample itself: still today's numbers
+    pred = simulate(_paper(network={"leader_prediction": True, "neighbour_prediction": True,
+                                    "period": DT, "delay": 0.0, "loss": 0.0}),
+                    progress=False)
+    for key in ("q", "dq", "qhat", "v", "tau_cmd", "theta"):
+        assert np.array_equal(ideal.traj[key], pred.traj[key]), key
 
 
 def test_the_controller_sees_the_encoder_and_the_metrics_the_true_state():
@@ -265,6 +395,16 @@ def _edge(src, dst, delay=None, loss=None):
      r"\[network\] period = 0\.0015: must be a whole multiple of \[simulation\] dt = 0\.001"),
     ({"network": {"edge": [{"from": 3, "to": 4, "delay": 0.01}]}},
      r"\[network\] edge\[1\] = \{from = 3, to = 4\}: the graph has no edge 3 -> 4"),
+    ({"network": {"edge": [{"from": 0, "to": 2, "delay": 0.01}]}},
+     r"\[network\] edge\[1\] = \{from = 0, to = 2\}: follower 2 is not pinned, the leader "
+     r"sends to 1, 4 \(\[graph\] pinned\)"),
+    ({"network": {"edge": [{"from": -1, "to": 2}]}},
+     r"\[network\] edge\[1\] = .*from = -1: must be a follower number \(an integer >= 1\) "
+     r"or 0 \(the leader\)"),
+    ({"network": {"edge": [{"from": 1, "to": 0}]}},
+     r"\[network\] edge\[1\] = .*to = 0: must be a follower number \(an integer >= 1\)"),
+    ({"network": {"leader_prediction": 1}},
+     r"\[network\] leader_prediction = 1: must be true or false"),
     ({"network": {"edge": [{"from": 1, "to": 2, "loss": -1}]}},
      r"\[network\] edge\[1\] = .*loss = -1: must be a number >= 0 and <= 1"),
     ({"network": {"p_gb": 0.1}}, r"\[network\] p_gb = 0\.1: acts only with loss_model"),
@@ -293,6 +433,10 @@ KEY_CASES = {
     ("network", "p_bg"): (_GE, {**_GE, "p_bg": 0.6}),
     ("network", "seed"): ({"loss": 0.3}, {"loss": 0.3, "seed": 1}),
     ("network", "edge"): ({}, {"edge": [{"from": 1, "to": 2, "delay": 0.02, "loss": 0.5}]}),
+    ("network", "leader_prediction"): ({"delay": 0.005},
+                                       {"delay": 0.005, "leader_prediction": True}),
+    ("network", "neighbour_prediction"): ({"delay": 0.005},
+                                          {"delay": 0.005, "neighbour_prediction": True}),
     ("sensors", "counts_per_rev"): ({}, {"counts_per_rev": 1024}),
     ("sensors", "q_noise"): ({}, {"q_noise": 1e-3}),
     ("sensors", "dq_noise"): ({}, {"dq_noise": 1e-2}),
@@ -329,16 +473,26 @@ def test_the_process_router_delivers_through_the_network(tmp_path):
     spec = importlib.util.spec_from_file_location("agents_processes", ex_path)
     ex = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ex)
-    net = {"delay": 0.003, "jitter": 0.002, "loss": 0.3, "period": 0.002, "seed": 2}
+    # --delay, --loss, --period on top of a --network table (jitter, seed, the leader
+    # edge's own loss): the router applies the whole model, the leader's edge included
+    net = {"delay": 0.003, "jitter": 0.002, "loss": 0.3, "period": 0.002, "seed": 2,
+           "edge": [{"from": 0, "to": 1, "loss": 0.5}]}
+    table = {"jitter": 0.002, "seed": 2, "delay": 0.1, "edge": net["edge"]}
     out = tmp_path / "run.npz"
     import os                                   # the processes import this checkout's mmctl
     root = str(ex_path.parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [root] + [x for x in os.environ.get("PYTHONPATH", "").split(os.pathsep) if x])}
     p = subprocess.run([sys.executable, str(ex_path), "--followers", "3", "--duration", "0.5",
-                        "--network", json.dumps(net), "--out", str(out)],
+                        "--network", json.dumps(table), "--delay", "0.003", "--loss", "0.3",
+                        "--period", "0.002", "--out", str(out)],
                        capture_output=True, text=True, timeout=900, env=env)
     assert p.returncode == 0, p.stderr
+    # a bad value: one line naming the key and the value, exit 2, no process started
+    bad = subprocess.run([sys.executable, str(ex_path), "--period", "0.0015"],
+                         capture_output=True, text=True, timeout=300, env=env)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1, bad.stderr
+    assert "[network] period = 0.0015: must be a whole multiple" in bad.stderr
     scen = ex.formation("paper", 3, 0.5, net).with_overrides(
         {"simulation": {"log_dt": DT}})
     res = simulate(scen, progress=False)
@@ -358,7 +512,7 @@ def test_metrics_json_counts_the_messages(tmp_path):
     save_result(res, tmp_path / "run", figures=False, html=False)
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     c = m["network"]
-    assert c["sent"] == 8 * 101                        # steps 0, 2, ..., 200 on 8 edges
+    assert c["sent"] == 10 * 101        # steps 0, 2, ..., 200 on 8 graph + 2 leader edges
     sd = math.sqrt(c["sent"] * 0.25)
     assert abs(c["lost"] - 0.5 * c["sent"]) <= 4 * sd and c["stale"] == 0
     meta = json.loads((tmp_path / "run" / "meta.json").read_text())
@@ -380,4 +534,4 @@ def test_any_arm_meets_its_target_over_the_issues_realistic_network_and_sensors(
     assert m["envelope_violations"] == 0
     assert m["max_abs_tracking_error_after_Ta"]["overall"] < 0.02
     c = m["network"]
-    assert c["sent"] == 3 * 1501 and 0 < c["lost"] < 0.1 * c["sent"]
+    assert c["sent"] == (3 + 1) * 1501 and 0 < c["lost"] < 0.1 * c["sent"]   # + 0 -> 1
