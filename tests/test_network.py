@@ -100,7 +100,8 @@ def test_the_leader_edges_carry_the_leader_the_neighbour_edges_do_not():
     # only the leader edges delayed (from = 0 rows): the pinned observers' q̂ lags by the
     # delay's ~ v_0 d, the graph's messages arrive at once; the same held q_L by hand
     D = 20
-    net = {"edge": [{"from": 0, "to": 1, "delay": D * DT}, {"from": 0, "to": 4, "delay": D * DT}]}
+    net = {"edge": [{"from": 0, "to": 1, "delay": D * DT},
+                    {"from": 0, "to": 4, "delay": D * DT}]}
     scen = _paper(network=net)
     res = simulate(scen, progress=False)
     assert res.ok, res.status
@@ -252,7 +253,8 @@ def test_neighbour_prediction_is_exact_for_a_ramp(paper_system):
                 age = held.age(i, j)
                 assert np.abs(m.qhat - (j + 3.0 * j * k * DT)).max() <= 1e-12
                 assert np.array_equal(m.v, np.full(N, 3.0 * j))
-                assert np.abs(hbox[i][j].qhat - (j + 3.0 * j * (k - age) * DT)).max() <= 1e-12
+                ramp_then = j + 3.0 * j * (k - age) * DT
+                assert np.abs(hbox[i][j].qhat - ramp_then).max() <= 1e-12
     assert net.counts == held.counts and net.counts["lost"] > 0
 
 
@@ -526,8 +528,9 @@ REALISTIC = {"network": {"delay": 0.01, "jitter": 0.002, "loss": 0.05, "period":
 
 def test_any_arm_meets_its_target_over_the_issues_realistic_network_and_sensors():
     # 10 ms + 2 ms jitter, 5 % loss, 100 Hz messages, 2^17 counts/rev, q̇ differentiated
-    # at 50 Hz: in the envelope and max |q − q_L| after Ta < 0.02 rad (measured 0.0052;
-    # ideal 0.00014: the held neighbours' states delay the followers' references)
+    # at 50 Hz: in the envelope and max |q − q_L| after Ta < 0.02 rad (measured 0.0070
+    # with the leader's signal held too, 0.0053 with leader_prediction; ideal 0.00014:
+    # the held neighbours' states delay the followers' references)
     r = simulate(load_scenario("any-arm").with_overrides(REALISTIC), progress=False)
     assert r.ok, r.status
     m = r.metrics

@@ -28,7 +28,8 @@ Table 3); the resolved ḣ law (``[observer] h_law = "closed"``, eq. 8) needs no
 else of the others. Over an imperfect network (issue 20, ``[network]``) a pinned
 agent's q_L, v_0 (its b_i q_L, b_i v_0 terms of eqs. 6-7) come as a message too: the
 inbox's entry ``0`` (:class:`mmctl.sim.network.Network` sends the leader's); without it
-the agent uses the closed form. h_0, ḣ_0 of the resolved eq. 8 stay the closed form. The coupled form solves one linear system over the whole graph
+the agent uses the closed form. h_0, ḣ_0 of the resolved eq. 8 stay the closed form
+(``docs/networks.md``). The coupled form solves one linear system over the whole graph
 and cannot be split: ``agents()`` refuses it.
 """
 from __future__ import annotations
@@ -95,8 +96,9 @@ class AgentController:
     """Follower ``id`` (1-based) of a formation controller, as its own controller (module
     docstring). ``update(t, q_i, dq_i, inbox) -> (tau_i, message)``; ``q_i``, ``dq_i``
     and ``tau_i`` are (N,); ``inbox`` maps each in-neighbour's id to its message of this
-    step (and, optionally for a pinned agent, ``0`` to the leader's q_L, v_0 it holds). ``in_neighbours``: the ids it listens to; ``controller``: its one-arm
-    :class:`~mmctl.sim.io_controller.Controller`."""
+    step (and, optionally for a pinned agent, ``0`` to the leader's q_L, v_0 it holds).
+    ``in_neighbours``: the ids it listens to; ``pinned``: whether it hears the leader;
+    ``controller``: its one-arm :class:`~mmctl.sim.io_controller.Controller`."""
 
     def __init__(self, formation_ctrl, i: int):
         Controller = type(formation_ctrl)           # the formation's class, for one arm

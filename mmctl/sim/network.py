@@ -223,10 +223,10 @@ class Network:
         self._NI0 = self._NI.copy()
         entry = arrs["entry"]
         #: per receiver (0-based): [(sender id 1-based, 0: the leader; the CSR entry it
-        #: reads)] in column order, the leader last
-        self._rows = [[(j, int(entry[e])) for e, (j, r) in enumerate(self.edges) if r == i + 1
-                       and j > 0] + [(0, int(entry[e])) for e, (j, r) in enumerate(self.edges)
-                                     if r == i + 1 and j == 0] for i in range(self.n)]
+        #: reads)], the followers in column order, the leader last
+        self._rows = [[] for _ in range(self.n)]
+        for e, (j, r) in enumerate(self.edges):     # the graph's in CSR order, then 0's
+            self._rows[r - 1].append((j, int(entry[e])))
         self._lead = np.empty((4, self.N))
         self._held = None
         self._k = None

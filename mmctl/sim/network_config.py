@@ -95,8 +95,8 @@ class _EdgeRows:
                               value=row) from None
             for key in ("from", "to"):
                 if key not in row:
-                    raise Bad(f"needs {key} (the edge's follower numbers; from = 0: the leader)",
-                          index=k, value=row)
+                    raise Bad(f"needs {key} (the edge's follower numbers; from = 0: the "
+                          f"leader)", index=k, value=row)
             pair = (int(row["from"]), int(row["to"]))
             if pair in seen:
                 raise Bad(f"the same edge as edge[{seen[pair]}]", index=k, value=row)

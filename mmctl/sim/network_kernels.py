@@ -2,12 +2,12 @@
 
 :func:`network_step` moves the observers' messages over the graph, and the leader's
 signal to the pinned followers, for one control step k: every sender's q̂_j, v_j (the
-leader's q_L, v_0 on a leader edge 0 -> i) is sent every T_c (``period`` steps), each message is lost
-(Bernoulli, or the Gilbert–Elliott two-state chain) or delayed by a whole number of
-steps (the edge's delay plus U(0, jitter), rounded up to the next step) and put in the
-edge's ring buffer at the slot of its arrival step; the message arriving at step k, if
-newer than the one the receiver holds, replaces it (zero-order hold; an older one is
-dropped and counted *stale*). The receivers' held messages are the rows the observer's
+leader's q_L, v_0 on a leader edge 0 -> i) is sent every T_c (``period`` steps), each
+message is lost (Bernoulli, or the Gilbert–Elliott two-state chain) or delayed by a
+whole number of steps (the edge's delay plus U(0, jitter), rounded up to the next
+step) and put in the edge's ring buffer at the slot of its arrival step; the message
+arriving at step k, if newer than the one the receiver holds, replaces it (zero-order
+hold; an older one is dropped and counted *stale*). The receivers' held messages are the rows the observer's
 ``OBS_NETWORK`` law reads (:func:`mmctl.multiagent.kernels.observer_network_calc`): per
 CSR entry (i, j) of 𝓗 the q̂_j, v_j receiver i holds, and on the diagonal entry (i, i)
 of a pinned follower the leader's q_L, v_0 it holds. With a prediction on (an edge's
