@@ -228,6 +228,8 @@ def _value_for(sec, kind, name, value):
             name, _perturb(value, name))
     if name == "kind" and sec == "feedforward":
         return "nonlinear" if value != "nonlinear" else "gravity"
+    if sec == "compensation" and name == "deadzone":
+        return 1e3 if value == 0.0 else 0.0          # a dead zone over every σ: no adaptation
     if sec == "compensation" and name == "rate_bound":
         return 0.05 if value == float("inf") else float("inf")
     if sec == "simulation" and name == "duration":

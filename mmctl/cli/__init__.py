@@ -60,7 +60,15 @@ def command(sub, name: str, *, help: str, description: str, examples: list[str])
         lines.append(f"  {cmd.rstrip():<{width}}# {note.strip()}" if note else f"  {cmd}")
     return sub.add_parser(name, help=help, description="\n\n".join(paras),
                           epilog="examples:\n" + "\n".join(lines),
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
+                          formatter_class=_Formatter)
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Option help wrapped at spaces only: a scenario name (``any-arm-networked``) or a
+    key is never split at its hyphens."""
+
+    def _split_lines(self, text, width):
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
 
 
 def add_set_option(p) -> None:
@@ -179,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  mmctl scenarios               # the shipped scenarios\n"
                "  mmctl run any-arm --set formation.arms='[\"my.urdf\"]*4'\n"
                "  mmctl run --help",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        formatter_class=_Formatter)
     parser.add_argument("--version", action="version", version=f"mmctl {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = False          # checked in main(), after unknown options

@@ -94,7 +94,7 @@ class FaultCompensator:
         bnd = self.boundary(t) if t is not None else 0.0
         out = np.empty((2, m))
         _k.compensation_eval(mode, *args, bnd, float(p.k11), float(p.k12), float(p.k21), out,
-                             float(p.rate_bound))
+                             float(p.rate_bound), float(p.deadzone))
         return out.reshape((2,) + tuple(shape))
 
     def robust_term(self, sigma: np.ndarray, t: float) -> np.ndarray:

@@ -357,7 +357,7 @@ def comp_boundary(t, k22, floor):
 
 @njit
 def compensation_eval(mode, tau_h, sigma, F, alpha, g1, g2, bnd, k11, k12, k21, out,
-                      nu=math.inf):
+                      nu=math.inf, dz=0.0):
     """Adaptive fault compensation (eqs. 38-42) into ``out`` (2, m); ρ = sqrt(σ² + bnd),
     σ/ρ = 0 where ρ = 0.
 
@@ -365,7 +365,9 @@ def compensation_eval(mode, tau_h, sigma, F, alpha, g1, g2, bnd, k11, k12, k21, 
     into rows (τγ, α). COMP_DERIVATIVES: γ̂̇1 = −k11 γ̂1 − k12 F σ α (41),
     γ̂̇2 = −k21 γ̂2 + F σ²/ρ (42); with a finite ``nu`` (``rate_bound``, R-13) the
     gradient of (41) is normalised, −k12 x / (1 + (x/ν)²) with x = F σ α, so that
-    |γ̂̇1 + k11 γ̂1| <= k12 ν / 2. COMP_PROJECT: max(γ̂1, 0), max(γ̂2, 0) (nan stays nan).
+    |γ̂̇1 + k11 γ̂1| <= k12 ν / 2; with ``dz`` = δ > 0 (``deadzone``, R-14) both
+    estimates only leak while |σ| < δ (the dead-zone modification of robust adaptive
+    control: no drift on a σ that is measurement noise). COMP_PROJECT: max(γ̂1, 0), max(γ̂2, 0) (nan stays nan).
     """
     m = out.shape[1]
     if mode == COMP_PROJECT:
@@ -385,6 +387,9 @@ def compensation_eval(mode, tau_h, sigma, F, alpha, g1, g2, bnd, k11, k12, k21, 
             a = tau_h[j] - g2[j] * rt
             out[0, j] = (g1[j] + 1.0) * a
             out[1, j] = a
+        elif s < dz and -s < dz:                          # the dead zone (R-14)
+            out[0, j] = -k11 * g1[j]
+            out[1, j] = -k21 * g2[j]
         else:
             if nu == math.inf:
                 out[0, j] = -k11 * g1[j] - k12 * F[j] * s * alpha[j]

@@ -164,7 +164,8 @@ class FaultCompensationParams(Params):
     """Gains of eqs. 38-42 (Table 3: k11 = 0.1, k12 = 50, k21 = 0.1, k22 = 20,
     γ̂1(0) = γ̂2(0) = 0). ``boundary_floor`` >= 0 (A-6; 0 = paper) and ``enabled``
     (False: τγ = τh and the estimates are frozen). ``rate_bound`` ν (R-13): the
-    gradient x = F σ α of eq. 41 becomes x / (1 + (x/ν)²); inf = the paper's law."""
+    gradient x = F σ α of eq. 41 becomes x / (1 + (x/ν)²); inf = the paper's law.
+    ``deadzone`` δ (R-14): no adaptation (leakage only) while |σ| < δ; 0 = the paper's."""
 
     k11: float = param(0.1, check=positive, unit="1/s", doc="leakage of γ̂1 (eq. 41)")
     k12: float = param(50.0, check=positive, doc="γ̂1 adaptation gain (eq. 41)")
@@ -178,6 +179,9 @@ class FaultCompensationParams(Params):
     rate_bound: float = param(math.inf, check=Range(lo=0.0, lo_open=True, inf_ok=True),
                               doc="ν of the normalised γ̂1 law, |γ̂̇1 + k11 γ̂1| <= k12 ν / 2 "
                                   "(R-13); inf = the paper's law")
+    deadzone: float = param(0.0, check=nonnegative,
+                            doc="δ of the adaptation's dead zone: while |σ| < δ, γ̂̇1 = "
+                                "−k11 γ̂1 and γ̂̇2 = −k21 γ̂2 (R-14); 0 = the paper's law")
 
 
 # ------------------------------------------------------------------------- actuators

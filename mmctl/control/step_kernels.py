@@ -84,9 +84,9 @@ LR_PA = common_slots(_LEARNERS[1:], "pa")[0]            # actor-critic kinds onl
 #: memory is (diag (1, m, D_SIZE), unused, ist, [fst | ref (m)])
 LR_IAC = 0
 ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = range(5)
-# compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor, ν], int [enabled]
-CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU = slots(_cp.FaultCompensationParams)(
-    "k11", "k12", "k21", "k22", "boundary_floor", "rate_bound")
+# compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor, ν, δ], int [enabled]
+CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU, CP_DZ = slots(_cp.FaultCompensationParams)(
+    "k11", "k12", "k21", "k22", "boundary_floor", "rate_bound", "deadzone")
 (ICP_ENABLED,) = islots(_cp.FaultCompensationParams)("enabled")
 # controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
 ICT_EFFORT = 0
@@ -198,7 +198,7 @@ def controller_calc(t, qp, sfs, sfi, bss, bsi, lrs, lri, cps, cpi, cti, q, dq, q
                           cps[CP_K11], cps[CP_K12], cps[CP_K21], W[CW_TAUG:CW_TAUG + 2])
         compensation_eval(COMP_DERIVATIVES, tau_h, sigma, F, W[CW_ALPHA], X[CX_G1], X[CX_G2],
                           bnd, cps[CP_K11], cps[CP_K12], cps[CP_K21], XD[CX_G1:CX_G1 + 2],
-                          cps[CP_NU])
+                          cps[CP_NU], cps[CP_DZ])
     else:
         for j in range(m):
             tau_g[j] = tau_h[j]

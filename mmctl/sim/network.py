@@ -92,11 +92,18 @@ def sensor_arrays(cfg, dt: float, m: int) -> dict:
     F[nk.SF_RES] = 0.0 if cfg.counts_per_rev is None else 2.0 * math.pi / cfg.counts_per_rev
     F[nk.SF_QN] = cfg.q_noise
     F[nk.SF_DQN] = cfg.dq_noise
-    diff = cfg.velocity == "differentiated"
-    F[nk.SF_A] = math.exp(-2.0 * math.pi * cfg.velocity_cutoff * dt) if diff else 0.0
+    law = {"measured": nk.VEL_MEASURED, "differentiated": nk.VEL_DIFFERENTIATED,
+           "observer": nk.VEL_OBSERVER}[cfg.velocity]
+    if law == nk.VEL_DIFFERENTIATED:
+        F[nk.SF_A] = math.exp(-2.0 * math.pi * cfg.velocity_cutoff * dt)
+    elif law == nk.VEL_OBSERVER:          # e^(A dt), A = [[-2w, 1], [-w^2, 0]]: (A + w I)^2 = 0
+        w = 2.0 * math.pi * cfg.velocity_cutoff
+        ex = math.exp(-w * dt)
+        F[nk.SF_P11], F[nk.SF_P12] = ex * (1.0 - w * dt), ex * dt
+        F[nk.SF_P21], F[nk.SF_P22] = -ex * w * w * dt, ex * (1.0 + w * dt)
     I = np.zeros(nk.SI_SIZE, dtype=np.int64)
     I[nk.SI_ACTIVE] = 1
-    I[nk.SI_DIFF] = int(diff)
+    I[nk.SI_DIFF] = law
     I[nk.SI_SEED] = int(cfg.seed)
     return {"SENF": F, "SENI": I, "SENX": np.zeros((nk.SX_ROWS, m))}
 

@@ -26,7 +26,9 @@ before. The model and its equations: ``docs/networks.md``; the kernels:
     q_noise = 0.0                  # rad, std of the additive noise on q (before quantising)
     dq_noise = 0.0                 # rad/s, std of the additive noise on q̇ (measured only)
     velocity = "measured"          # | "differentiated": filtered finite difference of q
-    velocity_cutoff = 50.0         # Hz, the first-order low-pass of the differentiated q̇
+                                   # | "observer": a second-order kinematic observer of q
+    velocity_cutoff = 50.0         # Hz, the differentiated q̇'s first-order low-pass, or
+                                   #   the observer's (critically damped) double pole
     seed = 0
 """
 from __future__ import annotations
@@ -42,7 +44,7 @@ __all__ = ["NetworkConfig", "SensorsConfig", "EdgeOverride", "NETWORK_KEYS", "SE
            "LOSS_MODELS", "VELOCITY_MODES", "check_network_cross"]
 
 LOSS_MODELS = ("bernoulli", "gilbert_elliott")
-VELOCITY_MODES = ("measured", "differentiated")
+VELOCITY_MODES = ("measured", "differentiated", "observer")
 
 _NONNEG = sc.Number(lo=0.0)
 _RATE = sc.Number(lo=0.0, hi=1.0)
@@ -148,18 +150,19 @@ class SensorsConfig:
     seed: int = 0
 
     def __post_init__(self):
-        if self.velocity == "differentiated":
+        if self.velocity != "measured":
             if self.velocity_cutoff is None:
-                raise ScenarioError("[sensors] velocity = \"differentiated\": needs "
-                                    "velocity_cutoff (Hz, the low-pass of the finite "
-                                    "difference)")
+                raise ScenarioError(f"[sensors] velocity = \"{self.velocity}\": needs "
+                                    f"velocity_cutoff (Hz, the bandwidth of the q̇ "
+                                    f"estimated from the measured q)")
             if self.dq_noise != 0.0:
                 raise ScenarioError(f"[sensors] dq_noise = {toml_repr(self.dq_noise)}: no "
-                                    f"effect with velocity = \"differentiated\" (q̇ is derived "
-                                    f"from the measured q; use q_noise)")
+                                    f"effect with velocity = \"{self.velocity}\" (q̇ is "
+                                    f"estimated from the measured q; use q_noise)")
         elif self.velocity_cutoff is not None:
             raise ScenarioError(f"[sensors] velocity_cutoff = {toml_repr(self.velocity_cutoff)}"
-                                f": acts only with velocity = \"differentiated\"")
+                                f": acts only with velocity = \"differentiated\" or "
+                                f"\"observer\"")
 
 
 def period_steps(period: float | None, dt: float) -> int:

@@ -12,7 +12,9 @@ Cost: O(edges) a step, memory O(edges x ring length).
 
 :func:`sensors_measure` turns the true q, q̇ into what the controller measures: additive
 Gaussian noise, encoder quantisation, and either a noisy measured q̇ or the filtered
-finite difference of the measured q (first-order low-pass, exact ZOH discretisation).
+finite difference of the measured q (first-order low-pass, exact ZOH discretisation), or
+the velocity of a second-order kinematic observer of the measured q (a critically damped
+double pole at the cutoff, exact ZOH discretisation).
 
 Every random number is a counter-based draw, a function of (seed, edge or joint, step,
 stream) through splitmix64 (:func:`uniform`): the results do not depend on the order of
@@ -31,7 +33,7 @@ Layouts (built by :mod:`mmctl.sim.network`):
 * ``NRING`` (E, R, 2 N): the messages in flight (q̂ then v);
 * sensor floats ``SF`` (``SF_*``), ints ``SI`` (``SI_*``), state ``SX`` (4, m): the true
   q, q̇ of the step (restored after the controller), the previous measured q and the
-  filter's output.
+  filter's output (the observer: its q̂ and q̇̂).
 """
 from __future__ import annotations
 
@@ -58,9 +60,11 @@ LOSS_BERNOULLI, LOSS_GE = 0, 1
 ST_LOSS, ST_JITTER, ST_GE = 0, 1, 2
 # ---- sensors
 SF_RES, SF_QN, SF_DQN, SF_A = range(4)            # rad per count (0: none), stds, e^(-wc dt)
-SF_SIZE = 4
-SI_ACTIVE, SI_DIFF, SI_STARTED, SI_SEED = range(4)
+SF_P11, SF_P12, SF_P21, SF_P22 = range(4, 8)      # the velocity observer's e^(A dt)
+SF_SIZE = 8
+SI_ACTIVE, SI_DIFF, SI_STARTED, SI_SEED = range(4)    # SI_DIFF: the velocity law VEL_*
 SI_SIZE = 4
+VEL_MEASURED, VEL_DIFFERENTIATED, VEL_OBSERVER = range(3)
 SX_Q, SX_DQ, SX_QPREV, SX_Y = range(4)
 SX_ROWS = 4
 
@@ -189,7 +193,7 @@ def sensors_measure(k, dt, SF, SI, SX, q, dq):
     res = SF[SF_RES]
     qn = SF[SF_QN]
     dqn = SF[SF_DQN]
-    diff = SI[SI_DIFF] != 0
+    law = SI[SI_DIFF]
     a = SF[SF_A]
     started = SI[SI_STARTED] != 0
     for j in range(m):
@@ -200,7 +204,16 @@ def sensors_measure(k, dt, SF, SI, SX, q, dq):
             qm += qn * gauss(seed, j, k, 0)
         if res > 0.0:
             qm = res * math.floor(qm / res + 0.5)
-        if diff:
+        if law == VEL_OBSERVER:                     # x̂' = A x̂ + B q_m, ZOH (docs/networks.md)
+            if not started:
+                SX[SX_QPREV, j] = qm
+                SX[SX_Y, j] = 0.0
+            x1 = SX[SX_QPREV, j]
+            x2 = SX[SX_Y, j]
+            SX[SX_QPREV, j] = SF[SF_P11] * x1 + SF[SF_P12] * x2 + (1.0 - SF[SF_P11]) * qm
+            SX[SX_Y, j] = SF[SF_P21] * x1 + SF[SF_P22] * x2 - SF[SF_P21] * qm
+            dq[j] = x2
+        elif law == VEL_DIFFERENTIATED:
             if not started:
                 SX[SX_QPREV, j] = qm
                 SX[SX_Y, j] = 0.0

@@ -38,7 +38,8 @@ __all__ = ["BUILTIN", "builtin_path", "read_toml", "shipped_scenarios", "merge_t
            "resolve_extends", "parse_set", "parse_sets", "blame_set", "EXTENDS"]
 
 #: scenarios shipped with the package (``mmctl run NAME``, ``extends = "NAME"``)
-BUILTIN = ("paper", "paper-literal", "ur5-formation", "any-arm")
+BUILTIN = ("paper", "paper-literal", "ur5-formation", "any-arm", "paper-networked",
+           "any-arm-networked")
 
 #: the top-level key naming a file's base
 EXTENDS = "extends"
