@@ -98,7 +98,7 @@ def test_paper_networked_holds_the_target_and_each_reading_is_needed():
     res = simulate(net, progress=False)
     assert res.ok, res.status
     assert res.metrics["envelope_violations"] == 0
-    assert _after_ta(res) < 0.05                                   # measured 0.0026
+    assert _after_ta(res) < 0.05                                   # measured 0.0022
     # without R-14 the adaptation drifts on the encoders' σ noise: out of the QPPC domain
     bare = simulate(net.with_overrides({"compensation": {"deadzone": 0.0}}), progress=False)
     assert not bare.ok and "QPPC" in bare.status
@@ -114,4 +114,4 @@ def test_any_arm_networked_holds_its_target(arm):
     res = simulate(s, progress=False)
     assert res.ok, res.status
     assert res.metrics["envelope_violations"] == 0
-    assert _after_ta(res) < 0.02                                   # measured 0.0053
+    assert _after_ta(res) < 0.02                                   # measured 0.0010
