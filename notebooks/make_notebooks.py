@@ -13,7 +13,7 @@ teach without being run (fixed cell ids, one source line per JSON line).
 outputs are not compared) and executes the notebooks on short horizons.
 
 Parameters the tests shorten: ``MMCTL_NB_DURATION`` (simulated seconds) overrides the
-``DURATION`` variable at the top of 02, 03, 04 and 05.
+``DURATION`` variable at the top of 02, 03, 04, 05 and 06.
 """
 from __future__ import annotations
 
@@ -893,12 +893,159 @@ show(fig)
 """),
 ]
 
+# ------------------------------------------------------------------------------ 06
+NB06 = [
+    md("title", """
+# 06 · Imperfect networks and sensors
+
+The paper's observer assumes every neighbour's state arrives at once, always; its
+controller reads exact q, q̇. Two optional scenario sections relax that
+(`docs/networks.md`): **`[network]`** puts every message of the graph through a
+delay (plus jitter), a communication period (zero-order hold) and packet loss
+(Bernoulli or Gilbert–Elliott bursts), and **`[sensors]`** quantises q to an encoder's
+counts, adds noise, and can differentiate q̇ from the counts. The controller sees only
+what arrives and what is measured; the metrics use the true state.
+
+This notebook sweeps the delay and the loss rate on `any-arm` (four UR5 arms on a
+chain, target: max |q − q_L| after Ta < 0.02 rad), draws one edge's messages on a
+timeline, and runs the realistic combination of the issue with and without the
+readings of `any-arm-networked.toml`.
+"""),
+    code("parameters", """
+import os
+
+DURATION = 15.0   # simulated seconds per run (any-arm's horizon; past Ta = 5 s)
+DURATION = float(os.environ.get("MMCTL_NB_DURATION", DURATION))   # the tests shorten it
+"""),
+    code("imports", """
+import numpy as np
+from matplotlib.figure import Figure
+
+from mmctl import Controller, load_scenario, simulate
+from mmctl.sim.network import Network
+
+""" + SHOW),
+    code("scenario", """
+base = load_scenario("any-arm")
+Ta = base.qppc.Ta
+TARGET = 0.02                       # rad, max |q - q_L| after Ta (issue 20)
+
+
+def after_ta(overrides):
+    \"\"\"One run of any-arm with the given sections: (status, error after Ta, counts).\"\"\"
+    res = simulate(base.with_overrides(overrides), duration=DURATION, progress=False)
+    m = res.metrics
+    err = m["max_abs_tracking_error_after_Ta"]["overall"] if res.ok else float("nan")
+    return res.status, err, m.get("network")
+
+
+status, ideal, _ = after_ta({})
+print(f"{base.name}: {len(base.formation.arms)} x {base.formation.arms[0]}, "
+      f"{DURATION:g} s, ideal network: {status}, error after Ta {ideal:.2e} rad")
+"""),
+    md("sweep-md", """
+## The error against the delay and against the loss rate
+
+Each axis alone: a constant delay on every edge (messages every step), then Bernoulli
+loss (no delay). A lost message leaves the receiver holding the last one it got.
+"""),
+    code("sweep", """
+delays = [0.0, 0.01, 0.03, 0.1, 0.3]            # s
+losses = [0.0, 0.2, 0.5, 0.8, 0.95]             # rate
+by_delay = [after_ta({"network": {"delay": d}}) for d in delays]
+by_loss = [after_ta({"network": {"loss": p, "seed": 1}}) for p in losses]
+for d, (st, e, c) in zip(delays, by_delay):
+    print(f"delay {1e3 * d:5.0f} ms: {st:>4}  error {e:.2e} rad")
+for p, (st, e, c) in zip(losses, by_loss):
+    print(f"loss {100 * p:5.1f} %: {st:>4}  error {e:.2e} rad  "
+          f"(lost {c['lost']} of {c['sent']} messages)")
+
+fig = Figure(figsize=(10, 4), layout="constrained")
+ax1, ax2 = fig.subplots(1, 2, sharey=True)
+ax1.semilogy([1e3 * d for d in delays], [e for _, e, _ in by_delay], "o-")
+ax1.set_xlabel("delay on every edge (ms)")
+ax1.set_ylabel("max |q − q_L| after Ta (rad)")
+ax2.semilogy([100 * p for p in losses], [e for _, e, _ in by_loss], "o-", color="C1")
+ax2.set_xlabel("Bernoulli loss rate (%)")
+for ax in (ax1, ax2):
+    ax.axhline(TARGET, color="C3", ls="--", lw=1, label="target 0.02 rad")
+    ax.grid(alpha=0.3, which="both")
+ax1.legend(fontsize=8)
+fig.suptitle(f"any-arm, {DURATION:g} s: each impairment alone")
+show(fig)
+"""),
+    md("timeline-md", """
+## One edge's messages on a timeline
+
+`Network` runs the engine's own network kernel between the per-robot agents
+(`Controller.agents()`): `deliver(k, messages)` returns what every agent holds at step
+k. With the realistic combination (10 ms + up to 2 ms of jitter, 5 % loss, a message
+every 10 ms), the age of what agent 2 holds from agent 1 is a sawtooth: it drops to the
+message's delay when one arrives and keeps growing when one was lost.
+"""),
+    code("timeline", """
+realistic = {"network": {"delay": 0.010, "jitter": 0.002, "loss": 0.05, "period": 0.01,
+                         "seed": 1},
+             "sensors": {"counts_per_rev": 2 ** 17, "velocity": "differentiated",
+                         "velocity_cutoff": 50.0, "seed": 2}}
+ctrl = Controller(base.with_overrides(realistic))
+agents = ctrl.agents()
+net = Network(ctrl)
+msgs = {a.id: a.initial_message() for a in agents}
+dt = ctrl.dt
+steps = int(round(0.5 / dt))
+age = np.empty(steps)
+for k in range(steps):
+    net.deliver(k, msgs)                # the messages' contents do not matter here
+    age[k] = net.age(2, 1) * dt
+t = np.arange(steps) * dt
+arrivals = np.flatnonzero(np.diff(age) < 0) + 1
+gaps = np.diff(t[arrivals])
+print(f"{len(arrivals)} messages reached agent 2 from agent 1 in 0.5 s "
+      f"(one sent every 10 ms); longest gap {1e3 * gaps.max():.0f} ms; "
+      f"counts over all edges: {net.counts}")
+
+fig = Figure(figsize=(10, 3.2), layout="constrained")
+ax = fig.subplots()
+ax.plot(1e3 * t, 1e3 * age, lw=1)
+ax.plot(1e3 * t[arrivals], 1e3 * age[arrivals], "o", ms=3, label="a message arrives")
+ax.set_xlabel("time (ms)")
+ax.set_ylabel("age of the held message (ms)")
+ax.set_title("edge 1 → 2: 10 ms + U(0, 2 ms) delay, 5 % loss, a message every 10 ms")
+ax.legend(fontsize=8)
+ax.grid(alpha=0.3)
+show(fig)
+"""),
+    md("realistic-md", """
+## The realistic combination, and the readings
+
+`any-arm-networked.toml` is `any-arm.toml` with the realistic combination and its
+readings on: the receivers bring what they hold up to their own time
+(`leader_prediction`: the leader's time-stamped sample through its known model;
+`neighbour_prediction`: q̂_j + v_j·age), and R-14 (a dead zone of the fault
+compensator's adaptation at the encoders' noise floor, `docs/reproduction.md`). The
+paper formation needs one more reading: `paper-networked.toml` (`docs/networks.md`).
+"""),
+    code("realistic", """
+status, real, counts = after_ta(realistic)
+net_file = load_scenario("any-arm-networked")
+res = simulate(net_file, duration=DURATION, progress=False)
+print(f"realistic combination on any-arm:     {status}, error after Ta {real:.2e} rad, "
+      f"messages {counts}")
+print(f"any-arm-networked.toml (readings on): {res.status}, error after Ta "
+      f"{res.metrics['max_abs_tracking_error_after_Ta']['overall']:.2e} rad")
+print(f"ideal network and sensors:            error after Ta {ideal:.2e} rad; "
+      f"target {TARGET} rad")
+"""),
+]
+
 NOTEBOOKS = {
     "01_model_validation.ipynb": NB01,
     "02_paper_reproduction.ipynb": NB02,
     "03_swap_an_arm.ipynb": NB03,
     "04_campaign.ipynb": NB04,
     "05_your_own_loop.ipynb": NB05,
+    "06_networks.ipynb": NB06,
 }
 
 

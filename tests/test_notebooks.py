@@ -54,6 +54,7 @@ DURATION_02 = 2.0
 DURATION_03 = 5.0
 DURATION_04 = 1.0
 DURATION_05 = 1.0
+DURATION_06 = 6.0           # past any-arm's Ta = 5 s
 
 
 # --------------------------------------------------------------------------- kernel
@@ -302,3 +303,29 @@ def test_05_your_own_loop(tmp_path, kernel_name, monkeypatch):
     m = re.search(r"final tracking error: rigid (\S+) rad, urdf (\S+) rad", stdout(urdf))
     assert m and all(math.isfinite(float(x)) for x in m.groups()), stdout(urdf)
     assert len(pngs(urdf)) == 1
+
+
+def test_06_networks(tmp_path, kernel_name, monkeypatch):
+    monkeypatch.setenv("MMCTL_NB_DURATION", str(DURATION_06))
+    nb = run_notebook("06_networks.ipynb", tmp_path, kernel_name)
+    assert "ideal network: ok" in stdout(cell(nb, "scenario"))
+    sweep = stdout(cell(nb, "sweep"))
+    delay = [float(x) for x in re.findall(r"delay +\d+ ms: +ok +error (\S+) rad", sweep)]
+    loss = [float(x) for x in re.findall(r"loss +[\d.]+ %: +ok +error (\S+) rad", sweep)]
+    assert len(delay) == 5 and len(loss) == 5, sweep              # every run reached its end
+    # more delay, more loss: a larger error (the held states lag more), strictly
+    assert all(a < b for a, b in zip(delay, delay[1:])), delay
+    assert all(a < b for a, b in zip(loss, loss[1:])), loss
+    assert len(pngs(cell(nb, "sweep"))) == 1
+    tl = stdout(cell(nb, "timeline"))
+    m = re.search(r"(\d+) messages reached agent 2 from agent 1 in 0.5 s .*longest gap (\d+) ms",
+                  tl)
+    assert m, tl
+    arrived, gap = int(m.group(1)), int(m.group(2))
+    assert 35 <= arrived <= 50 and gap >= 10, tl          # 50 sent, 5 % lost; 10 ms apart
+    assert len(pngs(cell(nb, "timeline"))) == 1
+    real = stdout(cell(nb, "realistic"))
+    a = float(re.search(r"realistic combination on any-arm: +ok, error after Ta (\S+)", real)[1])
+    b = float(re.search(r"any-arm-networked.toml \(readings on\): ok, error after Ta (\S+)",
+                        real)[1])
+    assert b < a < 0.02, real                              # the readings help; both hold
