@@ -21,6 +21,16 @@ looks inside one.
   logs the ones the results format names;
 * ``memory``: arrays the kernel updates in place that are not integrated (the
   learner's IRL window); passed to the kernel as they are.
+
+A segment's slots that are not declared parameters (codes, sizes, state rows, a
+workspace's rows, a law's enumeration) are named by a :class:`Layout`: the order is
+written once, as a tuple of names, and a kernel module reads the numbers by name::
+
+    ISF = Layout("surface int", ("kind", "uses_qppc", "case_qppc"))
+    ISF_KIND, ISF_USES_QPPC, ISF_CASE_QPPC = ISF("kind", "uses_qppc", "case_qppc")
+
+(plain int globals: compile-time constants for numba; unpacked by name, so a
+reordering of the declaration moves every reader with it).
 """
 from __future__ import annotations
 
@@ -28,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["KernelData", "Arena", "pack", "ipack"]
+__all__ = ["KernelData", "Arena", "Layout", "pack", "ipack"]
 
 _EMPTY_F = np.zeros(0)
 _EMPTY_I = np.zeros(0, dtype=np.int64)
@@ -88,3 +98,49 @@ class Arena:
 
     def array(self, pad: int = 1) -> np.ndarray:
         return np.concatenate(self.parts + [np.zeros(pad, dtype=self.dtype)])
+
+
+class Layout:
+    """Named slots, rows or codes whose order is declared once (see the module
+    docstring). ``entries``: names, or ``(name, count)`` for a block of ``count``
+    consecutive rows (the next name starts after it); ``start``: the first index.
+    ``L.name`` / ``L("a", "b")``: the index (indices) by name; ``L.size``: one past
+    the last index; ``L.span("name")``: (first, count); ``L.names``: the names in
+    order."""
+
+    def __init__(self, owner: str, entries, start: int = 0):
+        self._owner = owner
+        index, counts, at = {}, {}, int(start)
+        for e in entries:
+            name, count = (e, 1) if isinstance(e, str) else (str(e[0]), int(e[1]))
+            if name in index:
+                raise ValueError(f"Layout {owner}: {name!r} is declared twice")
+            if count < 0:
+                raise ValueError(f"Layout {owner}: {name!r} has a negative count {count}")
+            index[name], counts[name] = at, count
+            at += count
+        self._index, self._counts = index, counts
+        self.names = tuple(index)
+        self.start = int(start)
+        self.size = at
+
+    def __getattr__(self, name: str) -> int:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._index[name]
+        except KeyError:
+            raise AttributeError(f"Layout {self._owner} has no {name!r} "
+                                 f"(declared: {', '.join(self.names)})") from None
+
+    def __call__(self, *names: str) -> tuple[int, ...]:
+        return tuple(getattr(self, n) for n in names)
+
+    def span(self, name: str) -> tuple[int, int]:
+        return getattr(self, name), self._counts[name]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __repr__(self) -> str:
+        return f"Layout({self._owner}: {', '.join(f'{n}={i}' for n, i in self._index.items())})"

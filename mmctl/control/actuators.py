@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._kdata import KernelData, pack
+from .._kdata import KernelData, ipack, pack
 from .._params import ipack_params
 from ..errors import ParameterError
 from . import step_kernels as _cs
@@ -55,27 +55,31 @@ class Actuators:
               ) -> tuple[np.ndarray, np.ndarray]:
         """(limited τ, side (+1 / −1: cut upwards / downwards, 0 free)) of a command
         (n, N); ``ff`` (n, N): its feed-forward part, kept by ``mode = "scale"``. The
-        engine's own kernels (:func:`~mmctl.control.step_kernels.actuator_saturate`,
-        :func:`~mmctl.control.step_kernels.actuator_scale`) on a copy."""
+        engine's own kernel (:func:`~mmctl.control.step_kernels.actuators_limit`) on a
+        copy."""
         tau = np.asarray(tau, dtype=float)
-        if not self.saturate:
-            return tau.copy(), np.zeros_like(tau)
         n, N = tau.shape
-        out = np.ascontiguousarray(tau).reshape(-1).copy()
+        out = np.empty(n * N)
         side = np.zeros(n * N)
         kd = self.kernel_data()
-        if self.params.mode == "scale":
-            ffv = np.zeros(n * N) if ff is None else \
-                np.ascontiguousarray(np.broadcast_to(np.asarray(ff, dtype=float), tau.shape)
-                                     ).reshape(-1).copy()
-            _cs.actuator_scale(kd.prm, out, ffv, N, side)
-        else:
-            _cs.actuator_saturate(kd.prm, kd.iprm, out, side)
+        ffv = np.zeros(n * N) if ff is None else \
+            np.ascontiguousarray(np.broadcast_to(np.asarray(ff, dtype=float), tau.shape)
+                                 ).reshape(-1).copy()
+        _cs.actuators_limit(kd.prm, kd.iprm, np.ascontiguousarray(tau).reshape(-1).copy(),
+                            ffv, N, side, out)
         return out.reshape(n, N), side.reshape(n, N)
+
+    @property
+    def law(self) -> int:
+        """The law code (``mmctl.control.step_kernels.AC_LAW_*``): off unless
+        ``saturate``, else the ``mode``."""
+        return _cs.AC_LAWS.off if not self.saturate else getattr(_cs.AC_LAWS, self.params.mode)
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: int ``[saturate, antiwindup, mode]``, float ``[limit (m)]``
+        """Kernel data: int ``[saturate, antiwindup, mode, law]``, float ``[limit (m)]``
         (``mmctl.control.step_kernels.IAC_*, AC_*``: the declared int parameters,
-        :func:`~mmctl._params.ipack_params`; mode in ACTUATOR_MODES order)."""
-        return KernelData(prm=pack(self.limit), iprm=ipack_params(self.params))
+        :func:`~mmctl._params.ipack_params`, mode in ACTUATOR_MODES order, then the law
+        code :attr:`law` the kernel selects by)."""
+        return KernelData(prm=pack(self.limit),
+                          iprm=ipack(ipack_params(self.params), self.law))

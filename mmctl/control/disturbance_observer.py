@@ -24,15 +24,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
+from .. import _jit
+from . import step_kernels as _cs
 
-from .._jit import njit
-from .._kdata import KernelData, ipack
-from .._params import Params, between, pack_params, param, slots
-from ..errors import ParameterError
+# dob_advance calls step_kernels' minv_entry
+_jit.cache_depends_on(__file__, _cs.__file__)
 
-__all__ = ["DisturbanceObserverParams", "DisturbanceObserver", "DOB_K", "IDOB_ACTIVE",
-           "MAX_BANDWIDTH_DT"]
+from .._jit import njit  # noqa: E402  (after the dependency registration)
+import numpy as np  # noqa: E402
+
+from .._kdata import KernelData, Layout, ipack  # noqa: E402
+from .._params import Params, between, pack_params, param, slots  # noqa: E402
+from ..errors import ParameterError  # noqa: E402
+from .step_kernels import minv_entry  # noqa: E402
+
+__all__ = ["DisturbanceObserverParams", "DisturbanceObserver", "DOB_K", "IDOB_LAW",
+           "DOB_OFF", "DOB_ON", "MAX_BANDWIDTH_DT", "dob_correct", "dob_advance",
+           "dob_integrate"]
 
 #: the largest K dt the scenario check accepts (the Euler filter is stable below 2)
 MAX_BANDWIDTH_DT = 0.5
@@ -45,19 +53,23 @@ class DisturbanceObserverParams(Params):
                              doc="K of â = z + K q̇, ż = −K(z + K q̇ + u_eff) (R-11); 0 = off")
 
 
-# kernel-data slots: float [K] (the declared parameter), int [active]
+# kernel-data slots: float [K] (the declared parameter), int [law (DOB_OFF, DOB_ON)]
 (DOB_K,) = slots(DisturbanceObserverParams)("bandwidth")
-IDOB_ACTIVE = 0
+(IDOB_LAW,) = Layout("disturbance observer int", ("law",))("law")
+DOB_OFF, DOB_ON = Layout("disturbance observer laws", ("off", "on"))("off", "on")
 
 
 class DisturbanceObserver:
     """The observer of eq. R-11 over the formation's joints; its state is z (n, N)."""
 
-    def __init__(self, params: DisturbanceObserverParams):
+    def __init__(self, params: DisturbanceObserverParams, inner_loop: bool = True):
+        """``inner_loop``: whether the command is the computed-torque loop (R-6), the
+        only loop the observer acts on (its law is off otherwise)."""
         if not isinstance(params, DisturbanceObserverParams):
             raise ParameterError(f"DisturbanceObserver.params must be "
                                  f"DisturbanceObserverParams, got {params!r}")
         self.params = params
+        self.inner_loop = bool(inner_loop)
 
     @property
     def K(self) -> float:
@@ -81,9 +93,11 @@ class DisturbanceObserver:
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: float ``[K]`` (``DOB_K``), int ``[active]`` (``IDOB_ACTIVE``);
-        the state z is a row of the engine's integrated states."""
-        return KernelData(prm=pack_params(self.params), iprm=ipack(int(self.active)))
+        """Kernel data: float ``[K]`` (``DOB_K``), int ``[law]`` (``IDOB_LAW``: on when
+        active on the computed-torque loop); the state z is a row of the engine's
+        integrated states."""
+        on = self.active and self.inner_loop
+        return KernelData(prm=pack_params(self.params), iprm=ipack(DOB_ON if on else DOB_OFF))
 
 
 @njit
@@ -100,3 +114,45 @@ def dob_rate(seg, ahat, u_eff, out):
     K = seg[DOB_K]
     for j in range(out.shape[0]):
         out[j] = -K * (ahat[j] + u_eff[j])
+
+
+@njit
+def dob_correct(seg, iseg, z, dq, u, ahat, u_eff):
+    """The stack's command corrected by the estimate (R-11): on, â = z + K q̇ and
+    ``u_eff`` = u − â; off, ``u_eff`` = u."""
+    m = u.shape[0]
+    if iseg[IDOB_LAW] == DOB_ON:
+        dob_estimate(seg, z, dq, ahat)
+        for j in range(m):
+            u_eff[j] = u[j] - ahat[j]
+        return
+    for j in range(m):
+        u_eff[j] = u[j]
+
+
+@njit
+def dob_advance(seg, iseg, Minv, tau_u, tau_c, nsat, ahat, u_eff, zdot, n, N):
+    """The observer's rate (R-11), on: ``u_eff`` += M⁻¹ (τ_c − τ_u) where the actuators
+    limited the command ``tau_u`` to ``tau_c`` (``nsat`` > 0: a clamped command is not
+    read as a disturbance), then ż = −K (â + u_eff). Off: nothing."""
+    if iseg[IDOB_LAW] != DOB_ON:
+        return
+    if nsat > 0:
+        for i in range(n):
+            for a in range(N):
+                j = i * N + a
+                acc = 0.0
+                for b in range(N):
+                    jb = i * N + b
+                    acc += minv_entry(Minv, j, jb, a, b, N) * (tau_c[jb] - tau_u[jb])
+                u_eff[j] += acc
+    dob_rate(seg, ahat, u_eff, zdot)
+
+
+@njit
+def dob_integrate(iseg, dt, z, zdot):
+    """Explicit Euler of z over one period (on; off: z is left as it is)."""
+    if iseg[IDOB_LAW] != DOB_ON:
+        return
+    for j in range(z.shape[0]):
+        z[j] = z[j] + dt * zdot[j]

@@ -14,14 +14,28 @@ constant-gravity mode G is a constant, computed once; otherwise it is re-evaluat
 every step (:meth:`FeedForward.torque`)."""
 from __future__ import annotations
 
-import numpy as np
+from .. import _jit
+from . import step_kernels as _cs
 
-from .._kdata import KernelData, ipack
-from ..errors import ParameterError
+# the kernels below call step_kernels' mass_times / minv_entry
+_jit.cache_depends_on(__file__, _cs.__file__)
 
-__all__ = ["FeedForward", "FEEDFORWARD_KINDS"]
+from .._jit import njit  # noqa: E402  (after the dependency registration)
+import numpy as np  # noqa: E402
+
+from .._kdata import KernelData, Layout, ipack  # noqa: E402
+from ..errors import ParameterError  # noqa: E402
+from .step_kernels import mass_times, minv_entry  # noqa: E402
+
+__all__ = ["FeedForward", "FEEDFORWARD_KINDS", "feedforward_ht", "feedforward_apply",
+           "IFF_LAW", "FF_NONE", "FF_GRAVITY", "FF_NONLINEAR", "FF_INVERSE_DYNAMICS"]
 
 FEEDFORWARD_KINDS = ("none", "gravity", "nonlinear", "inverse_dynamics")
+#: the kernel's law codes, one per kind (FEEDFORWARD_KINDS order)
+FF_LAWS = Layout("feed-forward laws", FEEDFORWARD_KINDS)
+FF_NONE, FF_GRAVITY, FF_NONLINEAR, FF_INVERSE_DYNAMICS = FF_LAWS(*FEEDFORWARD_KINDS)
+#: kernel-data slots: int [law]
+(IFF_LAW,) = Layout("feed-forward int", ("law",))("law")
 
 
 class FeedForward:
@@ -58,7 +72,46 @@ class FeedForward:
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
-        """Kernel data: ``[active, kind]`` (``mmctl.control.step_kernels.IFF_*``, kinds
-        ``FF_*`` in FEEDFORWARD_KINDS order); the torque row itself is the engine's
-        signal."""
-        return KernelData(iprm=ipack(int(self.active), FEEDFORWARD_KINDS.index(self.kind)))
+        """Kernel data: int ``[law]`` (``IFF_LAW``: the kind's code ``FF_*``, in
+        FEEDFORWARD_KINDS order); the torque row itself is the engine's signal."""
+        return KernelData(iprm=ipack(getattr(FF_LAWS, self.kind)))
+
+
+@njit
+def feedforward_ht(iseg, Minv, Ht, n, N):
+    """The input gain the controller designs for (eq. 3): the diagonal of M⁻¹, or 1
+    for the computed-torque loop (R-6: the stack designs q̈)."""
+    if iseg[IFF_LAW] == FF_INVERSE_DYNAMICS:
+        for j in range(n * N):
+            Ht[j] = 1.0
+        return
+    for i in range(n):
+        for a in range(N):
+            j = i * N + a
+            Ht[j] = minv_entry(Minv, j, j, a, a, N)
+
+
+@njit
+def feedforward_apply(iseg, Minv, u, ff, out, n, N):
+    """The command ``out`` from the controller's output ``u`` (m,) and the model row
+    ``ff`` by the kind's law: none, out = u (the paper); gravity / nonlinear,
+    out = u + ff (R-1); inverse dynamics, out = M(q) u + ff (R-6: ff = C q̇ + G, M u
+    by a Cholesky solve on each arm's M⁻¹ block)."""
+    law = iseg[IFF_LAW]
+    m = n * N
+    if law == FF_INVERSE_DYNAMICS:
+        blk = np.empty((N, N))
+        scr = np.empty((N, N))
+        for i in range(n):
+            for a in range(N):
+                for b in range(N):
+                    blk[a, b] = minv_entry(Minv, i * N + a, i * N + b, a, b, N)
+            mass_times(blk, u[i * N:(i + 1) * N], out[i * N:(i + 1) * N], scr)
+        for j in range(m):
+            out[j] += ff[j]
+    elif law == FF_NONE:
+        for j in range(m):
+            out[j] = u[j]
+    else:
+        for j in range(m):
+            out[j] = u[j] + ff[j]

@@ -39,6 +39,7 @@ _jit.cache_depends_on(__file__, _ck.__file__, _irl.__file__, _iac.__file__, _cp.
                       _lp.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._kdata import Layout  # noqa: E402
 from .._params import common_slots, islots, option_codes, slots  # noqa: E402
 from .irl_kernels import LEARN_ACTOR_CRITIC, LEARN_IAC, learner_update  # noqa: E402
 from .kernels import (BASIS_FEATURES, BASIS_GRAD_SIGMA, COMP_COMMAND,  # noqa: E402
@@ -48,7 +49,8 @@ from .kernels import (BASIS_FEATURES, BASIS_GRAD_SIGMA, COMP_COMMAND,  # noqa: E
 
 __all__ = [
     "surface_calc", "controller_calc", "controller_integrate", "faults_calc",
-    "actuator_saturate", "actuator_scale", "controller_antiwindup", "mass_times",
+    "actuator_saturate", "actuator_scale", "actuators_limit", "actuators_windup",
+    "controller_antiwindup", "mass_times", "minv_entry",
     "CW_ROWS", "CX_ROWS", "CTRL_OK", "CTRL_QPPC_DOMAIN", "CTRL_SURFACE_DOMAIN",
 ]
 
@@ -90,14 +92,16 @@ CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU = slots(_cp.FaultCompensationPar
 (ICP_ENABLED,) = islots(_cp.FaultCompensationParams)("enabled")
 # controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
 ICT_EFFORT = 0
-# feed-forward (mmctl.control.feedforward):  int [active, kind (FF_*)]
-IFF_ACTIVE, IFF_KIND = range(2)
-FF_NONE, FF_GRAVITY, FF_NONLINEAR, FF_INVERSE_DYNAMICS = range(4)
+# feed-forward (mmctl.control.feedforward):  its own kernels and slots (IFF_LAW, FF_*)
 # actuators (mmctl.control.actuators):        int [saturate, anti-windup, mode];
 #                                            float [limit (m)]
+#                                            then [law (AC_LAW_*: off, clamp, scale)]
 IAC_SATURATE, IAC_ANTIWINDUP, IAC_MODE = islots(_cp.ActuatorParams)("saturate", "antiwindup",
                                                                    "mode")
+IAC_LAW = islots(_cp.ActuatorParams).size
 AC_MODE_CLAMP, AC_MODE_SCALE = option_codes(_cp.ActuatorParams, "mode")("clamp", "scale")
+AC_LAWS = Layout("actuator laws", ("off",) + _cp.ACTUATOR_MODES)
+AC_LAW_OFF, AC_LAW_CLAMP, AC_LAW_SCALE = AC_LAWS("off", "clamp", "scale")
 AC_LIMIT = 0
 # faults (mmctl.control.faults.ActuatorFaults): int [count]; float per fault
 #                                            [Phi, bias, amp, omega, onset, mask (m)]
@@ -335,6 +339,43 @@ def controller_antiwindup(sat, XD, TH, KW):
             XD[CX_G2, j] = 0.0
         for c in range(KW):
             theta_dot[j, c] = 0.0
+
+
+@njit
+def minv_entry(Minv, j, jb, a, b, N):
+    """M⁻¹ entry (j, jb) of one arm (flat indices j = i N + a, jb = i N + b) from the
+    upper triangle: ``Minv`` is the dense (nv, nv) matrix or the stacked blocks (nv, N)."""
+    if Minv.shape[1] == N:                                      # per-arm blocks
+        if b >= a:
+            return Minv[j, b]
+        return Minv[jb, a]
+    if jb >= j:
+        return Minv[j, jb]
+    return Minv[jb, j]
+
+
+@njit
+def actuators_limit(seg, iseg, tau_u, ff, N, sat, tau_c):
+    """The actuators' effort limits by their own law (``IAC_LAW``: off, clamp, scale;
+    R-7, R-12): ``tau_c`` = the limited command ``tau_u`` (m,) (``ff``: its
+    feed-forward part, kept by the scale law), ``sat`` the saturation side. Returns
+    the number of limited joints (0 when off)."""
+    for j in range(tau_c.shape[0]):
+        tau_c[j] = tau_u[j]
+    law = iseg[IAC_LAW]
+    if law == AC_LAW_CLAMP:
+        return actuator_saturate(seg, iseg, tau_c, sat)
+    if law == AC_LAW_SCALE:
+        return actuator_scale(seg, tau_c, ff, N, sat)
+    return 0
+
+
+@njit
+def actuators_windup(iseg, sat, nsat, XD, TH, KW):
+    """The actuators' anti-windup (``[actuators] antiwindup``): the controller's
+    conditional integration (:func:`controller_antiwindup`) on the limited joints."""
+    if nsat > 0 and iseg[IAC_ANTIWINDUP] != 0:
+        controller_antiwindup(sat, XD, TH, KW)
 
 
 @njit

@@ -2,11 +2,18 @@
 
 :func:`control_output` computes one period's command from the measured q, q̇ and the
 nominal model's M⁻¹(q): the leader and the distributed observer's rates (eqs. 6-8),
-the diagonal Ht of M⁻¹ (eq. 3), the controller (QPPC, sliding surface, basis, learner,
-fault compensation: :func:`mmctl.control.step_kernels.controller_calc`), the
-feed-forward (gravity / nonlinear rows from Pinocchio, or the computed-torque law
-M u + C q̇ + G with the disturbance observer's â, R-6/R-11), the effort limits and the
-anti-windup (R-7, R-12). :func:`control_advance` then integrates the controller's own
+the input gain Ht (eq. 3: the diagonal of M⁻¹, or 1 for the computed-torque loop;
+:func:`mmctl.control.feedforward.feedforward_ht`), the controller (QPPC, sliding
+surface, basis, learner, fault compensation:
+:func:`mmctl.control.step_kernels.controller_calc`), the disturbance observer's
+correction u − â (R-11, :func:`mmctl.control.disturbance_observer.dob_correct`), the
+feed-forward (:func:`mmctl.control.feedforward.feedforward_apply`: none, + the
+gravity / nonlinear row from Pinocchio, or the computed-torque law M u + C q̇ + G,
+R-1/R-6), the effort limits and the anti-windup
+(:func:`mmctl.control.step_kernels.actuators_limit`, ``actuators_windup``: R-7,
+R-12) and the disturbance observer's rate (``dob_advance``). Each of these is a
+component's kernel called unconditionally on its own segment; it selects its own
+law (a no-op law when the component is off) from its own int segment. :func:`control_advance` then integrates the controller's own
 states over the period (observer, disturbance observer, surface integral, θ̂, γ̂1, γ̂2:
 explicit Euler, γ̂ projected onto >= 0).
 
@@ -25,6 +32,7 @@ import math
 
 from .. import _jit
 from ..control import disturbance_observer as _dob
+from ..control import feedforward as _ff
 from ..control import iac_kernels as _iac
 from ..control import irl_kernels as _irl
 from ..control import kernels as _ck
@@ -34,20 +42,21 @@ from . import layout as _layout
 
 # this module's machine code embeds the kernels below: recompile when any changes
 _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk.__file__,
-                      _iac.__file__, _dob.__file__, _layout.__file__)
+                      _iac.__file__, _dob.__file__, _ff.__file__, _layout.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
-import numpy as np  # noqa: E402
-from ..control.disturbance_observer import dob_estimate, dob_rate  # noqa: E402
-from ..control.step_kernels import (actuator_saturate, actuator_scale,  # noqa: E402
-                                    controller_antiwindup, controller_calc,
-                                    controller_integrate, mass_times)
+from ..control.disturbance_observer import (dob_advance, dob_correct,  # noqa: E402
+                                            dob_integrate)
+from ..control.feedforward import feedforward_apply, feedforward_ht  # noqa: E402
+from ..control.step_kernels import (actuators_limit, actuators_windup,  # noqa: E402
+                                    controller_calc, controller_integrate)
+from ..control.step_kernels import minv_entry as _minv  # noqa: E402,F401 (sim.kernels)
 from ..multiagent.kernels import leader_calc, observer_step  # noqa: E402
 from .layout import (BAD_INPUT, C_ACT, C_BASIS, C_COMP, C_CTRL, C_DOB,  # noqa: E402
                      C_FF, C_LEADER, C_LEARNER, C_OBSERVER, C_QPPC, C_SURFACE, H_BAD,
                      H_KW, H_N, H_NJ, H_STEPS, H_TABLE, I_BETA, I_ENV, I_LEADER,
                      NON_FINITE, OK, P_DT, QPPC_DOMAIN, S_AHAT, S_FF, S_HT, S_SAT,
-                     S_SCRATCH, S_TAUA, S_TAUC, S_TSAT, S_UEFF, SURFACE_DOMAIN, X_CTRL,
+                     S_SCRATCH, S_TAUC, S_TAUU, S_TSAT, S_UEFF, SURFACE_DOMAIN, X_CTRL,
                      X_DOB, X_DQ, X_OBS, X_Q)
 
 
@@ -64,29 +73,9 @@ def _iseg(IP, c):
 
 
 @njit
-def _minv(Minv, j, jb, a, b, N):
-    """M⁻¹ entry (j, jb) of one arm (flat indices j = i N + a, jb = i N + b) from the
-    upper triangle: ``Minv`` is the dense (nv, nv) matrix or the stacked blocks (nv, N)."""
-    if Minv.shape[1] == N:                                      # per-arm blocks
-        if b >= a:
-            return Minv[j, b]
-        return Minv[jb, a]
-    if jb >= j:
-        return Minv[j, jb]
-    return Minv[jb, j]
-
-
-@njit
 def leader_view(S, N):
     """The leader signal (4, N: q_L, v_0, h_0, ḣ_0) in the scratch rows of ``S``."""
     return S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
-
-
-@njit
-def _dob_on(IP):
-    ffi = _iseg(IP, C_FF)
-    ff_id = ffi[_cs.IFF_ACTIVE] != 0 and ffi[_cs.IFF_KIND] == _cs.FF_INVERSE_DYNAMICS
-    return ff_id and _iseg(IP, C_DOB)[_dob.IDOB_ACTIVE] != 0
 
 
 @njit
@@ -95,17 +84,21 @@ def control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr):
     before any actuator fault), the controller's state rates into ``XD`` / ``TH``, the
     leader signal into the scratch rows of ``S``. ``nbr``: the neighbours' observer
     states of a per-agent controller (``observer_agent_calc``), (0, N) otherwise. Returns (code, β, envelope); on a
-    domain error ``IP[H_BAD]`` holds the flat index. ``S[S_TAUA]`` is left as scratch."""
+    domain error ``IP[H_BAD]`` holds the flat index. ``S[S_TAUA]`` is left as scratch.
+
+    A sequence of component calls, each on its own segment, each selecting its own
+    law from its own data (no branch here on a component's kind or flags): leader,
+    observer, the feed-forward's input gain Ht, the controller, the disturbance
+    observer's correction, the feed-forward's command, the actuators' limits and
+    anti-windup, the disturbance observer's rate."""
     n = IP[H_N]
     N = IP[H_NJ]
-    m = n * N
     dt = P[P_DT]
     t = k * dt
     q = X[X_Q]
     dq = X[X_DQ]
     Ht = S[S_HT]
     ffi = _iseg(IP, C_FF)
-    ff_id = ffi[_cs.IFF_ACTIVE] != 0 and ffi[_cs.IFF_KIND] == _cs.FF_INVERSE_DYNAMICS
 
     # ---- leader and observer (eqs. 6-8)
     lead = leader_view(S, N)
@@ -114,14 +107,7 @@ def control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr):
                   X[X_OBS].reshape((n, N)), X[X_OBS + 1].reshape((n, N)),
                   X[X_OBS + 2].reshape((n, N)), nbr, lead, XD[X_OBS].reshape((n, N)),
                   XD[X_OBS + 1].reshape((n, N)), XD[X_OBS + 2].reshape((n, N)))
-    if ff_id:                                                   # computed torque: the
-        for j in range(m):                                      # stack designs q̈ (R-6)
-            Ht[j] = 1.0
-    else:
-        for i in range(n):
-            for a in range(N):
-                j = i * N + a
-                Ht[j] = _minv(Minv, j, j, a, a, N)              # eq. 3 diagonal
+    feedforward_ht(ffi, Minv, Ht, n, N)                         # eq. 3 diagonal, or 1 (R-6)
 
     # ---- the controller (QPPC, surface, basis, learner, compensation)
     code, bad, beta, env = controller_calc(
@@ -133,72 +119,32 @@ def control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr):
     if code != _cs.CTRL_OK:
         IP[H_BAD] = bad
         return (QPPC_DOMAIN if code == _cs.CTRL_QPPC_DOMAIN else SURFACE_DOMAIN), beta, env
-    tau_g = W[_cs.CW_TAUG]
 
-    # ---- command (+ feed-forward), effort limits
-    tau_c = S[S_TAUC]
-    tau_a = S[S_TAUA]
-    dob_on = ff_id and _iseg(IP, C_DOB)[_dob.IDOB_ACTIVE] != 0
-    if ff_id:                                                   # τ = M(q) u + C q̇ + G
-        u = tau_g
-        if dob_on:                                              # u − â (R-11)
-            ahat = S[S_AHAT]
-            u = S[S_UEFF]
-            dob_estimate(_seg(P, IP, C_DOB), X[X_DOB], dq, ahat)
-            for j in range(m):
-                u[j] = tau_g[j] - ahat[j]
-        blk = np.empty((N, N))
-        scr = np.empty((N, N))
-        for i in range(n):
-            for a in range(N):
-                for b in range(N):
-                    blk[a, b] = _minv(Minv, i * N + a, i * N + b, a, b, N)
-            mass_times(blk, u[i * N:(i + 1) * N], tau_c[i * N:(i + 1) * N], scr)
-        for j in range(m):
-            tau_c[j] += S[S_FF, j]
-    elif ffi[_cs.IFF_ACTIVE] != 0:
-        for j in range(m):
-            tau_c[j] = tau_g[j] + S[S_FF, j]
-    else:
-        for j in range(m):
-            tau_c[j] = tau_g[j]
+    # ---- command: disturbance-observer correction, feed-forward, effort limits
+    dobs = _seg(P, IP, C_DOB)
+    dobi = _iseg(IP, C_DOB)
+    dob_correct(dobs, dobi, X[X_DOB], dq, W[_cs.CW_TAUG], S[S_AHAT], S[S_UEFF])   # R-11
+    feedforward_apply(ffi, Minv, S[S_UEFF], S[S_FF], S[S_TAUU], n, N)          # R-1, R-6
+    sat = S[S_SAT]
     aci = _iseg(IP, C_ACT)
-    if aci[_cs.IAC_SATURATE] != 0:                              # effort limits (R-7)
-        sat = S[S_SAT]
-        if dob_on:                                              # the unclamped command
-            for j in range(m):
-                tau_a[j] = tau_c[j]
-        if aci[_cs.IAC_MODE] == _cs.AC_MODE_SCALE:
-            nsat = actuator_scale(_seg(P, IP, C_ACT), tau_c, S[S_FF], N, sat)
-        else:
-            nsat = actuator_saturate(_seg(P, IP, C_ACT), aci, tau_c, sat)
-        if nsat > 0:
-            if dob_on:                                          # u_eff += M⁻¹ (τ_clamped − τ)
-                u = S[S_UEFF]
-                for i in range(n):
-                    for a in range(N):
-                        j = i * N + a
-                        acc = 0.0
-                        for b in range(N):
-                            jb = i * N + b
-                            acc += _minv(Minv, j, jb, a, b, N) * (tau_c[jb] - tau_a[jb])
-                        u[j] += acc
-            if aci[_cs.IAC_ANTIWINDUP] != 0:
-                controller_antiwindup(sat, XD[X_CTRL:X_CTRL + _cs.CX_ROWS], TH, IP[H_KW])
-            if k < IP[H_STEPS]:
-                for j in range(m):
-                    if sat[j] != 0.0:
-                        S[S_TSAT, j] += dt
-    if dob_on:                                                  # ż = −K (â + u_eff)
-        dob_rate(_seg(P, IP, C_DOB), S[S_AHAT], S[S_UEFF], XD[X_DOB])
+    nsat = actuators_limit(_seg(P, IP, C_ACT), aci, S[S_TAUU], S[S_FF], N, sat,
+                           S[S_TAUC])                                          # R-7, R-12
+    actuators_windup(aci, sat, nsat, XD[X_CTRL:X_CTRL + _cs.CX_ROWS], TH, IP[H_KW])
+    dob_advance(dobs, dobi, Minv, S[S_TAUU], S[S_TAUC], nsat, S[S_AHAT], S[S_UEFF],
+                XD[X_DOB], n, N)
+    if nsat > 0 and k < IP[H_STEPS]:                            # the saturated time
+        tsat = S[S_TSAT]
+        for j in range(n * N):
+            if sat[j] != 0.0:
+                tsat[j] += dt
     return OK, beta, env
 
 
 @njit
 def control_advance(P, IP, X, XD, S, TH):
     """Integrate the controller's states over one period (explicit Euler): the
-    observer's q̂, v, h, the disturbance observer's z, and (``controller_integrate``)
-    the surface integral, θ̂ and the projected γ̂1, γ̂2."""
+    observer's q̂, v, h, the disturbance observer's z (its own law), and
+    (``controller_integrate``) the surface integral, θ̂ and the projected γ̂1, γ̂2."""
     m = IP[H_N] * IP[H_NJ]
     dt = P[P_DT]
     for r in range(X_OBS, X_OBS + 3):
@@ -206,11 +152,7 @@ def control_advance(P, IP, X, XD, S, TH):
         dr = XD[r]
         for j in range(m):
             xr[j] = xr[j] + dt * dr[j]
-    if _dob_on(IP):
-        xr = X[X_DOB]
-        dr = XD[X_DOB]
-        for j in range(m):
-            xr[j] = xr[j] + dt * dr[j]
+    dob_integrate(_iseg(IP, C_DOB), dt, X[X_DOB], XD[X_DOB])
     controller_integrate(dt, X[X_CTRL:X_CTRL + _cs.CX_ROWS], XD[X_CTRL:X_CTRL + _cs.CX_ROWS],
                          TH, IP[H_KW], S[S_SCRATCH + 2:S_SCRATCH + 4])
 

@@ -44,6 +44,7 @@ import math
 
 from .. import _jit
 from ..control import disturbance_observer as _dob
+from ..control import feedforward as _ff
 from ..control import iac_kernels as _iac
 from ..control import irl_kernels as _irl
 from ..control import kernels as _ck
@@ -56,8 +57,8 @@ from . import network_kernels as _nk
 # this module's cached machine code embeds the kernels below (the composed control step
 # and, through it, the law kernels): recompile when any of them changes
 _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk.__file__,
-                      _iac.__file__, _dob.__file__, _ctk.__file__, _layout.__file__,
-                      _nk.__file__)
+                      _iac.__file__, _dob.__file__, _ff.__file__, _ctk.__file__,
+                      _layout.__file__, _nk.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
 from ..control.step_kernels import faults_calc  # noqa: E402

@@ -28,8 +28,8 @@ X_DOB = X_CTRL + _cs.CX_ROWS                  # the disturbance observer's z (R-
 X_ROWS = X_DOB + 1
 # ---- rows of S
 (S_HT, S_TAUC, S_TAUA, S_FF, S_TAUF, S_G, S_IAE, S_ITAE, S_ISV, S_ISVFB, S_REV, S_PTAU,
- S_PDTAU, S_MAXE, S_MAXTRK, S_PEAK, S_PEAKTA, S_SAT, S_TSAT, S_AHAT, S_UEFF,
- S_SCRATCH) = range(22)
+ S_PDTAU, S_MAXE, S_MAXTRK, S_PEAK, S_PEAKTA, S_SAT, S_TSAT, S_AHAT, S_UEFF, S_TAUU,
+ S_SCRATCH) = range(23)
 S_ROWS = S_SCRATCH + 4                        # scratch: the leader signal (4 N <= 4 m), then 2 rows
 # ---- disturbance segment (mmctl.sim.disturbance.Disturbance): [omega, onset, amp (m), bias (m)]
 DS_OMEGA, DS_ONSET, DS_AMP = range(3)

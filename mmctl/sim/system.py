@@ -101,7 +101,8 @@ class System:
                                            d.bias * effort_limit, d.onset, d.phase)
         self.feedforward = FeedForward(s.feedforward.kind, s.feedforward.scale)
         self.actuators = Actuators(s.actuators, effort_limit)
-        self.dob = DisturbanceObserver(s.disturbance_observer)
+        self.dob = DisturbanceObserver(s.disturbance_observer,
+                                       inner_loop=self.feedforward.inverse_dynamics)
 
     def apply_faults(self, tau_cmd: np.ndarray, t: float) -> np.ndarray:
         """The torque reaching the joints (eq. 4, every fault in turn)."""
