@@ -43,7 +43,7 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["Param", "param", "Range", "OneOf", "positive", "nonnegative", "between",
+__all__ = ["Param", "param", "Range", "OneOf", "Vector", "Selection", "positive", "nonnegative", "between",
            "Params", "check_declared", "declared", "declaration", "pack_params",
            "ipack_params", "slots", "islots", "Slots", "option_codes", "common_slots"]
 
@@ -97,6 +97,66 @@ class OneOf:
         return isinstance(x, str) and x in self.options
 
 
+@dataclass(frozen=True)
+class Vector:
+    """A per-joint vector: a non-empty list of finite numbers in ``elem``, or (with
+    ``scalar``) one number for every joint, or one of ``words`` (a value derived from
+    the arm, e.g. ``"mid_limits"``). A list is stored as a tuple."""
+    scalar: bool = True
+    words: tuple[str, ...] = ()
+    elem: Range = Range()
+    kind = "vector"
+
+    def describe(self, noun: str = "") -> str:
+        inner = self.elem.describe()
+        text = f"{inner} or a list of {inner[2:]}s" if self.scalar else f"a list of {inner[2:]}s"
+        if self.words:
+            text = f"{text.replace(' or a list', ', a list')} or one of " + \
+                ", ".join(f'"{w}"' for w in self.words)
+        return text
+
+    def holds(self, x: Any) -> bool:
+        if isinstance(x, str):
+            return x in self.words
+        if _is_real(x):
+            return self.scalar and self.elem.holds(float(x))
+        return isinstance(x, (tuple, list)) and len(x) > 0 and all(
+            _is_real(v) and self.elem.holds(float(v)) for v in x)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """A selection of arms, joints or followers: one of ``words`` (``"all"``) or a
+    non-empty list of distinct indices >= ``base`` (1 in a scenario file; a
+    component holding 0-based indices declares ``base=0`` and ``none_ok``: None = all,
+    the file's ``"all"``). A list is stored as a tuple."""
+    noun: str = "arm"
+    words: tuple[str, ...] = ("all",)
+    base: int = 1
+    none_ok: bool = False
+    mask_ok: bool = False
+    kind = "selection"
+
+    def describe(self, noun: str = "") -> str:
+        if self.base != 1:                      # a component's own (Python) form
+            return (("None, " if self.none_ok else "") + f"a list of {self.base}-based "
+                    f"{self.noun} numbers" + (" or a boolean mask" if self.mask_ok else ""))
+        return ", ".join(f'"{w}"' for w in self.words) + \
+            f" or a list of 1-based {self.noun} numbers"
+
+    def holds(self, x: Any) -> bool:
+        if x is None:
+            return self.none_ok
+        if isinstance(x, str):
+            return x in self.words
+        if not isinstance(x, (tuple, list)):
+            return False
+        if self.mask_ok and x and all(isinstance(v, (bool, np.bool_)) for v in x):
+            return True
+        return (len(x) > 0 or self.base == 0) and \
+            all(_is_int(v) and v >= self.base for v in x) and len(set(x)) == len(x)
+
+
 #: > 0 and >= 0 (finite)
 positive = Range(lo=0.0, lo_open=True)
 nonnegative = Range(lo=0.0)
@@ -109,7 +169,8 @@ def between(lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = Fals
 
 # ---------------------------------------------------------------------- declaration
 #: the parameter kinds (from the annotation): a float, an int, a bool, a string, a
-#: float or None, a non-empty tuple of ints
+#: float or None, a non-empty tuple of ints; a :class:`Vector` or :class:`Selection`
+#: check gives its own kind ("vector", "selection") whatever the annotation
 KINDS = {"float": "float", "int": "int", "bool": "bool", "str": "str",
          "float | None": "float?", "tuple[int, ...]": "ints"}
 
@@ -118,7 +179,7 @@ KINDS = {"float": "float", "int": "int", "bool": "bool", "str": "str",
 class Param:
     """One parameter's declaration (``dataclasses.field(...).metadata["param"]``);
     ``name``/``kind``/``default`` are filled in from the dataclass field."""
-    check: Range | OneOf | None = None
+    check: Range | OneOf | Vector | Selection | None = None
     unit: str = ""
     doc: str = ""
     pack: bool | Callable | None = None
@@ -133,6 +194,8 @@ class Param:
 
     def describe(self) -> str:
         """What the value must be (the text after "must be")."""
+        if self.kind in ("vector", "selection"):
+            return self.check.describe()
         if self.kind == "bool":
             return "true or false"
         if self.kind == "str":
@@ -149,7 +212,8 @@ class Param:
         return (self.check or Range()).describe()
 
 
-def param(default: Any, *, check: Range | OneOf | None = None, unit: str = "", doc: str = "",
+def param(default: Any, *, check: Range | OneOf | Vector | Selection | None = None,
+          unit: str = "", doc: str = "",
           pack: bool | Callable | None = None, ipack: bool | Callable = False):
     """A dataclass field declaring one parameter (see the module docstring)."""
     return dataclasses.field(default=default, metadata={"param": Param(
@@ -170,7 +234,7 @@ def declared(cls_or_obj) -> tuple[Param, ...]:
             if p is None:
                 continue
             ann = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-            kind = KINDS.get(ann)
+            kind = getattr(p.check, "kind", None) or KINDS.get(ann)
             if kind is None:
                 raise TypeError(f"{cls.__name__}.{f.name}: cannot declare a parameter of "
                                 f"type {ann} (known: {', '.join(KINDS)})")
@@ -208,6 +272,8 @@ def _problem(p: Param, v: Any) -> str | None:
         ok = isinstance(v, (bool, np.bool_))
     elif kind == "str":
         ok = isinstance(v, str) and (check is None or check.holds(v))
+    elif kind in ("vector", "selection"):
+        ok = check.holds(v)
     else:
         return None                              # "ints": checked entry by entry
     return None if ok else p.describe() + (" or None" if kind == "float?" else "")
@@ -233,6 +299,8 @@ def check_declared(obj) -> None:
         bad = _problem(p, v)
         if bad:
             raise ParameterError(f"{owner}.{p.name} must be {bad}, got {v!r}")
+        if isinstance(v, list) and p.kind in ("vector", "selection"):
+            object.__setattr__(obj, p.name, tuple(v))
 
 
 class Params:

@@ -23,7 +23,7 @@ import pytest
 from mmctl.control.learners import LEARNER_PARAMS
 from mmctl.control.surfaces import SURFACE_PARAMS
 from mmctl.sim.engine import simulate
-from mmctl.sim.scenario import load_scenario
+from mmctl.sim.scenario import SECTIONS, load_scenario
 
 DURATION = 0.6
 BASE_OVER = {"faults": [{"Phi": 0.9, "delta_bias": 0.05, "delta_amp": 0.05,
@@ -148,11 +148,7 @@ CHOICES = {"h_law": ("closed", "coupled"), "gain_exponent": ("2c", "c"),
 def _cases():
     scen = load_scenario("paper").with_overrides(BASE_OVER)
     cases = []
-    plain = {"simulation": scen.simulation, "formation": scen.formation, "graph": scen.graph,
-             "leader": scen.leader, "initial": scen.initial, "disturbance": scen.disturbance,
-             "feedforward": scen.feedforward, "observer": scen.observer, "qppc": scen.qppc,
-             "compensation": scen.compensation, "actuators": scen.actuators,
-             "plant": scen.plant, "disturbance_observer": scen.disturbance_observer}
+    plain = {sec: getattr(scen, sec) for sec in SECTIONS}       # every plain section
     for sec, obj in plain.items():
         for f in dataclasses.fields(obj):
             if (sec, f.name) in EXEMPT:
@@ -319,3 +315,39 @@ def test_the_no_learner_ignores_exactly_the_learning_keys():
         for k in ("q", "dq", "tau_cmd"):
             np.testing.assert_array_equal(pert.traj[k], ref.traj[k], err_msg=f"none.{name}")
     assert not np.array_equal(_run({"learner": {"kind": "cnnodp"}}).traj["q"], ref.traj["q"])
+
+
+def _case_of(section: str, name: str):
+    """The (sec, kind, name) of CASES that covers key ``name`` of a declared section
+    (as mmctl.sim.schema_docs names it)."""
+    if section == "learner":                                   # basis, effort
+        return ("learner", "options", name)
+    if section.startswith("learner.basis."):
+        return ("learner", "options", f"{section.split('.')[2]}.{name}")
+    if "." in section:                                         # surface.<kind>, learner.<kind>
+        sec, kind = section.split(".")
+        return (sec, kind, name)
+    return (section, None, name)
+
+
+def test_every_declared_key_is_covered():
+    """No declared section or key is left out of the cases above: every key of every
+    section whose keys are declared (the generated tables of docs/scenarios.md,
+    mmctl.sim.schema_docs) is a case, or exempt / refused / ignored with its reason; and
+    every kind of the surface and learner registries is covered key by key."""
+    from mmctl._params import declared
+    from mmctl.sim.schema_docs import component_sections
+    covered = {c[:3] for c in CASES}
+    covered |= {(sec, None, name) for sec, name in EXEMPT}
+    covered |= {("learner", kind, name) for kind, name in {**LEARNER_REFUSED, **LEARNER_IGNORED}}
+    sections = component_sections()
+    assert {"simulation", "leader", "initial", "disturbance", "feedforward", "plant",
+            "faults", "learner", "learner.basis.paper", "learner.basis.sigma"} <= \
+        {sec for _, sec, _ in sections}
+    missing = [(sec, p.name) for _, sec, cls in sections for p in declared(cls)
+               if _case_of(sec, p.name) not in covered]
+    assert not missing, f"declared keys no case perturbs: {missing}"
+    for kind, cls in {**SURFACE_PARAMS, **LEARNER_PARAMS}.items():
+        comp = "surface" if kind in SURFACE_PARAMS else "learner"
+        for f in dataclasses.fields(cls):
+            assert (comp, kind, f.name) in covered, (comp, kind, f.name)

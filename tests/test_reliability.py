@@ -134,7 +134,7 @@ CASES = [
      "[learner] basis_options = {K = 2, powers = [2]}: give K or powers, not both"),
     ({"learner": {"basis_options": {"x": 1}}}, "[learner] basis_options = {x = 1}: unknown key"),
     ({"compensation": {"enabled": 1}}, "[compensation] enabled = 1: must be true or false"),
-    ({"faults": [{"Phi": 1.5}]}, "[[faults]] #1 Phi = 1.5: must be in (0, 1]"),
+    ({"faults": [{"Phi": 1.5}]}, "[[faults]] #1 Phi = 1.5: must be a number > 0 and <= 1"),
     ({"observer": {"g9": 1.0}}, "[observer]: unknown key 'g9'"),
     ({"description": 3}, "description = 3: must be a string"),
     ({"simulation": {"log_arms": [9]}}, "[simulation] log_arms[1] = 9: arm 9 outside 1..7"),

@@ -23,13 +23,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._checks import choice, positive, positive_int
+from .._checks import choice, positive_int
 from .._jit import flat
 from .._kdata import KernelData, ipack, pack
+from .._params import Params, Range, param, positive
 from ..errors import ParameterError
 from . import kernels as _k
 
-__all__ = ["BasisInputs", "PaperBasis", "SigmaBasis", "make_basis", "BASIS_CLASSES"]
+__all__ = ["BasisInputs", "PaperBasis", "SigmaBasis", "SigmaBasisShorthand", "make_basis",
+           "BASIS_CLASSES", "BASIS_OPTIONS_PARAMS"]
 
 
 class BasisInputs(NamedTuple):
@@ -90,7 +92,7 @@ def _sigma_eval(basis, inp: BasisInputs, what: int, owner: str) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class PaperBasis:
+class PaperBasis(Params):
     """Table 3 basis, K = 7 per joint (q̂̇ is the observer position's derivative)::
 
         φ = [0.1 q q̇,  q q̂̇,  0.1 q̇ q̇,  0.1 q̇ q̂,  0.1 q̇ q̂̇,  q̂ q̂̇,  q̂̇ q̂̇]ᵀ
@@ -100,11 +102,9 @@ class PaperBasis:
     Requires eps > 0.
     """
 
-    eps: float = 1e-3
+    eps: float = param(1e-3, check=positive,
+                       doc="regularisation of ∂φ/∂σ = (∂φ/∂q̇) d/(d² + eps²), d = ∂σ/∂q̇ (A-5)")
     name = "paper"
-
-    def __post_init__(self) -> None:
-        positive("PaperBasis", "eps", self.eps)
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
                     dt: float | None = None) -> KernelData:
@@ -131,7 +131,7 @@ class PaperBasis:
 
 
 @dataclass(frozen=True)
-class SigmaBasis:
+class SigmaBasis(Params):
     """Basis in σ (the other reading of A-5)::
 
         φ_k = (σ/scale)^{p_k},   ∂φ_k/∂σ = p_k (σ/scale)^{p_k − 1} / scale
@@ -141,20 +141,14 @@ class SigmaBasis:
     C = P σ² (the Riccati value of a linear problem). Requires scale > 0.
     """
 
-    powers: tuple[int, ...] = (2,)
-    scale: float = 1.0
+    powers: tuple[int, ...] = param((2,), check=Range(1, 64),
+                                    doc="the powers p_k of φ_k = (σ/scale)^p_k (distinct)")
+    scale: float = param(1.0, check=positive, doc="the scale of σ in φ_k")
     name = "sigma"
 
-    def __post_init__(self) -> None:
-        if isinstance(self.powers, (int, np.integer)) or len(tuple(self.powers)) == 0:
-            raise ParameterError(
-                f"SigmaBasis.powers must be a non-empty tuple of integers >= 1, got {self.powers!r}")
-        object.__setattr__(self, "powers", tuple(self.powers))
-        for p in self.powers:
-            positive_int("SigmaBasis", "powers", p)
+    def check_together(self) -> None:
         if len(set(self.powers)) != len(self.powers):
             raise ParameterError(f"SigmaBasis.powers must be distinct, got {self.powers!r}")
-        positive("SigmaBasis", "scale", self.scale)
         object.__setattr__(self, "_powers", np.array(self.powers, dtype=np.float64))
 
     def kernel_data(self, n: int | None = None, N: int | None = None,
@@ -182,6 +176,18 @@ class SigmaBasis:
 
 
 BASIS_CLASSES = {"paper": PaperBasis, "sigma": SigmaBasis}
+
+
+@dataclass(frozen=True)
+class SigmaBasisShorthand(Params):
+    """``[learner] basis_options`` of ``basis = "sigma"`` that is no field of
+    :class:`SigmaBasis`: ``K`` builds the even powers (:meth:`SigmaBasis.even`)."""
+    K: int = param(1, check=Range(1, 64), doc="K even powers: powers = [2, 4, ..., 2K] "
+                   "(instead of powers)")
+
+
+#: basis kind -> the declarations of its ``basis_options`` keys
+BASIS_OPTIONS_PARAMS = {"paper": (PaperBasis,), "sigma": (SigmaBasis, SigmaBasisShorthand)}
 
 
 def make_basis(kind: str = "paper", **kw):

@@ -13,18 +13,31 @@ not a state the engine integrates.)
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from .._kdata import KernelData, ipack
 from . import step_kernels as _cs
-from .basis import BasisInputs
+from .._params import OneOf, Params, param
+from .basis import BASIS_CLASSES, BasisInputs
 from ..errors import ParameterError
 from .qppc import QPPC
 
 #: how the cost N(σ, τ) measures control effort (see FormationController)
 EFFORT_WEIGHTS = ("torque", "acceleration")
+
+
+@dataclass(frozen=True)
+class LearnerOptions(Params):
+    """The ``[learner]`` keys that are no learner's parameters: the critic basis and
+    the effort the cost weighs (its ``basis_options`` are declared by the basis:
+    :data:`mmctl.control.basis.BASIS_OPTIONS_PARAMS`)."""
+    basis: str = param("paper", check=OneOf(tuple(BASIS_CLASSES)),
+                       doc="the critic basis φ (A-5): Table 3's, or powers of σ")
+    effort: str = param("torque", check=OneOf(EFFORT_WEIGHTS),
+                        doc="the effort in N = σ² + R e²: e = τ, or the acceleration Ht τ")
 
 
 class ControllerOutput(NamedTuple):

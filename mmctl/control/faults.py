@@ -23,9 +23,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._checks import finite, nonnegative
 from .._jit import flat
 from .._kdata import KernelData, ipack, pack
+from .._params import Params, Selection, between, nonnegative, param
 from ..errors import ParameterError
 from . import kernels as _k
 
@@ -56,34 +56,36 @@ def _selection(name: str, value: Any) -> tuple | None:
 
 
 @dataclass(frozen=True)
-class FaultParams:
+class FaultParams(Params):
     """Parameters of eq. 4 (defaults: Table 3, literal reading of A-1, onset 0).
 
     Phi        remaining effectiveness, in (0, 1] (1 = healthy gain)
     delta_bias, delta_amp, delta_omega   δ(t) = bias + amp sin(omega t) (Table 3: 0.05, 0.05, 0.8)
     onset      time (s, >= 0) from which the fault acts; τ = τh before
     arms, joints   None (all), a 0-based index list, or a boolean mask; the faulty set is
-               the product arms × joints
+               the product arms × joints (a scenario's ``[[faults]]`` writes "all" or
+               1-based numbers)
     """
 
-    Phi: float = 0.01
-    delta_bias: float = 0.05
-    delta_amp: float = 0.05
-    delta_omega: float = 0.8
-    onset: float = 0.0
-    arms: Sequence[int] | Sequence[bool] | None = None
-    joints: Sequence[int] | Sequence[bool] | None = None
+    Phi: float = param(0.01, check=between(0.0, 1.0, lo_open=True),
+                       doc="Φ: the remaining effectiveness (eq. 4; A-1: Table 3's 0.01 read "
+                           "literally)")
+    delta_bias: float = param(0.05, unit="N·m", doc="δ's constant part (eq. 4, Table 3)")
+    delta_amp: float = param(0.05, unit="N·m", doc="δ's amplitude (eq. 4, Table 3)")
+    delta_omega: float = param(0.8, unit="rad/s", doc="δ's angular frequency (eq. 4, Table 3)")
+    onset: float = param(0.0, check=nonnegative, unit="s",
+                         doc="the time the fault starts (τ = τh before)")
+    arms: Sequence[int] | Sequence[bool] | None = param(
+        None, check=Selection("arm", base=0, none_ok=True, mask_ok=True),
+        doc="the faulty arms (the faulty set is arms × joints)")
+    joints: Sequence[int] | Sequence[bool] | None = param(
+        None, check=Selection("joint", base=0, none_ok=True, mask_ok=True),
+        doc="the faulty joints of those arms")
 
     def __post_init__(self) -> None:
-        finite("FaultParams", "Phi", self.Phi)
-        if not 0.0 < self.Phi <= 1.0:
-            raise ParameterError(f"FaultParams.Phi must be in (0, 1] (remaining effectiveness), "
-                                 f"got {self.Phi!r}")
-        for name in ("delta_bias", "delta_amp", "delta_omega"):
-            finite("FaultParams", name, getattr(self, name))
-        nonnegative("FaultParams", "onset", self.onset)
         object.__setattr__(self, "arms", _selection("arms", self.arms))
         object.__setattr__(self, "joints", _selection("joints", self.joints))
+        super().__post_init__()
 
     @classmethod
     def table3(cls, reading: str = "literal", **overrides: Any) -> "FaultParams":

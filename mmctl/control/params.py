@@ -187,7 +187,8 @@ class ActuatorParams(Params):
     fraction of the URDF effort limit allowed; ``antiwindup``: conditional
     integration while saturated; ``mode``: ``"clamp"`` (per joint) or ``"scale"``
     (per arm, direction-preserving). The float segment is the limits (n·N), not a
-    parameter; the int segment is ``[saturate, antiwindup, mode]``."""
+    parameter; the int segment is ``[saturate, antiwindup, mode]``, then the law code
+    (:attr:`mmctl.control.actuators.Actuators.law`)."""
     saturate: bool = param(False, ipack=True,
                            doc="clamp τ_cmd at ± the effort limits (R-7)")
     effort_scale: float = param(1.0, check=between(0.0, 100.0, lo_open=True), pack=False,

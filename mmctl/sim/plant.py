@@ -21,43 +21,34 @@ step.
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ScenarioError
+from .._params import OneOf, Params, Range, between, nonnegative, param, positive
 
 __all__ = ["PlantConfig", "perturbed_arms", "friction_torque"]
 
 
 @dataclass(frozen=True)
-class PlantConfig:
+class PlantConfig(Params):
     """[plant]: model error of the simulated plant (see the module docstring)."""
-    mass_error: float = 0.0
-    viscous: float = 0.0
-    coulomb: float = 0.0
-    coulomb_velocity: float = 0.05
-    seed: int = 0
-    #: who integrates the plant: mmctl's own engine (Pinocchio) or an outside
-    #: simulator (mmctl.plants: MuJoCo, Drake), driven by the same controller step
-    engine: str = "pinocchio"
-    #: outside simulators: "rigid" strips the URDF's <dynamics> damping and friction (a
-    #: like-for-like check), "urdf" keeps them (dynamics the controller does not know)
-    dynamics: str = "rigid"
-
-    def __post_init__(self):
-        if not (isinstance(self.mass_error, (int, float)) and 0.0 <= self.mass_error < 1.0):
-            raise ScenarioError(f"[plant] mass_error = {self.mass_error!r}: must be a number "
-                                f">= 0 and < 1 (a fraction)")
-        for k in ("viscous", "coulomb"):
-            v = getattr(self, k)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
-                raise ScenarioError(f"[plant] {k} = {v!r}: must be a number >= 0")
-        if not (isinstance(self.coulomb_velocity, (int, float)) and self.coulomb_velocity > 0):
-            raise ScenarioError(f"[plant] coulomb_velocity = {self.coulomb_velocity!r}: must "
-                                f"be a number > 0")
+    mass_error: float = param(0.0, check=between(0.0, 1.0, hi_open=True),
+                              doc="each link's mass, lever, inertia times 1 + U(−e, e) (R-9)")
+    viscous: float = param(0.0, check=nonnegative, unit="N·m·s/rad",
+                           doc="viscous joint friction −viscous q̇")
+    coulomb: float = param(0.0, check=nonnegative, unit="N·m",
+                           doc="Coulomb joint friction −coulomb tanh(q̇ / coulomb_velocity)")
+    coulomb_velocity: float = param(0.05, check=positive, unit="rad/s",
+                                    doc="the velocity scale of the Coulomb term")
+    seed: int = param(0, check=Range(lo=0), doc="the seed of the model-error draws")
+    engine: str = param("pinocchio", check=OneOf(("pinocchio", "mujoco", "drake")),
+                        doc="who integrates the plant: mmctl's engine or an outside "
+                            "simulator (mmctl.plants), driven by the same controller step")
+    dynamics: str = param("rigid", check=OneOf(("rigid", "urdf")),
+                          doc="outside simulators: strip the URDF's <dynamics> damping and "
+                              "friction (\"rigid\") or keep them (\"urdf\")")
 
     @property
     def active(self) -> bool:

@@ -33,6 +33,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.actuators import ActuatorParams
+from ..control.basis import BASIS_OPTIONS_PARAMS
+from ..control.controller import LearnerOptions
 from ..control.disturbance_observer import DisturbanceObserverParams
 from ..control.compensation import FaultCompensationParams
 from ..control.faults import FaultParams
@@ -200,6 +202,10 @@ COMPONENTS: dict[str, tuple[dict, str, dict]] = {
     "learner": (LEARNER_PARAMS, "cnnodp", sc.LEARNER_EXTRA),
 }
 sc.add_key("formation", "gravity", sc.Choice(GRAVITY_MODES))
+# the [learner] keys of no learner class, from their declarations
+sc.LEARNER_EXTRA.update(sc.declared_keys("learner", LearnerOptions), basis_options=None)
+sc.BASIS_OPTIONS.update({kind: sc.Table(sc.declared_keys(f"learner.basis.{kind}", *classes))
+                         for kind, classes in BASIS_OPTIONS_PARAMS.items()})
 
 def scenario_from_dict(raw: dict, *, source: str = "<dict>", name: str | None = None,
                        bases: tuple = ()) -> Scenario:

@@ -3,9 +3,12 @@ section of the experiment itself ([simulation], [formation], [graph], [leader],
 [initial], [disturbance], [feedforward]) and :class:`ComponentConfig`, the chosen
 kind and parameter dataclass of a component section ([surface], [learner]).
 
-Each checks in ``__post_init__`` what spans its own keys (the per-key checks are the
-schema's, :mod:`mmctl.sim.schema`; those across sections are in
-:mod:`mmctl.sim.scenario_checks`). The loader, :mod:`mmctl.sim.scenario`, builds them
+[simulation], [leader], [initial], [disturbance] and [feedforward] declare each key
+once (:mod:`mmctl._params`: default, check, unit, one-line doc), from which the
+schema's check and message, the resolved-scenario dump and the key tables of
+``docs/scenarios.md`` come; ``check_together`` holds what spans their own keys (those
+across sections are in :mod:`mmctl.sim.scenario_checks`). [formation] and [graph]
+(lists of names, poses and pairs) keep their key tables in :mod:`mmctl.sim.schema`. The loader, :mod:`mmctl.sim.scenario`, builds them
 from the parsed TOML into a :class:`~mmctl.sim.scenario.Scenario` (and they are
 importable from there too); the components' parameter dataclasses
 (``ObserverParams``, ``QPPCParams``, ...) and ``[plant]``'s
@@ -13,10 +16,11 @@ importable from there too); the components' parameter dataclasses
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from .._params import OneOf, Params, Range, Selection, Vector, nonnegative, param, positive
+from ..control.feedforward import FEEDFORWARD_KINDS
 from ..errors import ScenarioError
 from ..models.formation import GRAVITY_MODES
 
@@ -26,54 +30,46 @@ __all__ = [
     "FEEDFORWARD_KINDS", "DISTURBANCE_SCALES", "INTEGRATORS", "DYNAMICS_BACKENDS",
 ]
 
-FEEDFORWARD_KINDS = ("none", "gravity", "nonlinear", "inverse_dynamics")
 #: [disturbance] scale: amplitude / bias in N·m, or fractions of each joint's effort limit
 DISTURBANCE_SCALES = ("torque", "effort_limit")
 INTEGRATORS = ("semi-implicit-euler", "rk4")
 DYNAMICS_BACKENDS = ("auto", "combined", "batched")
+#: the words a per-joint vector may be instead of numbers (derived from the arm)
+ARM_WORDS = ("neutral", "mid_limits")
 
 
 # --------------------------------------------------------------------------- sections
 @dataclass(frozen=True)
-class SimulationConfig:
+class SimulationConfig(Params):
     """[simulation]: fixed step ``dt`` (s), logging period ``log_dt`` (s), horizon;
     ``log_arms``: the arms written to trajectory.npz ("default": all up to 64 arms, else
     16 spread from the first to the last; "all"; or a list of 1-based arms; metrics
     always cover every arm); ``dynamics``: the rigid-body backend ("auto": the combined
     Pinocchio model below 100 arms, the batched per-arm one from 100 on; "combined";
     "batched"); ``threads``: threads of the batched backend's Pinocchio calls."""
-    duration: float = 350.0
-    dt: float = 1e-3
-    log_dt: float = 0.01
-    integrator: str = "semi-implicit-euler"
-    log_arms: str | tuple[int, ...] = "default"
-    dynamics: str = "auto"
-    threads: int = 1
+    duration: float = param(350.0, check=positive, unit="s", doc="the simulated horizon")
+    dt: float = param(1e-3, check=positive, unit="s", doc="the fixed step of the engine "
+                      "and the controller's sampling period")
+    log_dt: float = param(0.01, check=positive, unit="s",
+                          doc="the logging period of trajectory.npz (>= dt)")
+    integrator: str = param("semi-implicit-euler", check=OneOf(INTEGRATORS),
+                            doc="the plant's integrator (the controller's states: explicit "
+                                "Euler)")
+    log_arms: str | tuple[int, ...] = param(
+        "default", check=Selection("arm", words=("default", "all")),
+        doc="the arms logged (\"default\": all up to 64 arms, else 16 spread); the "
+            "metrics cover every arm")
+    dynamics: str = param("auto", check=OneOf(DYNAMICS_BACKENDS),
+                          doc="the rigid-body backend (\"auto\": combined below 100 arms, "
+                              "batched from 100)")
+    threads: int = param(1, check=Range(1, 256), doc="threads of the batched backend's "
+                         "Pinocchio calls")
 
-    def __post_init__(self):
-        la = self.log_arms
-        if not (la in ("default", "all") or (isinstance(la, tuple) and la and all(
-                isinstance(a, int) and not isinstance(a, bool) and a >= 1 for a in la))):
-            raise ScenarioError(f"[simulation] log_arms = {la!r}: must be \"default\", \"all\" "
-                                f"or a non-empty list of 1-based arm numbers")
-        if self.dynamics not in DYNAMICS_BACKENDS:
-            raise ScenarioError(f"[simulation] dynamics = {self.dynamics!r}: must be one of "
-                                f"{', '.join(DYNAMICS_BACKENDS)}")
-        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or \
-                not 1 <= self.threads <= 256:
-            raise ScenarioError(f"[simulation] threads = {self.threads!r}: must be a whole "
-                                f"number from 1 to 256")
-        for name in ("duration", "dt", "log_dt"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0:
-                raise ScenarioError(f"[simulation] {name} must be a number > 0, got {v!r}")
+    def check_together(self) -> None:
         if self.log_dt < self.dt:
             raise ScenarioError(f"[simulation] log_dt ({self.log_dt}) must be >= dt ({self.dt})")
         if self.dt > self.duration:
             raise ScenarioError(f"[simulation] dt ({self.dt}) exceeds duration ({self.duration})")
-        if self.integrator not in INTEGRATORS:
-            raise ScenarioError(f"[simulation] integrator must be one of {INTEGRATORS}, "
-                                f"got {self.integrator!r}")
 
     @property
     def steps(self) -> int:
@@ -122,68 +118,73 @@ class GraphConfig:
 
 
 @dataclass(frozen=True)
-class LeaderConfig:
+class LeaderConfig(Params):
     """[leader]: q_L(t) = amplitude * sin(omega t) + offset (Table 3), per joint.
     ``offset`` may also be derived from the (first) arm: ``"neutral"`` (its neutral
     configuration) or ``"mid_limits"`` (the middle of each joint's position limits;
     the neutral value where a joint is unbounded, or its limits span more than 2π)."""
-    amplitude: tuple[float, ...] | float = (0.3, 0.3)
-    omega: float = 0.08
-    offset: tuple[float, ...] | float | str = (0.2, -0.2)
+    amplitude: tuple[float, ...] | float = param((0.3, 0.3), check=Vector(), unit="rad",
+                                                 doc="A of q_L = A sin(ω t) + c (Table 3)")
+    omega: float = param(0.08, check=nonnegative, unit="rad/s", doc="ω of q_L (Table 3)")
+    offset: tuple[float, ...] | float | str = param(
+        (0.2, -0.2), check=Vector(words=ARM_WORDS), unit="rad",
+        doc="c of q_L (Table 3), or derived from the first arm")
 
 
 @dataclass(frozen=True)
-class InitialConfig:
+class InitialConfig(Params):
     """[initial]: per-joint initial states, the same for every follower (Table 3).
     ``q`` and ``qhat`` may also be ``"neutral"``, ``"mid_limits"`` (as the leader's
     offset) or ``"leader"`` (q_L(0)); ``q_error`` (default 0) is added to ``q``."""
-    q: tuple[float, ...] | float | str = (2.0, 2.0)
-    dq: tuple[float, ...] | float = (0.0, 0.0)
-    qhat: tuple[float, ...] | float | str = (0.2, 0.2)
-    v: tuple[float, ...] | float = (0.0, 0.0)
-    h: tuple[float, ...] | float = (0.0, 0.0)
-    q_error: tuple[float, ...] | float = 0.0
+    q: tuple[float, ...] | float | str = param(
+        (2.0, 2.0), check=Vector(words=ARM_WORDS + ("leader",)), unit="rad",
+        doc="the joints' q(0) (Table 3), or derived from the arm or q_L(0)")
+    dq: tuple[float, ...] | float = param((0.0, 0.0), check=Vector(), unit="rad/s",
+                                          doc="the joints' q̇(0)")
+    qhat: tuple[float, ...] | float | str = param(
+        (0.2, 0.2), check=Vector(words=ARM_WORDS + ("leader",)), unit="rad",
+        doc="the observer's q̂(0) (eq. 6)")
+    v: tuple[float, ...] | float = param((0.0, 0.0), check=Vector(), unit="rad/s",
+                                         doc="the observer's v(0) (eq. 7)")
+    h: tuple[float, ...] | float = param((0.0, 0.0), check=Vector(),
+                                         doc="the observer's h(0) (eq. 8)")
+    q_error: tuple[float, ...] | float = param(0.0, check=Vector(), unit="rad",
+                                               doc="added to q(0)")
 
 
 @dataclass(frozen=True)
-class DisturbanceConfig:
+class DisturbanceConfig(Params):
     """[disturbance]: Γ_i = amplitude * sin(omega t + phase) + bias (Table 3: phase 0),
     per joint, from ``onset`` (s) on the arms listed in ``arms`` (1-based, or "all");
     ``phase`` in rad (one number for every arm and joint). ``scale``: ``"torque"``
     (amplitude and bias in N·m) or ``"effort_limit"`` (fractions of each joint's effort
     limit, ``ArmModel.effort_limit``)."""
-    amplitude: tuple[float, ...] | float = (0.25, 0.25)
-    omega: float = 3.0
-    bias: tuple[float, ...] | float = (0.0, 0.0)
-    onset: float = 0.0
-    arms: str | tuple[int, ...] = "all"
-    phase: float = 0.0
-    scale: str = "torque"
-
-    def __post_init__(self):
-        if not isinstance(self.onset, (int, float)) or isinstance(self.onset, bool) \
-                or not math.isfinite(self.onset) or self.onset < 0:
-            raise ScenarioError(f"[disturbance] onset must be a number >= 0, got {self.onset!r}")
-        if self.arms != "all" and not (isinstance(self.arms, tuple) and all(
-                isinstance(a, int) and not isinstance(a, bool) and a >= 1 for a in self.arms)):
-            raise ScenarioError(f"[disturbance] arms must be \"all\" or a list of 1-based arm "
-                                f"indices, got {self.arms!r}")
+    amplitude: tuple[float, ...] | float = param((0.25, 0.25), check=Vector(), unit="N·m",
+                                                 doc="the amplitude of Γ (eq. 1, Table 3)")
+    omega: float = param(3.0, unit="rad/s", doc="the angular frequency of Γ")
+    bias: tuple[float, ...] | float = param((0.0, 0.0), check=Vector(), unit="N·m",
+                                            doc="the constant part of Γ")
+    onset: float = param(0.0, check=nonnegative, unit="s", doc="Γ = 0 before this time")
+    arms: str | tuple[int, ...] = param("all", check=Selection("arm"),
+                                        doc="the arms Γ acts on")
+    phase: float = param(0.0, unit="rad", doc="the phase of the sine (Table 3: 0)")
+    scale: str = param("torque", check=OneOf(DISTURBANCE_SCALES),
+                       doc="amplitude and bias in N·m, or fractions of each joint's effort "
+                           "limit")
 
 
 @dataclass(frozen=True)
-class FeedforwardConfig:
+class FeedforwardConfig(Params):
     """[feedforward]: model terms the controller adds to its command. ``none`` is the
     paper; ``gravity`` adds G(q); ``nonlinear`` adds C(q, q̇) q̇ + G(q), all from
     Pinocchio; ``inverse_dynamics`` is the computed-torque inner loop
     τ = M(q) u + C(q, q̇) q̇ + G(q), the stack designing u in acceleration units (R-6).
     ``scale`` multiplies the model term C q̇ + G / G (1.0 = exact model)."""
-    kind: str = "none"
-    scale: float = 1.0
-
-    def __post_init__(self):
-        if self.kind not in FEEDFORWARD_KINDS:
-            raise ScenarioError(f"[feedforward] kind must be one of {FEEDFORWARD_KINDS}, "
-                                f"got {self.kind!r}")
+    kind: str = param("none", check=OneOf(FEEDFORWARD_KINDS),
+                      doc="the model term added: none (the paper), G, C q̇ + G (R-1), or "
+                          "the computed-torque loop (R-6)")
+    scale: float = param(1.0, check=nonnegative, doc="times the model term (1: the exact "
+                         "model)")
 
 
 @dataclass(frozen=True)

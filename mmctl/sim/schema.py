@@ -9,30 +9,23 @@ non-finite numbers are rejected everywhere.
 
 Adding a key
 ------------
-A component parameter (``[qppc]``, ``[compensation]``, ``[observer]``,
-``[surface.<kind>]``, ``[learner]``, ``[actuators]``, ``[disturbance_observer]``) is
-declared once, in the component's parameter dataclass, with
-:func:`mmctl._params.param` (default, range or options, unit, doc): its key, its check
-and message here (:func:`checker_for_param`), its kernel slot, its line in the
-resolved-scenario dump and its row in ``docs/scenarios.md`` all come from that
+A key is declared once, in its section's parameter dataclass, with
+:func:`mmctl._params.param` (default, range / options / :class:`~mmctl._params.Vector`
+/ :class:`~mmctl._params.Selection`, unit, doc): the components' sections (``[qppc]``,
+``[compensation]``, ``[observer]``, ``[surface.<kind>]``, ``[learner]`` with its
+``basis``, ``effort`` and ``basis_options``, ``[actuators]``,
+``[disturbance_observer]``, ``[[faults]]``) and the experiment's own (``[simulation]``,
+``[leader]``, ``[initial]``, ``[disturbance]``, ``[feedforward]``, ``[plant]``: their
+dataclasses are in :mod:`mmctl.sim.scenario_config` and :mod:`mmctl.sim.plant`). Its
+key, its check and message here (:func:`checker_for_param`), its kernel slot, its line
+in the resolved-scenario dump and its row in ``docs/scenarios.md`` all come from that
 declaration (docs/architecture.md, "One declaration per parameter"). An entry of
-:data:`SECTION_KEYS` for a component section only refines the check for scenario files.
+:data:`SECTION_KEYS` only refines the check for scenario files, or (``[formation]``,
+``[graph]``: lists of names, poses and pairs) is the key's check.
 
-A key of the experiment's own sections:
-
-1. add the field (with its default) to the section's dataclass in
-   :mod:`mmctl.sim.scenario_config`;
-2. add one line to the section's table in :data:`SECTION_KEYS`, e.g.::
-
-       SECTION_KEYS["plant"]["friction"] = Vector(scalar=True)  # a number or one per joint
-
-   (or call :func:`add_key` from your own module). ``[[faults]]`` derives its keys from
-   :class:`~mmctl.control.faults.FaultParams`'s fields (refined here).
-
-Adding a section: define its dataclass (the experiment's own sections are in
-:mod:`mmctl.sim.scenario_config`), add it to :data:`mmctl.sim.scenario.SECTIONS`
+Adding a section: define its dataclass, add it to :data:`mmctl.sim.scenario.SECTIONS`
 (with a field of the same name on :class:`~mmctl.sim.scenario.Scenario`, with a
-default) and its key table here.
+default); its key table follows from the declarations.
 """
 from __future__ import annotations
 
@@ -275,17 +268,27 @@ def _plural(desc: str) -> str:
 @dataclasses.dataclass(frozen=True)
 class Vector:
     """A per-joint vector: a list of finite numbers (``elem``), or, with ``scalar``,
-    also a single number (broadcast to every joint)."""
+    also a single number (broadcast to every joint), or one of ``words`` (a value
+    derived from the arm, e.g. ``"mid_limits"``)."""
     elem: Number = Number()
     scalar: bool = False
     max_len: int = 1000
+    words: tuple = ()
 
     def describe(self) -> str:
         inner = self.elem.describe()
-        return f"{inner} or a list of {_plural(inner)}" if self.scalar else \
+        text = f"{inner} or a list of {_plural(inner)}" if self.scalar else \
             f"a list of {_plural(inner)}"
+        if self.words:
+            text = (f"{text.replace(' or a list', ', a list')} or one of "
+                    f"{', '.join(json.dumps(w) for w in self.words)}")
+        return text
 
     def __call__(self, v: Any):
+        if isinstance(v, str) and self.words:
+            if v in self.words:
+                return v
+            raise Bad(f"must be {self.describe()}")
         if self.scalar and _is_number(v):
             try:
                 return self.elem(v)
@@ -311,15 +314,18 @@ class Vector:
 
 @dataclasses.dataclass(frozen=True)
 class Selection:
-    """``"all"`` or a non-empty list of 1-based indices (arms, joints, followers)."""
+    """One of ``words`` (``"all"``) or a non-empty list of 1-based indices (arms,
+    joints, followers)."""
     noun: str = "arm"
+    words: tuple = ("all",)
 
     def describe(self) -> str:
-        return f'"all" or a list of 1-based {self.noun} numbers'
+        return f'{", ".join(json.dumps(w) for w in self.words)} or a list of 1-based ' \
+            f'{self.noun} numbers'
 
     def __call__(self, v: Any):
-        if v == "all":
-            return "all"
+        if isinstance(v, str) and v in self.words:
+            return v
         if not isinstance(v, (list, tuple)):
             raise Bad(f"must be {self.describe()}, not {_kind(v)}")
         return IndexList(self.noun, min_len=1)(v)
@@ -386,7 +392,19 @@ def checker_for_param(p: Param) -> Callable:
         return elem if p.kind == "int" else ListOf(elem, min_len=1, max_len=64)
     if p.kind == "bool":
         return Bool()
+    if p.kind == "vector":
+        e = p.check.elem
+        return Vector(Number(lo=e.lo, hi=e.hi, lo_open=e.lo_open, hi_open=e.hi_open),
+                      scalar=p.check.scalar, words=p.check.words)
+    if p.kind == "selection":            # a file writes "all" and 1-based numbers
+        return Selection(p.check.noun, words=p.check.words if p.check.base == 1 else ("all",))
     return Choice(p.check.options) if isinstance(p.check, OneOf) else Text()
+
+
+def declared_keys(section: str, *classes, more: tuple = ()) -> dict:
+    """key -> checker of every field of ``classes`` (:func:`checker_for_field`)."""
+    return {f.name: checker_for_field(section, f, *more)
+            for cls in classes for f in dataclasses.fields(cls)}
 
 
 def checker_for_field(section: str, f: dataclasses.Field, *more: str) -> Callable:
@@ -407,7 +425,8 @@ def checker_for_field(section: str, f: dataclasses.Field, *more: str) -> Callabl
 
 def _param_of_field(f: dataclasses.Field, p: Param) -> Param:
     ann = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-    return dataclasses.replace(p, name=f.name, kind=KINDS.get(ann, "float"), default=f.default)
+    kind = getattr(p.check, "kind", None) or KINDS.get(ann, "float")
+    return dataclasses.replace(p, name=f.name, kind=kind, default=f.default)
 
 
 def add_key(section: str, key: str, checker: Callable) -> None:
@@ -418,38 +437,6 @@ def add_key(section: str, key: str, checker: Callable) -> None:
 _POS = Number(lo=0.0, lo_open=True)
 _NONNEG = Number(lo=0.0)
 _VEC = Vector(scalar=False)
-_VEC_OR_SCALAR = Vector(scalar=True)
-
-class LogArms(Selection):
-    """``"default"``, ``"all"`` or a non-empty list of 1-based arm numbers."""
-
-    def describe(self) -> str:
-        return '"default", "all" or a list of 1-based arm numbers'
-
-    def __call__(self, v: Any):
-        if v == "default":
-            return "default"
-        out = super().__call__(v)
-        return out if out == "all" else tuple(out)
-
-
-@dataclasses.dataclass(frozen=True)
-class VectorOrWord:
-    """A per-joint vector (or a scalar, broadcast) or one of ``words`` (a value derived
-    from the arm, e.g. ``"mid_limits"``)."""
-    words: tuple
-
-    def describe(self) -> str:
-        return (f"a number, a list of numbers or one of "
-                f"{', '.join(json.dumps(w) for w in self.words)}")
-
-    def __call__(self, v: Any):
-        if isinstance(v, str):
-            if v in self.words:
-                return v
-            raise Bad(f"must be {self.describe()}")
-        return _VEC_OR_SCALAR(v)
-
 
 def _refused(problem: str) -> Callable:
     """The checker of a key that a kind's dataclass has but the kind does not use."""
@@ -464,13 +451,6 @@ MAX_ARMS = 100_000
 #: section -> key -> checker. The plain sections list every key; the component
 #: sections only refine (the rest comes from the parameter dataclass's fields).
 SECTION_KEYS: dict[str, dict[str, Callable]] = {
-    "simulation": {
-        "duration": _POS, "dt": _POS, "log_dt": _POS,
-        "integrator": Choice(("semi-implicit-euler", "rk4")),
-        "log_arms": LogArms(),
-        "dynamics": Choice(("auto", "combined", "batched")),
-        "threads": Integer(lo=1, hi=256),
-    },
     "formation": {
         "arms": ListOf(Text(nonempty=True), min_len=1, max_len=MAX_ARMS, noun="arms",
                        desc="a list of arm names (Table-2 names, URDF paths, robot names)"),
@@ -492,19 +472,6 @@ SECTION_KEYS: dict[str, dict[str, Callable]] = {
                         desc="a list of [from, to] pairs of follower numbers"),
         "pinned": IndexList("follower", min_len=1),
     },
-    "leader": {"amplitude": _VEC_OR_SCALAR, "omega": _NONNEG,
-               "offset": VectorOrWord(("neutral", "mid_limits"))},
-    "initial": {**{k: _VEC_OR_SCALAR for k in ("dq", "v", "h", "q_error")},
-                **{k: VectorOrWord(("neutral", "mid_limits", "leader")) for k in ("q", "qhat")}},
-    "disturbance": {"amplitude": _VEC_OR_SCALAR, "omega": Number(),
-                    "bias": _VEC_OR_SCALAR, "onset": _NONNEG, "arms": Selection("arm"),
-                    "phase": Number(), "scale": Choice(("torque", "effort_limit"))},
-    "feedforward": {"kind": Choice(("none", "gravity", "nonlinear", "inverse_dynamics")),
-                    "scale": _NONNEG},
-    "plant": {"mass_error": Number(lo=0.0, hi=1.0, hi_open=True), "viscous": _NONNEG,
-              "coulomb": _NONNEG, "coulomb_velocity": _POS, "seed": Integer(lo=0),
-              "engine": Choice(("pinocchio", "mujoco", "drake")),
-              "dynamics": Choice(("rigid", "urdf"))},
     # component sections (declared parameters, mmctl._params): refinements only
     # the identifier-actor-critic has no IRL window and no replay (A-12): refused, not ignored
     "learner.identifier_actor_critic": {k: _refused(f"the identifier-actor-critic has no "
@@ -512,24 +479,14 @@ SECTION_KEYS: dict[str, dict[str, Callable]] = {
                                                     f"remove it or move it to [learner.cnnodp]")
                                         for k, what in (("Tw", "IRL window"), ("L", "replay"))},
     "surface.case3": {"eps": _POS},     # a scenario asks eps > 0 (the class allows 0, k9 >= 1)
-    "faults": {"arms": Selection("arm"), "joints": Selection("joint"), "onset": _NONNEG},
 }
 
-#: the learner's keys that are not parameters of the learner class
-LEARNER_EXTRA = {
-    "basis": Choice(("paper", "sigma")),
-    "basis_options": None,          # depends on basis: see BASIS_OPTIONS
-    "effort": Choice(("torque", "acceleration")),
-}
-
-#: basis kind -> its options table
-BASIS_OPTIONS = {
-    "paper": Table({"eps": _POS}),
-    "sigma": Table({"K": Integer(lo=1, hi=64),
-                    "powers": ListOf(Integer(lo=1, hi=64), min_len=1, max_len=64,
-                                     desc="a list of integers in 1..64"),
-                    "scale": _POS}),
-}
+#: the [learner] keys that are no learner's parameters (``basis``, ``effort``: the
+#: declarations of mmctl.control.controller.LearnerOptions) and, per basis, its
+#: basis_options table (mmctl.control.basis.BASIS_OPTIONS_PARAMS); filled by
+#: mmctl.sim.scenario from those declarations
+LEARNER_EXTRA: dict[str, Callable | None] = {}
+BASIS_OPTIONS: dict[str, Table] = {}
 
 #: re-exported limits (see mmctl._checks)
 LIMITS = {"replay length L": MAX_REPLAY, "IRL window Tw/dt": MAX_WINDOW_SAMPLES}

@@ -1,4 +1,4 @@
-"""The component key tables of ``docs/scenarios.md``, generated from the parameter
+"""The key tables of ``docs/scenarios.md``, generated from the parameter
 declarations (:mod:`mmctl._params`): one row per key with its default, unit, accepted
 values (the schema's own wording, :func:`mmctl.sim.schema.checker_for_field`) and
 one-line doc.
@@ -28,10 +28,16 @@ _HEAD = ("| section | key | default | unit | accepted | meaning |\n"
 
 def component_sections() -> list[tuple[str, str, type]]:
     """(title, schema section, parameter dataclass) of every section whose keys are
-    declared parameters, in the order of the docs."""
+    declared parameters, in the order of the docs: the experiment's own sections, the
+    components', the surfaces' and learners' kinds, the [learner] options and the
+    bases' options, [[faults]]."""
+    from ..control.basis import BASIS_OPTIONS_PARAMS
+    from ..control.controller import LearnerOptions
+    from ..control.faults import FaultParams
     from .scenario import SECTIONS
     out = []
-    for name in ("observer", "qppc", "compensation", "actuators", "disturbance_observer"):
+    for name in ("simulation", "leader", "initial", "disturbance", "feedforward", "plant",
+                 "observer", "qppc", "compensation", "actuators", "disturbance_observer"):
         out.append((f"`[{name}]`", name, SECTIONS[name]))
     for comp in ("surface", "learner"):
         registry = COMPONENTS[comp][0]
@@ -43,6 +49,12 @@ def component_sections() -> list[tuple[str, str, type]]:
             kinds = [k for k, c in registry.items() if c is cls]
             also = f" (also kind `{'`, `'.join(kinds[1:])}`)" if kinds[1:] else ""
             out.append((f"`[{comp}.{kinds[0]}]`{also}", f"{comp}.{kinds[0]}", cls))
+    out.append(("`[learner]` (any kind)", "learner", LearnerOptions))
+    for basis, classes in BASIS_OPTIONS_PARAMS.items():
+        for k, cls in enumerate(classes):
+            title = f"`[learner] basis_options` (basis = \"{basis}\")" if k == 0 else ""
+            out.append((title, f"learner.basis.{basis}", cls))
+    out.append(("`[[faults]]` (each)", "faults", FaultParams))
     return out
 
 
@@ -60,6 +72,8 @@ def param_rows(title: str, section: str, cls, *more: str) -> list[str]:
         if getattr(checker, "inf_ok", False):
             accepted += ", or inf"
         default = "unset" if p.default is None else sc.toml_repr(p.default)
+        if p.kind == "selection" and p.default is None:
+            default = '"all"'
         rows.append(f"| {_cell(title) if k == 0 else ''} | `{p.name}` | {_cell(default)} | "
                     f"{_cell(p.unit)} | {_cell(accepted)} | {_cell(p.doc)} |")
     return rows
