@@ -36,6 +36,7 @@ from . import learner_params as _lp
 _jit.cache_depends_on(__file__, _lp.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._kdata import Layout  # noqa: E402
 from .._params import pack_params, slots  # noqa: E402
 from .learner_params import IdentifierActorCriticParams  # noqa: E402
 
@@ -61,14 +62,16 @@ def kernel_vector(params, dt: float) -> np.ndarray:
 
 
 # integer state: capture the reference at the next call; number of calls so far
-IS_ARMED, IS_CALLS = range(2)
-IS_SIZE = 2
+_IS = Layout("IAC int state", ("armed", "calls"))
+IS_ARMED, IS_CALLS = _IS("armed", "calls")
+IS_SIZE = _IS.size
 # float state: time of the last call
 FS_LAST_T = 0
 FS_SIZE = 1
 # diagnostics per joint: Bellman error δ, drift estimate f̂ = f̂_NN + μ, σ̂̇, μ, f̂_NN
-D_DELTA, D_FHAT, D_SIGDOT, D_MU, D_FNN = range(5)
-D_SIZE = 5
+_D = Layout("IAC diagnostics", ("delta", "fhat", "sigdot", "mu", "fnn"))
+D_DELTA, D_FHAT, D_SIGDOT, D_MU, D_FNN = _D("delta", "fhat", "sigdot", "mu", "fnn")
+D_SIZE = _D.size
 
 
 def n_weights(K: int, Kf: int) -> int:

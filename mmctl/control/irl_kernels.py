@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from .._jit import njit
+from .._kdata import Layout
 
 __all__ = [
     "irl_record", "irl_reset", "irl_reset_window", "learner_update", "new_window_state",
@@ -33,19 +34,24 @@ __all__ = [
 
 # learner kinds: the learners with an IRL window (learner_update's ``kind``), and the
 # identifier-actor-critic (mmctl.control.iac; controller_calc calls iac_kernels for it)
-LEARN_CNNODP, LEARN_ACTOR_CRITIC, LEARN_IAC = 0, 1, 2
+LEARN_CNNODP, LEARN_ACTOR_CRITIC, LEARN_IAC = Layout(
+    "learner kinds", ("cnnodp", "actor_critic", "iac"))("cnnodp", "actor_critic", "iac")
 
 # IRL window integer state (ist) and float state (fst) layouts
-IW_COUNT, IW_HEAD, IW_READY, IW_RCOUNT, IW_RHEAD, IW_CAP, IW_L, IW_K, IW_STORE = range(9)
-IW_SIZE = 9
-FW_DT, FW_TOL, FW_W, FW_LAM, FW_Q, FW_R, FW_PERIOD, FW_RLAST = range(8)
-FW_SIZE = 8                     # then cap sample times, cap weights, m scratch
+_IW = Layout("IRL window int", ("count", "head", "ready", "r_count", "r_head", "cap", "L", "K",
+                               "store"))
+IW_COUNT, IW_HEAD, IW_READY, IW_RCOUNT, IW_RHEAD, IW_CAP, IW_L, IW_K, IW_STORE = _IW(
+    "count", "head", "ready", "r_count", "r_head", "cap", "L", "K", "store")
+IW_SIZE = _IW.size
+_FW = Layout("IRL window float", ("dt", "tol", "w", "lam", "Q", "R", "period", "r_last_t"))
+FW_DT, FW_TOL, FW_W, FW_LAM, FW_Q, FW_R, FW_PERIOD, FW_RLAST = _FW(
+    "dt", "tol", "w", "lam", "Q", "R", "period", "r_last_t")
+FW_SIZE = _FW.size              # then cap sample times, cap weights, m scratch
 # columns of the window data wd[row, j, :]: ∫, Δσ, residual p, (1 + ΔφᵀΔφ)², Δφ (K)
-WD_I, WD_DSIG, WD_P, WD_NORM, WD_DPHI = range(5)
-IW = dict(count=IW_COUNT, head=IW_HEAD, ready=IW_READY, r_count=IW_RCOUNT, r_head=IW_RHEAD,
-          cap=IW_CAP, L=IW_L, K=IW_K, store=IW_STORE)
-FW = dict(dt=FW_DT, tol=FW_TOL, w=FW_W, lam=FW_LAM, Q=FW_Q, R=FW_R, period=FW_PERIOD,
-          r_last_t=FW_RLAST)
+WD_I, WD_DSIG, WD_P, WD_NORM, WD_DPHI = Layout(
+    "IRL window data", ("i", "dsig", "p", "norm", "dphi"))("i", "dsig", "p", "norm", "dphi")
+IW = {name: getattr(_IW, name) for name in _IW.names}
+FW = {name: getattr(_FW, name) for name in _FW.names}
 
 
 @njit

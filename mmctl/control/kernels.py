@@ -36,6 +36,7 @@ from . import params as _params_decl
 _jit.cache_depends_on(__file__, _params_decl.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._kdata import Layout  # noqa: E402
 from .._params import slots  # noqa: E402
 from .params import AGITSMCParams, Case1Params, Case2Params, Case3Params  # noqa: E402
 
@@ -55,7 +56,10 @@ HALF_PI = math.pi / 2.0
 DOMAIN_MARGIN = 1e-9
 
 # surface kinds (surface_eval)
-SURF_AGITSMC, SURF_CASE1, SURF_CASE2, SURF_CASE3, SURF_AGITSMC_GAINS, SURF_CASE1_GAIN = range(6)
+SURF_KINDS = Layout("surface kinds", ("agitsmc", "case1", "case2", "case3", "agitsmc_gains",
+                                      "case1_gain"))
+SURF_AGITSMC, SURF_CASE1, SURF_CASE2, SURF_CASE3, SURF_AGITSMC_GAINS, SURF_CASE1_GAIN = SURF_KINDS(
+    "agitsmc", "case1", "case2", "case3", "agitsmc_gains", "case1_gain")
 # the surfaces' float segments (surface_eval's prm), from their declarations
 SA_A1, SA_A2, SA_B3, SA_P1, SA_P2, SA_EXACT = slots(AGITSMCParams)(
     "a1", "a2", "b3", "c1", "c2", "input_gain")          # c1, c2 slots: the powers p1, p2
@@ -63,12 +67,14 @@ SC1_K1, SC1_K2, SC1_K3 = slots(Case1Params)("k1", "k2", "k3")
 SC2_K4, SC2_K5 = slots(Case2Params)("k4", "k5")
 SC3_K6, SC3_K7, SC3_K8, SC3_K9, SC3_EPS = slots(Case3Params)("k6", "k7", "k8", "k9", "eps")
 # bases
-BASIS_PAPER, BASIS_SIGMA = 0, 1
+BASIS_PAPER, BASIS_SIGMA = Layout("basis kinds", ("paper", "sigma"))("paper", "sigma")
 BASIS_FEATURES, BASIS_GRAD_SIGMA, BASIS_GRAD_DQ = 1, 2, 4
 # control laws
-LAW_CRITIC, LAW_FEEDBACK = 0, 1
+LAW_CRITIC, LAW_FEEDBACK = Layout("learner laws", ("critic", "feedback"))("critic", "feedback")
 # compensation modes
-COMP_ROBUST, COMP_COMMAND, COMP_DERIVATIVES, COMP_PROJECT = 0, 1, 2, 3
+_COMP = Layout("compensation modes", ("robust", "command", "derivatives", "project"))
+COMP_ROBUST, COMP_COMMAND, COMP_DERIVATIVES, COMP_PROJECT = _COMP("robust", "command",
+                                                                "derivatives", "project")
 
 
 # ------------------------------------------------------------------------- helpers

@@ -61,7 +61,8 @@ __all__ = [
 # simulation step (mmctl.sim.kernels) and the component's class reads a slot. The
 # slots of declared parameters are generated from the declarations
 # (mmctl._params.slots: the float segment is pack_params(params), in declaration
-# order); the others (codes, derived sizes) are numbered here.
+# order); the others (codes, derived sizes, rows) by a Layout (mmctl._kdata): their
+# order declared once, as names, read by name.
 #
 # QPPC (mmctl.control.qppc.QPPC):            float [beta0, beta_inf, Ta, edge margin
 #                                            (0: stop at the domain edge)]
@@ -70,10 +71,12 @@ QP_BETA0, QP_BETA_INF, QP_TA, QP_EDGE = slots(_cp.QPPCParams)("beta0", "beta_inf
 # surface (mmctl.control.surfaces):          float [the kind's parameters, see
 #                                            surface_eval], int [kind, uses QPPC,
 #                                            acts on QPPC's Z (A-7)]
-ISF_KIND, ISF_USES_QPPC, ISF_CASE_QPPC = range(3)
+ISF_KIND, ISF_USES_QPPC, ISF_CASE_QPPC = Layout("surface int", ("kind", "uses_qppc", "case_qppc"))(
+    "kind", "uses_qppc", "case_qppc")
 # basis (mmctl.control.basis):               float [eps, scale, powers (K)], int [kind, K]
-BS_EPS, BS_SCALE, BS_POW = range(3)
-IBS_KIND, IBS_K = range(2)
+BS_EPS, BS_SCALE, BS_POW = Layout("basis float", ("eps", "scale", "powers"))("eps", "scale",
+                                                                         "powers")
+IBS_KIND, IBS_K = Layout("basis int", ("kind", "K"))("kind", "K")
 # learner (mmctl.control.learners):          float [lam, p0, R, (pa), ...: the kind's
 #                                            declared parameters], int [law, learner
 #                                            kind (-1: none), weight offset of the
@@ -85,13 +88,15 @@ LR_PA = common_slots(_LEARNERS[1:], "pa")[0]            # actor-critic kinds onl
 #: declared parameters, then the step tolerance) and its Kf identifier powers; its
 #: memory is (diag (1, m, D_SIZE), unused, ist, [fst | ref (m)])
 LR_IAC = 0
-ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = range(5)
+ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = Layout(
+    "learner int", ("law", "kind", "offset", "K", "n_weights"))("law", "kind", "offset", "K",
+                                                                "n_weights")
 # compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor, ν], int [enabled]
 CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU = slots(_cp.FaultCompensationParams)(
     "k11", "k12", "k21", "k22", "boundary_floor", "rate_bound")
 (ICP_ENABLED,) = islots(_cp.FaultCompensationParams)("enabled")
 # controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
-ICT_EFFORT = 0
+(ICT_EFFORT,) = Layout("controller int", ("effort",))("effort")
 # feed-forward (mmctl.control.feedforward):  its own kernels and slots (IFF_LAW, FF_*)
 # actuators (mmctl.control.actuators):        int [saturate, anti-windup, mode];
 #                                            float [limit (m)]
@@ -105,22 +110,33 @@ AC_LAW_OFF, AC_LAW_CLAMP, AC_LAW_SCALE = AC_LAWS("off", "clamp", "scale")
 AC_LIMIT = 0
 # faults (mmctl.control.faults.ActuatorFaults): int [count]; float per fault
 #                                            [Phi, bias, amp, omega, onset, mask (m)]
-FT_PHI, FT_BIAS, FT_AMP, FT_OMEGA, FT_ONSET, FT_MASK = range(6)
+FT_PHI, FT_BIAS, FT_AMP, FT_OMEGA, FT_ONSET, FT_MASK = Layout(
+    "fault float", ("Phi", "bias", "amp", "omega", "onset", "mask"))(
+    "Phi", "bias", "amp", "omega", "onset", "mask")
 
 # The controller's workspace W (rows, m): its outputs (public, read by the engine
 # for logging and the command) and its scratch rows.
+CW = Layout("controller workspace", (
+    "E", "Edot", "e", "Z", "Zdot", "r", "rr", "rho", "ones", "sigma", "F", "sdot", "dsdq",
+    "tau_h", "effort", "tau_g", "alpha", "g1dot", "g2dot"))
 (CW_E, CW_EDOT, CW_E_VEL, CW_Z, CW_ZDOT, CW_R, CW_RR, CW_RHO, CW_ONES, CW_SIGMA, CW_F,
- CW_SDOT, CW_DSDQ, CW_TAUH, CW_EFFORT, CW_TAUG, CW_ALPHA, CW_G1D, CW_G2D) = range(19)
-CW_ROWS = 19
+ CW_SDOT, CW_DSDQ, CW_TAUH, CW_EFFORT, CW_TAUG, CW_ALPHA, CW_G1D, CW_G2D) = CW(
+    "E", "Edot", "e", "Z", "Zdot", "r", "rr", "rho", "ones", "sigma", "F", "sdot", "dsdq",
+    "tau_h", "effort", "tau_g", "alpha", "g1dot", "g2dot")
+CW_ROWS = CW.size
 # The controller's state rows (integrated and projected by
 # controller_integrate): the surface integral, γ̂1, γ̂2
-CX_SURF, CX_G1, CX_G2 = range(3)
-CX_ROWS = 3
+CX = Layout("controller states", ("surface", "gamma1", "gamma2"))
+CX_SURF, CX_G1, CX_G2 = CX("surface", "gamma1", "gamma2")
+CX_ROWS = CX.size
 # The learner's memory TH (4, m, max(K, n_weights, 1)): θ̂, θ̂̇, φ, ∂φ/∂σ
-TH_THETA, TH_THETA_DOT, TH_PHI, TH_GRAD = range(4)
+TH_THETA, TH_THETA_DOT, TH_PHI, TH_GRAD = Layout(
+    "learner memory", ("theta", "theta_dot", "phi", "grad"))("theta", "theta_dot", "phi", "grad")
 
 # controller_calc return codes
-CTRL_OK, CTRL_QPPC_DOMAIN, CTRL_SURFACE_DOMAIN = 0, 1, 2
+CTRL_OK, CTRL_QPPC_DOMAIN, CTRL_SURFACE_DOMAIN = Layout(
+    "controller codes", ("ok", "qppc_domain", "surface_domain"))("ok", "qppc_domain",
+                                                                 "surface_domain")
 
 
 @njit

@@ -18,6 +18,7 @@ from . import params as _params_decl
 _jit.cache_depends_on(__file__, _params_decl.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._kdata import Layout  # noqa: E402
 from .._params import slots  # noqa: E402
 from .params import ObserverParams  # noqa: E402
 
@@ -33,12 +34,14 @@ __all__ = ["leader_signal", "leader_calc", "observer_calc", "observer_agent_calc
 _OB = slots(ObserverParams)
 OB_G1, OB_G2, OB_G3, OB_G4 = _OB("g1", "g2", "g3", "g4")
 OB_B = _OB.size
-IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = range(4)
+IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = Layout("observer int", ("n", "coupled", "nnz", "ptr"))(
+    "n", "coupled", "nnz", "ptr")
 #: the last int of the segment selects the law: the whole formation (observer_calc),
 #: one agent whose neighbours' states arrive as messages (observer_agent_calc), or the
 #: whole formation whose neighbour terms are the messages the receivers hold
 #: (observer_network_calc: the [network] model, issue 20)
-OBS_FORMATION, OBS_AGENT, OBS_NETWORK = 0, 1, 2
+OBS_LAWS = Layout("observer laws", ("formation", "agent", "network"))
+OBS_FORMATION, OBS_AGENT, OBS_NETWORK = OBS_LAWS("formation", "agent", "network")
 
 
 @njit
