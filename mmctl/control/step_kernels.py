@@ -10,13 +10,15 @@ compensation (eqs. 37-42). The rest of the fused simulation step
 :func:`controller_integrate` (explicit Euler of the controller's states, γ̂ projected
 onto >= 0), :func:`faults_calc` (every actuator fault, eq. 4), the effort limits
 :func:`actuator_saturate` / :func:`actuator_scale` and
-:func:`controller_antiwindup` (R-7), and :func:`mass_times` (M u for the
-inverse-dynamics feed-forward, issue 14).
+:func:`controller_antiwindup` (R-7), the actuators' own law :func:`actuators_limit`
+(off, clamp, scale) and :func:`actuators_windup`, :func:`minv_entry` and
+:func:`mass_times` (M u for the inverse-dynamics feed-forward, issue 14).
 
 Data. Every kernel here reads its component's segment of the engine's arenas (a
 :class:`~mmctl._kdata.KernelData` built by the component's ``kernel_data()``); the
 slot constants of those segments (``QP_*``, ``ISF_*``, ``BS_*``, ``LR_*``, ``CP_*``,
-``ICT_*``, ``IFF_*``/``FF_*``, ``IAC_*``/``AC_*``, ``FT_*``), the controller's
+``ICT_*``, ``IAC_*``/``AC_*``, ``FT_*``; the feed-forward's ``IFF_LAW``/``FF_*`` and the
+disturbance observer's are next to their own kernels), the controller's
 workspace rows ``CW_*``, state rows ``CX_*`` and learner memory ``TH_*`` are named
 here, next to the kernels that read them. Conventions as in
 :mod:`mmctl.control.kernels` (joints flattened, j = i*N + s; outputs into
