@@ -18,6 +18,7 @@ from . import params as _params_decl
 _jit.cache_depends_on(__file__, _params_decl.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._kdata import Layout  # noqa: E402
 from .._params import slots  # noqa: E402
 from .params import ObserverParams  # noqa: E402
 
@@ -33,13 +34,16 @@ __all__ = ["leader_signal", "leader_calc", "observer_calc", "observer_agent_calc
 _OB = slots(ObserverParams)
 OB_G1, OB_G2, OB_G3, OB_G4 = _OB("g1", "g2", "g3", "g4")
 OB_B = _OB.size
-IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = range(4)
+IOB_N, IOB_COUPLED, IOB_NNZ, IOB_PTR = Layout("observer int", ("n", "coupled", "nnz", "ptr"))(
+    "n", "coupled", "nnz", "ptr")
 #: the last int of the segment selects the law: the whole formation (observer_calc),
 #: one agent whose neighbours' states arrive as messages (observer_agent_calc), or the
 #: whole formation whose neighbour terms are the messages the receivers hold
-#: (observer_network_calc: the [network] model, issue 20); OBS_AGENT_HELD: one agent
+#: (observer_network_calc: the [network] model, issue 20); agent_held: one agent
 #: whose leader signal q_L, v_0 also arrives as a message (the last two rows of nbr)
-OBS_FORMATION, OBS_AGENT, OBS_NETWORK, OBS_AGENT_HELD = 0, 1, 2, 3
+OBS_LAWS = Layout("observer laws", ("formation", "agent", "network", "agent_held"))
+OBS_FORMATION, OBS_AGENT, OBS_NETWORK, OBS_AGENT_HELD = OBS_LAWS(
+    "formation", "agent", "network", "agent_held")
 
 
 @njit
