@@ -25,7 +25,7 @@ from ..errors import MmctlError
 
 #: sub-command modules, in the order ``mmctl --help`` lists them
 COMMANDS = ("scenarios", "urdf", "validate", "model", "run", "bench", "compare", "sweep",
-            "view", "robustness")
+            "view", "robustness", "margins")
 
 #: width the descriptions are wrapped to (argparse does not rewrap them)
 WIDTH = 78
