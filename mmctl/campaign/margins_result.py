@@ -17,6 +17,7 @@ the level just past the margin that the search ran and that misses the target.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -33,6 +34,16 @@ STATUSES = ("ok", "unbounded", "none")
 
 def _bad(where: str, what: str) -> ParameterError:
     return ParameterError(f"{where}: {what}")
+
+
+@contextlib.contextmanager
+def _within(where: str):
+    """Prefix ``where`` to a ParameterError raised inside (once)."""
+    try:
+        yield
+    except ParameterError as exc:
+        msg = str(exc)
+        raise ParameterError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
 
 def _num(x, where: str, key: str, *, optional: bool = False) -> float | None:
@@ -88,15 +99,12 @@ class Point:
         viol = d.get("envelope_violations") if isinstance(d, Mapping) else None
         if viol is not None and (isinstance(viol, bool) or not isinstance(viol, int)):
             raise _bad(where, f"envelope_violations must be an integer or null, got {viol!r}")
-        try:
+        with _within(where):
             return cls(level=_get(d, "level", where),
                        error=_get(d, "max_abs_tracking_error_after_Ta", where),
                        status=_get(d, "status", where), envelope_violations=viol,
                        meets=_get(d, "meets", where), run_id=d.get("run_id"),
                        ideal=bool(d.get("ideal", False)))
-        except ParameterError as exc:
-            msg = str(exc)
-            raise ParameterError(msg if msg.startswith(where) else f"{where}: {msg}") from None
 
 
 @dataclass(frozen=True)
@@ -181,10 +189,12 @@ class AxisMargin:
         pts = _get(d, "points", where)
         if not (isinstance(rng, list) and len(rng) == 2) or not isinstance(pts, list):
             raise _bad(where, "range must be [lo, hi] and points a list")
-        out = cls(axis=_get(d, "axis", where), range=tuple(rng), margin=_get(d, "margin", where),
-                  next=d.get("next"), status=_get(d, "status", where), note=d.get("note", ""),
-                  points=tuple(Point.from_json(p, f"{where} point {k}")
-                               for k, p in enumerate(pts, start=1)))
+        with _within(where):
+            out = cls(axis=_get(d, "axis", where), range=tuple(rng),
+                      margin=_get(d, "margin", where), next=d.get("next"),
+                      status=_get(d, "status", where), note=d.get("note", ""),
+                      points=tuple(Point.from_json(p, f"{where} point {k}")
+                                   for k, p in enumerate(pts, start=1)))
         if d.get("runs", out.runs) != out.runs or d.get("unit", out.unit) != out.unit:
             raise _bad(where, f"runs / unit ({d.get('runs')!r}, {d.get('unit')!r}) do not "
                               f"match the points ({out.runs}, {out.unit!r})")
@@ -261,7 +271,7 @@ class MarginsResult:
         axes = _get(d, "axes", where)
         if not isinstance(axes, list):
             raise _bad(where, "axes must be a list")
-        try:
+        with _within(where):
             return cls(scenario=_get(d, "scenario", where), source=d.get("source", ""),
                        target=_get(d, "target", where), target_rule=d.get("target_rule", ""),
                        duration=_get(d, "duration", where), dt=_get(d, "dt", where),
@@ -272,6 +282,3 @@ class MarginsResult:
                        realistic=Realistic.from_json(_get(d, "realistic", where)),
                        dropped_sections=tuple(d.get("dropped_sections", ())),
                        meta=d.get("meta", {}))
-        except ParameterError as exc:
-            msg = str(exc)
-            raise ParameterError(msg if msg.startswith(where) else f"{where}: {msg}") from None
