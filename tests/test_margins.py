@@ -200,6 +200,7 @@ def test_default_target_rule(any_arm):
     (["--axes", "delay", "--range", "loss=0:0.5"], "axis loss is not among --axes"),
     (["--duration", "3"], "must exceed Ta = 5 s"),
     (["--steps", "-1"], "--steps -1: must be in 0..30"),
+    (["--set", "simulation.dt=0.0003"], "the realistic combination (100 Hz messages"),
 ])
 def test_bad_input_is_one_line(argv, msg, capsys, tmp_path):
     rc = main(["margins", "any-arm", "--out", str(tmp_path / "o"), "--workers", "0", *argv])

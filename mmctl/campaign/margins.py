@@ -17,7 +17,7 @@ The pieces (guide: ``docs/networks.md``, "Margins"):
 * :func:`meets_target`: a run meets its target when its status is ``"ok"``, it has no
   envelope violation (eqs. 14, 17-18: ``|E| < tan(π β / 2)``) and its max |q − q_L|
   after Ta is below the target.
-* :func:`find_margins`: every axis' search at once, one task per axis per round,
+* :class:`MarginSearch` (:func:`find_margins` in one call): every axis' search at once, one task per axis per round,
   submitted together (``run(tasks) -> results``, in the CLI
   :func:`mmctl.campaign.executor.run_tasks` on a Dask client), so the axes keep the
   workers busy while each bisection stays sequential. Returns a
@@ -32,6 +32,7 @@ reports is a bracket it has run: the margin meets the target, the next level abo
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -44,7 +45,7 @@ from .margins_result import AXIS_UNITS, AxisMargin, MarginsResult, Point, Realis
 
 __all__ = ["AXES", "Axis", "axis", "Bisection", "bisect", "meets_target", "point_of",
            "default_target", "find_margins", "REALISTIC", "IMPAIRMENT_SECTIONS",
-           "DEFAULT_STEPS", "parse_range", "ideal_base"]
+           "DEFAULT_STEPS", "parse_range", "ideal_base", "MarginSearch"]
 
 #: the sections an axis sets; the base scenario has them removed (the ideal loop)
 IMPAIRMENT_SECTIONS = ("network", "sensors")
@@ -137,6 +138,8 @@ def axis(name: str, dt: float, rng: tuple[float, float] | None = None,
     lo, hi = rng if rng is not None else _DEFAULT_RANGES[name]
     if lo is None:
         lo = dt
+    if rng is None and name == "period":        # the default top: a whole multiple of dt
+        hi = max(math.floor(hi / dt + 1e-9), 2) * dt
     shown = f"{option} {name}={_g(lo)}:{_g(hi)}"
     if not lo < hi:
         raise ParameterError(f"{shown}: the low end must be below the high end")
@@ -310,99 +313,115 @@ def ideal_base(raw: Mapping) -> tuple[dict, list[str]]:
     return base, dropped
 
 
-def find_margins(scen, axes: Sequence[Axis], *, target: float, run: Callable,
-                 duration: float | None = None, steps: int = DEFAULT_STEPS,
-                 target_rule: str = "--target", progress: Callable | None = None,
-                 meta: Mapping | None = None) -> MarginsResult:
-    """The margins of ``scen`` (a loaded :class:`~mmctl.sim.scenario.Scenario`) on
-    ``axes``. ``run(tasks) -> results`` runs a list of
-    :class:`~mmctl.campaign.executor.Task` (results as
-    :func:`~mmctl.campaign.executor.run_task` gives them, in order); it is called once
-    per round with one task per unfinished axis (the first round also holds the ideal
-    and the realistic runs). ``progress(round, lines)`` is told each round's verdicts."""
-    if not (isinstance(target, (int, float)) and math.isfinite(target) and target > 0):
-        raise ParameterError(f"--target must be a finite number > 0 (rad), got {target!r}")
-    dt = float(scen.simulation.dt)
-    base, dropped = ideal_base(scen.raw)
-    horizon = float(duration) if duration is not None else float(scen.simulation.duration)
+class MarginSearch:
+    """Every axis' search of one scenario (a loaded
+    :class:`~mmctl.sim.scenario.Scenario`) against ``target`` (rad). Building it checks
+    every kind of run it will make (the ideal, the realistic combination, both ends of
+    each axis): a bad one is one ParameterError before any run. :meth:`run` does the
+    search."""
 
-    def task(over: Mapping, label: dict, what: str = "") -> Task:
+    def __init__(self, scen, axes: Sequence[Axis], *, target: float,
+                 duration: float | None = None, steps: int = DEFAULT_STEPS,
+                 target_rule: str = "--target"):
+        if not (isinstance(target, (int, float)) and math.isfinite(target) and target > 0):
+            raise ParameterError(f"--target must be a finite number > 0 (rad), got {target!r}")
+        self.scen, self.axes, self.target, self.steps = scen, list(axes), float(target), steps
+        self.target_rule = target_rule
+        self.dt = float(scen.simulation.dt)
+        self.base, self.dropped = ideal_base(scen.raw)
+        self.horizon = float(duration) if duration is not None else \
+            float(scen.simulation.duration)
+        self.ideal_task = self._task({}, {"margins": "ideal"})
+        self.realistic_task = self._task(REALISTIC, {"margins": "realistic"},
+                                         "the realistic combination (100 Hz messages, "
+                                         "10 ms delay)")
+        for ax in self.axes:
+            Bisection(*ax.ends(self.dt), integer=ax.integer, steps=steps)   # checks steps
+            for x in ax.ends(self.dt):
+                if not ax.is_ideal(x):
+                    self._task(ax.overrides(x, self.dt), {},
+                               f"axis {ax.name} at {_g(ax.level(x, self.dt))} {ax.unit}")
+
+    def _task(self, over: Mapping, label: dict, what: str = "") -> Task:
         try:
-            return Task(base, copy.deepcopy(dict(over)), horizon, labels=label,
-                        source=scen.source, name=scen.name).with_id()
+            return Task(self.base, copy.deepcopy(dict(over)), self.horizon, labels=label,
+                        source=self.scen.source, name=self.scen.name).with_id()
         except MmctlError as exc:
             if not what:
                 raise
             raise ParameterError(f"{what}: {exc}") from None
 
-    # every kind of run is built (validated) before any runs: a bad one is one line now
-    tasks = {"ideal": task({}, {"margins": "ideal"}),
-             "realistic": task(REALISTIC, {"margins": "realistic"},
-                               "the realistic combination (100 Hz messages, 10 ms delay)")}
-    searches = {}
-    for ax in axes:
-        start, end = ax.ends(dt)
-        searches[ax.name] = Bisection(start, end, integer=ax.integer, steps=steps)
-        for x in (start, end):
-            if not ax.is_ideal(x):
-                task(ax.overrides(x, dt), {}, f"axis {ax.name} at {_g(ax.level(x, dt))} "
-                                              f"{ax.unit}")
-    points: dict[str, dict[float, Point]] = {ax.name: {} for ax in axes}
-    by_name = {ax.name: ax for ax in axes}
-    ideal = realistic = None
-    rnd = 0
-    while True:
-        batch, keys = [], []
-        if rnd == 0:
-            batch += [tasks["ideal"], tasks["realistic"]]
-            keys += [("ideal", None), ("realistic", None)]
-        for name, s in searches.items():
-            ax = by_name[name]
-            for x in s.pending():
-                if ax.is_ideal(x):
-                    continue                   # the ideal run stands for it
-                batch.append(task(ax.overrides(x, dt), {"margins": name,
-                                                        "level": ax.level(x, dt)}))
-                keys.append((name, x))
-        if not batch:
-            break
-        results = run(batch)
-        lines = []
-        for (name, x), res in zip(keys, results):
-            if name == "ideal":
-                ideal = point_of(0.0, res, target)
-                lines.append(f"ideal: {_verdict(ideal, target)}")
-            elif name == "realistic":
-                realistic = point_of(0.0, res, target)
-                lines.append(f"realistic: {_verdict(realistic, target)}")
-            else:
+    def run(self, run: Callable, *, progress: Callable | None = None,
+            meta: Mapping | None = None) -> MarginsResult:
+        """Search. ``run(tasks) -> results`` runs a list of
+        :class:`~mmctl.campaign.executor.Task` (results as
+        :func:`~mmctl.campaign.executor.run_task` gives them, in order); it is called
+        once per round with one task per unfinished axis (the first round also holds
+        the ideal and the realistic runs). ``progress(round, lines)`` is told each
+        round's verdicts."""
+        dt, target = self.dt, self.target
+        searches = {ax.name: Bisection(*ax.ends(dt), integer=ax.integer, steps=self.steps)
+                    for ax in self.axes}
+        points: dict[str, dict[float, Point]] = {ax.name: {} for ax in self.axes}
+        by_name = {ax.name: ax for ax in self.axes}
+        ideal = realistic = None
+        rnd = 0
+        while True:
+            batch, keys = [], []
+            if rnd == 0:
+                batch += [self.ideal_task, self.realistic_task]
+                keys += [("ideal", None), ("realistic", None)]
+            for name, s in searches.items():
+                ax = by_name[name]
+                for x in s.pending():
+                    if ax.is_ideal(x):
+                        continue               # the ideal run stands for it
+                    batch.append(self._task(ax.overrides(x, dt),
+                                            {"margins": name, "level": ax.level(x, dt)}))
+                    keys.append((name, x))
+            if not batch:
+                break
+            lines = []
+            for (name, x), res in zip(keys, run(batch)):
+                if name in ("ideal", "realistic"):
+                    p = point_of(0.0, res, target)
+                    ideal, realistic = (p, realistic) if name == "ideal" else (ideal, p)
+                    lines.append(f"{name}: {_verdict(p, target)}")
+                    continue
                 ax = by_name[name]
                 p = point_of(ax.level(x, dt), res, target)
                 points[name][x] = p
                 searches[name].record(x, p.meets)
                 lines.append(f"{name} {_g(p.level)} {ax.unit}: {_verdict(p, target)}")
-        for name, s in searches.items():       # ends that are the ideal run itself
-            ax = by_name[name]
-            for x in s.pending():
-                if ax.is_ideal(x):
-                    points[name][x] = Point(level=ax.level(x, dt), error=ideal.error,
-                                            status=ideal.status,
-                                            envelope_violations=ideal.envelope_violations,
-                                            meets=ideal.meets, run_id=ideal.run_id, ideal=True)
-                    s.record(x, ideal.meets)
-        if progress is not None:
-            progress(rnd + 1, lines)
-        rnd += 1
-    margins = tuple(_axis_margin(by_name[n], searches[n], points[n], dt, ideal, target)
-                    for n in searches)
-    real = Realistic(status=realistic.status, error=realistic.error,
-                     envelope_violations=realistic.envelope_violations,
-                     meets=realistic.meets, run_id=realistic.run_id,
-                     overrides=copy.deepcopy(REALISTIC))
-    return MarginsResult(scenario=scen.name, source=scen.source, target=float(target),
-                         target_rule=target_rule, duration=horizon, dt=dt, steps=steps,
-                         axes=margins, ideal=ideal, realistic=real,
-                         dropped_sections=tuple(dropped), meta=dict(meta or {}))
+            for name, s in searches.items():   # ends that are the ideal run itself
+                ax = by_name[name]
+                for x in s.pending():
+                    if ax.is_ideal(x):
+                        points[name][x] = dataclasses.replace(ideal, level=ax.level(x, dt),
+                                                              ideal=True)
+                        s.record(x, ideal.meets)
+            if progress is not None:
+                progress(rnd + 1, lines)
+            rnd += 1
+        margins = tuple(_axis_margin(by_name[n], searches[n], points[n], dt, target)
+                        for n in searches)
+        real = Realistic(status=realistic.status, error=realistic.error,
+                         envelope_violations=realistic.envelope_violations,
+                         meets=realistic.meets, run_id=realistic.run_id,
+                         overrides=copy.deepcopy(REALISTIC))
+        return MarginsResult(scenario=self.scen.name, source=self.scen.source, target=target,
+                             target_rule=self.target_rule, duration=self.horizon, dt=dt,
+                             steps=self.steps, axes=margins, ideal=ideal, realistic=real,
+                             dropped_sections=tuple(self.dropped), meta=dict(meta or {}))
+
+
+def find_margins(scen, axes: Sequence[Axis], *, target: float, run: Callable,
+                 duration: float | None = None, steps: int = DEFAULT_STEPS,
+                 target_rule: str = "--target", progress: Callable | None = None,
+                 meta: Mapping | None = None) -> MarginsResult:
+    """:class:`MarginSearch` built and run in one call."""
+    return MarginSearch(scen, axes, target=target, duration=duration, steps=steps,
+                        target_rule=target_rule).run(run, progress=progress, meta=meta)
 
 
 def _verdict(p: Point, target: float) -> str:
@@ -414,8 +433,7 @@ def _verdict(p: Point, target: float) -> str:
     return f"max |q - q_L| after Ta = {err} rad ({why} {target:g}{extra})"
 
 
-def _axis_margin(ax: Axis, s: Bisection, pts: dict, dt: float, ideal: Point,
-                 target: float) -> AxisMargin:
+def _axis_margin(ax: Axis, s: Bisection, pts: dict, dt: float, target: float) -> AxisMargin:
     level = lambda x: None if x is None else ax.level(x, dt)       # noqa: E731
     if s.status == "none":
         start = pts[s.start]

@@ -137,6 +137,8 @@ def run(args) -> int:
     out = check_out_dir(args.out if args.out is not None else
                         Path("results") / f"{scen.name}-margins",
                         ours=MARGINS_FILES, force=args.force)
+    search = mg.MarginSearch(scen, axes, target=target, duration=args.duration,
+                             steps=args.steps, target_rule=rule)   # every kind of run checked
     security = check_scheduler(args)
     where = (args.scheduler if args.scheduler else "one process (no Dask)" if args.workers == 0
              else f"an embedded LocalCluster ({args.workers or os.cpu_count()} workers)")
@@ -166,8 +168,7 @@ def run(args) -> int:
             return run_tasks(batch, client=client, out_dir=out, progress=False)
 
         rio.begin(out)
-        res = mg.find_margins(scen, axes, target=target, run=run_batch, duration=args.duration,
-                              steps=args.steps, target_rule=rule, progress=progress, meta=meta)
+        res = search.run(run_batch, progress=progress, meta=meta)
     wall = time.perf_counter() - t0
     res = dataclasses.replace(res, meta={**res.meta, "wall_s": round(wall, 1)})
     atomic_write_json(out / "margins.json", res.to_json())
