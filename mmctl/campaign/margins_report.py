@@ -98,7 +98,7 @@ def save_figure(res: MarginsResult, path: Path) -> Path:
         pts = a.points
         top = max([p.error for p in pts if p.error is not None] + [res.target]) * 1.15
         xs = [p.level for p in pts]
-        ys = [p.error if p.error is not None else top for p in pts]
+        ys = [p.error if p.error is not None else top / 1.08 for p in pts]   # no value: on top
         ax.plot(xs, ys, color="0.6", lw=0.8, zorder=1)
         for p, y in zip(pts, ys):
             plain = p.status == "ok" and not p.envelope_violations and p.error is not None

@@ -179,7 +179,8 @@ def run(args) -> int:
         print(dumps_json(res.to_json(), indent=None))
     elif not args.quiet:
         for a in res.axes:
-            print(f"{a.axis:8s} margin {margin_text(a):>10s} {a.unit:5s} ({a.runs} runs)"
+            unit = "" if a.margin is None else a.unit
+            print(f"{a.axis:8s} margin {margin_text(a):>10s} {unit:5s} ({a.runs} runs)"
                   + (f"  {a.note}" if a.status != "ok" else ""))
         r = res.realistic
         print(f"realistic: max |q - q_L| after Ta = {r.error if r.error is None else round(r.error, 5)}"
