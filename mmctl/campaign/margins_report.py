@@ -4,7 +4,8 @@
 The figure has one panel per axis: max |q − q_L| after Ta (eqs. 1-2's tracking error,
 measured on the true state) against the axis' level, the target as a horizontal line,
 the margin as a vertical one; a level whose run missed the target for another reason
-(it stopped, or left the QPPC envelope, eqs. 14 and 17-18) is drawn as a cross. The
+(it stopped, or left the QPPC envelope, eqs. 14 and 17-18) is drawn as a cross, at
+the top of the panel when it has no value (it stopped before Ta). The
 encoder's panel runs from the finest to the coarsest (bits fall to the right), so in
 every panel the impairment grows to the right.
 """
