@@ -160,7 +160,8 @@ def test_result_json_round_trip_and_checks(any_arm, tmp_path):
     assert {"status", "max_abs_tracking_error_after_Ta"} <= set(d["realistic"])
     # a margin that is not a level meeting the target is refused in one line
     d["axes"][0]["margin"] = d["axes"][0]["next"]
-    with pytest.raises(ParameterError, match=r"^margins.json: axes\[1\]: axis .delay.: margin") as e:
+    with pytest.raises(ParameterError,
+                       match=r"^margins.json: axes\[1\]: axis .delay.: margin") as e:
         MarginsResult.from_json(d)
     assert "\n" not in str(e.value)
     d = json.loads(text)

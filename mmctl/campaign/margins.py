@@ -17,10 +17,10 @@ The pieces (guide: ``docs/networks.md``, "Margins"):
 * :func:`meets_target`: a run meets its target when its status is ``"ok"``, it has no
   envelope violation (eqs. 14, 17-18: ``|E| < tan(π β / 2)``) and its max |q − q_L|
   after Ta is below the target.
-* :class:`MarginSearch` (:func:`find_margins` in one call): every axis' search at once, one task per axis per round,
-  submitted together (``run(tasks) -> results``, in the CLI
-  :func:`mmctl.campaign.executor.run_tasks` on a Dask client), so the axes keep the
-  workers busy while each bisection stays sequential. Returns a
+* :class:`MarginSearch` (:func:`find_margins` in one call): every axis' search at
+  once, one task per axis per round, submitted together (``run(tasks) -> results``,
+  in the CLI :func:`mmctl.campaign.executor.run_tasks` on one Dask client), so the
+  axes keep the workers busy while each bisection stays sequential. Returns a
   :class:`~mmctl.campaign.margins_result.MarginsResult`.
 
 The axes vary one impairment of the paper's ideal loop at a time: the scenario's own
@@ -437,7 +437,8 @@ def _axis_margin(ax: Axis, s: Bisection, pts: dict, dt: float, target: float) ->
     level = lambda x: None if x is None else ax.level(x, dt)       # noqa: E731
     if s.status == "none":
         start = pts[s.start]
-        what = "the ideal run" if start.ideal else f"the least impaired level ({_g(start.level)} {ax.unit})"
+        what = ("the ideal run" if start.ideal else
+                f"the least impaired level ({_g(start.level)} {ax.unit})")
         err = "n/a" if start.error is None else f"{start.error:.4g} rad"
         note = (f"none: {what} misses the target (max |q - q_L| after Ta = {err}, target "
                 f"{target:g}; status {start.status[:60]})")

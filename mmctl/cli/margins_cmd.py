@@ -152,8 +152,8 @@ def run(args) -> int:
 
     t0 = time.perf_counter()
     started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    meta = {"date": started, "set": list(args.sets), "executor": where, "machine": f"{platform.node()} ({os.cpu_count()} cores, "
-                                         f"{platform.machine()})",
+    meta = {"date": started, "set": list(args.sets), "executor": where,
+            "machine": f"{platform.node()} ({os.cpu_count()} cores, {platform.machine()})",
             "versions": package_versions()}
     with contextlib.ExitStack() as stack:
         client = None
@@ -183,9 +183,10 @@ def run(args) -> int:
             print(f"{a.axis:8s} margin {margin_text(a):>10s} {unit:5s} ({a.runs} runs)"
                   + (f"  {a.note}" if a.status != "ok" else ""))
         r = res.realistic
-        print(f"realistic: max |q - q_L| after Ta = {r.error if r.error is None else round(r.error, 5)}"
-              f" rad, status {r.status}: {'meets' if r.meets else 'misses'} the target "
-              f"({wall:.1f} s); {out / 'margins.md'}")
+        err = "n/a" if r.error is None else f"{r.error:.4g}"
+        verdict = "meets" if r.meets else "misses"
+        print(f"realistic: max |q - q_L| after Ta = {err} rad, status {r.status}: {verdict} "
+              f"the target ({wall:.1f} s); {out / 'margins.md'}")
     failed = [p.status for a in res.axes for p in a.points if not p.ideal]
     failed = [s for s in failed + [res.ideal.status, res.realistic.status]
               if s.startswith("failed")]
