@@ -174,3 +174,48 @@ def toml_error(exc: Exception, text: str) -> str:
         if 1 <= k <= len(lines):
             msg += f": {lines[k - 1].strip()[:80]!r} (a key or table given twice)"
     return msg
+
+
+#: the largest .npz :func:`npz_size_problem` lets a loader decompress (bytes, all arrays
+#: together; ``MMCTL_MAX_TRAJECTORY_BYTES`` raises it)
+MAX_NPZ_BYTES = 4 << 30
+
+
+def npz_size_problem(path) -> str | None:
+    """What is wrong with an .npz before anything is decompressed (None: nothing): a
+    member that is not an array file, whose header's shape and dtype do not match the
+    archive's size for it, or arrays that together exceed :data:`MAX_NPZ_BYTES` (a
+    corrupt or hostile file must not fill the memory)."""
+    import os
+    import zipfile
+
+    import numpy as np
+    fmt = np.lib.format
+    limit = int(os.environ.get("MMCTL_MAX_TRAJECTORY_BYTES", MAX_NPZ_BYTES))
+    total = 0
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                with zf.open(info) as f:
+                    version = fmt.read_magic(f)
+                    if version == (1, 0):
+                        shape, _, dtype = fmt.read_array_header_1_0(f)
+                    elif version == (2, 0):
+                        shape, _, dtype = fmt.read_array_header_2_0(f)
+                    else:
+                        return f"{path}: {info.filename} is an .npy version {version} file"
+                    header = f.tell()
+                if dtype.hasobject:
+                    return f"{path}: {info.filename} holds Python objects (not an mmctl array)"
+                nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+                if nbytes + header != info.file_size:
+                    return (f"{path}: {info.filename} declares {shape} {dtype} ({nbytes} "
+                            f"bytes) but the archive holds {info.file_size - header}: a "
+                            f"corrupt file")
+                total += nbytes
+    except Exception as exc:  # not a zip, truncated, a bad header
+        return f"{path} cannot be read: {exc}"
+    if total > limit:
+        return (f"{path}: its arrays take {total / 2**30:.1f} GiB, more than the "
+                f"{limit / 2**30:.1f} GiB limit (set MMCTL_MAX_TRAJECTORY_BYTES to read it)")
+    return None

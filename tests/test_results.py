@@ -274,3 +274,30 @@ def test_simulate_fills_the_metrics_that_metrics_json_holds(tmp_path):
     back = rio.load_result(tmp_path / "r")
     assert json.loads(_io.dumps_json(back.metrics)) == on_disk
     assert len(repr(res)) <= 400 and "scenario='paper'" in repr(res)
+
+
+def test_a_trajectory_whose_headers_lie_or_that_is_too_large_is_refused_before_reading(
+        tmp_path, monkeypatch):
+    import io
+    import zipfile
+    traj, ig, meta = synthetic()
+    rio.atomic_save_npz(tmp_path / "trajectory.npz", traj)
+    rio.atomic_write_json(tmp_path / "meta.json", meta)
+    total = sum(a.nbytes for a in traj.values())
+    assert rio.load_result(tmp_path).ok                                   # as written: fine
+    # the archive's own arrays, counted from their headers: over a limit one byte short
+    monkeypatch.setenv("MMCTL_MAX_TRAJECTORY_BYTES", str(total - 1))
+    with pytest.raises(rio.ResultFolderError, match=r"trajectory.npz: its arrays take .* "
+                                                    r"MMCTL_MAX_TRAJECTORY_BYTES"):
+        rio.load_result(tmp_path)
+    monkeypatch.setenv("MMCTL_MAX_TRAJECTORY_BYTES", str(total))
+    assert rio.load_result(tmp_path).ok
+    # a header that declares 10^10 doubles over 16 bytes: a zip bomb's shape, refused
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False,
+                                               "shape": (10 ** 10,)})
+    with zipfile.ZipFile(tmp_path / "trajectory.npz", "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("t.npy", buf.getvalue() + b"\0" * 16)
+    with pytest.raises(rio.ResultFolderError, match=r"t.npy declares \(10000000000,\) "
+                                                    r"float64 .* a corrupt file"):
+        rio.load_result(tmp_path)

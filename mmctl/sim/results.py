@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._checks import MAX_JSON_DEPTH, json_depth
+from .._checks import MAX_JSON_DEPTH, json_depth, npz_size_problem
 from .._io import (atomic_save_npz, atomic_write_bytes, atomic_write_json,  # noqa: F401
                    atomic_write_text, from_jsonable)
 from ..errors import MmctlError, SimulationError
@@ -460,6 +460,9 @@ def load_result(folder, *, require: Iterable[str] = ("t",)) -> SimulationResult:
         metrics = _read_json_file(d / "metrics.json")
         if not isinstance(metrics, dict):
             raise ResultFolderError(f"{d / 'metrics.json'} must hold a JSON object")
+    problem = npz_size_problem(d / "trajectory.npz")
+    if problem:
+        raise ResultFolderError(problem)
     try:
         with np.load(d / "trajectory.npz", allow_pickle=False) as z:
             traj = {k: np.asarray(z[k]) for k in z.files}
