@@ -224,6 +224,21 @@ class _Group:
         else:
             self._aba(self.pool0, Q, V, T, A)                   # fused: batch m(N+1)
 
+    def step_aba(self) -> None:
+        """Fill ``A[:m]`` with ABA(q, dq, tau) alone (rows [0, m) of the bound buffers)."""
+        m = self.m
+        Q, V, T, A = self.Q, self.V, self.T, self.A
+        if self.kind == "basis":
+            self._gravity_basis(Q[:m], A[:m])
+            np.subtract(T[:m], A[:m], out=T[:m])
+        self._aba(self.pool_g if self.kind == "shared" else self.pool0, Q[:m], V[:m], T[:m],
+                  A[:m])
+
+    def step_minv(self, Qc: np.ndarray, Ac: np.ndarray) -> None:
+        """Fill ``Ac`` (m N, N) with the M^-1 columns ABA(q_i, 0, e_k) of ``Qc`` (each
+        arm's q repeated N times): the column rows of :meth:`step`'s ``"aba"`` method."""
+        self._aba(self.pool0, Qc, self.zeros_big, self.units, Ac)
+
 
 class ArmBatch:
     """n arms at base poses, their dynamics batched per model group (no combined model).
@@ -321,6 +336,14 @@ class ArmBatch:
         self._src, self._arm_rows, self._col_rows = src, arm_rows, col_rows
         self._ddq = np.empty(n * N)
         self._minv = np.empty((n, N, N))
+        # minv_flat's buffers: the column rows of every group, in group order
+        self._Qc, self._Ac = np.zeros((n * N, N)), np.zeros((n * N, N))
+        self._csrc = np.concatenate([np.repeat(g.idx, N) for g in self.groups])
+        order = np.concatenate([(g.idx[:, None] * N + np.arange(N)).reshape(-1)
+                                for g in self.groups])
+        self._ccol = np.empty(n * N, dtype=np.intp)
+        self._ccol[order] = np.arange(n * N)
+        self._minv_c = np.empty((n, N, N))
 
     @property
     def joint_names(self) -> list[list[str]]:
@@ -427,6 +450,49 @@ class ArmBatch:
         np.take(self._A, rows, axis=0, out=self._ddq.reshape(n, N))
         np.take(self._A, self._col_rows, axis=0, out=self._minv.reshape(n * N, N))
         return self._ddq, self._minv
+
+    def minv_flat(self, q_flat: np.ndarray) -> np.ndarray:
+        """Hot loops: the per-arm blocks M_i^-1(q_i) (n, N, N) alone, as :meth:`aba_minv`
+        returns them (the same ABA columns, bit for bit, for ``minv_method="aba"``; the
+        inverse of the RNEA mass matrix otherwise). A preallocated buffer, overwritten by
+        the next call. What the engine's controller step reads at the measured q under
+        ``[sensors]``."""
+        n, N = self._shape
+        if q_flat.size != n * N:
+            raise ParameterError(f"{_OWNER}.minv_flat: q must have {n * N} entries, got "
+                                 f"{q_flat.size}")
+        q2 = np.reshape(q_flat, self._shape)
+        out = self._minv_c.reshape(n * N, N)
+        if self.minv_method != "aba":
+            out[...] = self._per_group(lambda g, Q: np.linalg.inv(g.mass(Q)), q2,
+                                       tail=(N,)).reshape(n * N, N)
+            return self._minv_c
+        np.take(q2, self._csrc, axis=0, out=self._Qc)
+        r0 = 0
+        for grp in self.groups:
+            blk = slice(r0, r0 + grp.m * N)
+            grp.step_minv(self._Qc[blk], self._Ac[blk])
+            r0 = blk.stop
+        np.take(self._Ac, self._ccol, axis=0, out=out)
+        return self._minv_c
+
+    def aba_flat(self, q_flat: np.ndarray, dq_flat: np.ndarray, tau_flat: np.ndarray
+                 ) -> np.ndarray:
+        """Hot loops: ABA(q, dq, tau) (nN,) alone, the rows of :meth:`aba_minv`'s
+        ``ddq_free`` (same inputs, same buffer: overwritten by the next call)."""
+        n, N = self._shape
+        nv = n * N
+        if q_flat.size != nv or dq_flat.size != nv or tau_flat.size != nv:
+            raise ParameterError(f"{_OWNER}.aba_flat: q, dq, tau must have {nv} entries, got "
+                                 f"{q_flat.size}, {dq_flat.size}, {tau_flat.size}")
+        rows = self._arm_rows
+        self._Q[rows] = np.reshape(q_flat, self._shape)
+        self._V[rows] = np.reshape(dq_flat, self._shape)
+        self._T[rows] = np.reshape(tau_flat, self._shape)
+        for grp in self.groups:
+            grp.step_aba()
+        np.take(self._A, rows, axis=0, out=self._ddq.reshape(n, N))
+        return self._ddq
 
     def neutral(self) -> np.ndarray:
         """Zero configuration (n, N)."""

@@ -282,6 +282,18 @@ class Formation:
         ddq = pin.aba(model, data, q_flat, dq_flat, tau_flat, pin.Convention.WORLD)
         return ddq, pin.computeMinverse(model, data)
 
+    def minv_flat(self, q_flat: np.ndarray) -> np.ndarray:
+        """Hot loops: M⁻¹(q) (nv, nv) alone, ``pin.computeMinverse(model, data, q)`` (eq. 2;
+        only the upper triangle is guaranteed). What the engine's controller step reads
+        at the measured q under ``[sensors]``; inputs as :meth:`aba_minv`."""
+        return pin.computeMinverse(self.model, self.data, q_flat)
+
+    def aba_flat(self, q_flat: np.ndarray, dq_flat: np.ndarray, tau_flat: np.ndarray
+                 ) -> np.ndarray:
+        """Hot loops: ABA(q, q̇, τ) (nv,) alone (world convention, as :meth:`aba_minv`):
+        the plant's acceleration at the full joint torque (eqs. 1-2)."""
+        return pin.aba(self.model, self.data, q_flat, dq_flat, tau_flat, pin.Convention.WORLD)
+
     def neutral(self) -> np.ndarray:
         """Zero configuration (n, N)."""
         return np.zeros(self._shape)

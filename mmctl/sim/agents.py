@@ -23,6 +23,9 @@ sums run in the formation's column order (:func:`mmctl.multiagent.kernels.observ
 so the numbers agree to rounding of the per-arm Pinocchio models
 (``tests/test_agents.py``: ≤ 1e-12).
 
+With ``[sensors]`` each agent measures its own arm (:meth:`AgentController.sensors`:
+the formation's seeded draws of that arm's joints) and sees only those measurements.
+
 The leader's trajectory is known to every agent (its q_L, v_0, h_0, ḣ_0 in closed form,
 Table 3); the resolved ḣ law (``[observer] h_law = "closed"``, eq. 8) needs nothing
 else of the others. The coupled form solves one linear system over the whole graph
@@ -127,6 +130,13 @@ class AgentController:
     def reset(self, q0, dq0, t: float = 0.0) -> None:
         self.controller.reset(np.asarray(q0, dtype=float).reshape(1, self.N),
                               np.asarray(dq0, dtype=float).reshape(1, self.N), t=t)
+
+    def sensors(self):
+        """This arm's own :class:`~mmctl.sim.network.Sensors` of the scenario's
+        ``[sensors]`` (None without the section): ``qm, dqm = sensors.measure(k, q_i,
+        dq_i)``, then ``update(t, qm, dqm, inbox)``; its draws are keyed by the arm's flat
+        joint indices, so it measures what the formation's sensors measure of arm i."""
+        return self.controller.sensors(offset=(self.id - 1) * self.N)
 
     def initial_message(self) -> AgentMessage:
         """The message of the first step after ``reset`` (its initial observer states)."""

@@ -53,6 +53,7 @@ from ..errors import DomainError, MmctlError, ParameterError, SimulationError
 from ..models import Formation
 from ..control import step_kernels as cs
 from . import kernels as sk
+from . import network_kernels as nk
 from .metrics import run_metrics
 from .network import attach as attach_imperfections
 from .network import network_counts
@@ -65,7 +66,7 @@ from .scenario import Scenario
 from .stops import check_finite as _check_finite  # noqa: F401 (tests' oracle loop)
 from .stops import check_finite, domain_to_simulation_error, raise_step_error  # noqa: F401
 from .system import (BATCHED_FROM_ARMS, System, _pose_list, default_base_poses,  # noqa: F401
-                     stacked_aba_minv)
+                     stacked_aba_minv, stacked_minv)
 
 __all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", "run_meta",
            "default_base_poses", "default_log_arms", "LOG_ALL_ARMS_UP_TO"]
@@ -196,11 +197,26 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     ffrow = S[sk.S_FF]
     ff, ff_dyn = sysm.feedforward, plan.ff_dynamic
     aba_minv = stacked_aba_minv(dyn)
+    SENF, SENI, SENX = plan.SENF, plan.SENI, plan.SENX
+    # [sensors] (issue 20): the controller's model at the measured q_m, q̇_m (M⁻¹ and the
+    # feed-forward), the plant's ABA at the true state after the controller step
+    sensed = SENI[nk.SI_ACTIVE] != 0
+    if sensed:
+        minv_c = stacked_minv(dyn)
+        qm, dqm = SENX[nk.SX_QM], SENX[nk.SX_DQM]
+        ddq0 = np.zeros(plan.m)                 # unread: the fused step skips the plant
+        measure, secs = entry_point(nk.sensors_measure, (0, dt, SENF, SENI, SENX, qf, dqf))
+        jit_s += secs
+        measure(0, dt, SENF, SENI, SENX, qf, dqf)
+        plant_measures = py_plant is None       # the fused Euler plant, measured next
+        if plant_measures:
+            plan.IP[sk.H_PLANT_EULER] = 0
+            py_plant, secs = _measured_plant(plan)
+            jit_s += secs
     P, IP, XD, W, TH = plan.P, plan.IP, plan.XD, plan.W, plan.TH
     ring, wd, ist, fst, LOG = plan.ring, plan.wd, plan.ist, plan.fst, plan.LOG
     NBR = plan.NBR
     NETF, NETI, NRING = plan.NETF, plan.NETI, plan.NRING
-    SENF, SENI, SENX = plan.SENF, plan.SENI, plan.SENX
     log_every = plan.log_every
     view = StepView(plan) if monitor is not None else None
     bar = Progress(steps, enabled=progress, label=s.name)       # the clock starts after the JIT
@@ -213,9 +229,16 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
         for k in range(steps + 1):
             if hold is not None:
                 hold[:] = tauf                                  # Γ(t) − G of this step
-            ddq0, Minv = aba_minv(qf, dqf, tauf)
-            if ff_dyn:
-                ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
+            if sensed:                                          # the measured state
+                if k and not plant_measures:
+                    measure(k, dt, SENF, SENI, SENX, qf, dqf)
+                Minv = minv_c(qm)
+                if ff_dyn:
+                    ffrow[:] = ff.torque(dyn, qm.reshape(n, N), dqm.reshape(n, N)).reshape(-1)
+            else:
+                ddq0, Minv = aba_minv(qf, dqf, tauf)
+                if ff_dyn:
+                    ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
             code = step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, NBR, LOG,
                         NETF, NETI, NRING, SENF, SENI, SENX)
             if code:
@@ -325,6 +348,27 @@ def _outside_step(plant, plan: Plan):
             qf[:] = q.reshape(-1)
             dqf[:] = dq.reshape(-1)
     return advance, hold
+
+
+def _measured_plant(plan: Plan):
+    """The engine's plant hook of the fused semi-implicit Euler under ``[sensors]``: the
+    plant's ABA at the true state and the step's total torque τ_applied + Γ − G (left by
+    the fused step in ``SENX[SX_TAU]``), then :func:`~mmctl.sim.kernels.plant_step_measured`
+    (the Euler update and the next step's measurement). One ABA a step: the controller's
+    M⁻¹ at the measured q is the step's other Pinocchio call. Returns (the hook, the
+    seconds its kernel took to compile or load)."""
+    aba = plan.sysm.plant.aba_flat
+    X, SENF, SENI, SENX = plan.X, plan.SENF, plan.SENI, plan.SENX
+    qf, dqf, tot = X[sk.X_Q], X[sk.X_DQ], SENX[nk.SX_TAU]
+    step, secs = entry_point(sk.plant_step_measured,
+                             (0, plan.dt, np.zeros(plan.m), qf, dqf, SENF, SENI, SENX))
+
+    def advance(plan_, t, dt):
+        k = int(round(t / dt))
+        code = step(k, dt, aba(qf, dqf, tot), qf, dqf, SENF, SENI, SENX)
+        if code:
+            raise_step_error(plan, code, k)
+    return advance, secs
 
 
 def _euler_plant(plan: Plan, t: float, dt: float) -> None:

@@ -21,7 +21,11 @@ disturbance observer. Actuator faults and the disturbance Γ(t) belong to the pl
 after one Pinocchio call for M⁻¹(q) of the nominal model (eq. 3's Ht) and, for the
 state-dependent feed-forward kinds, one for G(q) or C(q, q̇) q̇ + G(q). A loop of
 ``update`` and an exact plant integration therefore gives ``simulate``'s numbers
-(``tests/test_io_controller.py``).
+(``tests/test_io_controller.py``). With ``[sensors]`` the controller sees only what it
+is given: ``sen = ctrl.sensors(); qm, dqm = sen.measure(k, q, dq); ctrl.update(t, qm,
+dqm)`` over a plant at the true state gives ``simulate``'s run with the section, whose
+controller evaluates its model (M⁻¹, the feed-forward) at the measured q_m, q̇_m too
+(``tests/test_sensors.py``).
 
 Time. Period k is at t = t0 + (k − k0) dt on the grid of ``reset``'s t0; ``update`` takes
 a t within half a period of the next grid point and uses the grid time. With
@@ -46,7 +50,8 @@ from .controller_kernels import control_advance, controller_update
 from .plan import Plan
 from .scenario import Scenario
 from .stops import raise_step_error
-from .system import System, stacked_aba_minv
+from .network import sensors_exact
+from .system import System, stacked_aba_minv, stacked_minv
 
 __all__ = ["Controller", "ControllerState"]
 
@@ -108,6 +113,10 @@ class Controller:
         self.dt = float(scenario.simulation.dt)
         self.joint_names = [[str(nm) for nm in a.joint_names] for a in sysm.dynamics.arms]
         self._fingerprint = hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
+        sen = scenario.sensors
+        #: whether the scenario's [sensors] measure anything but the true state (the
+        #: engine then evaluates the controller's model at the measured q alone)
+        self._sensed = sen is not None and not sensors_exact(sen)
         self._jit_s = 0.0
         self._plan: Plan | None = None
         q0, dq0 = self.initial_state()
@@ -162,7 +171,12 @@ class Controller:
         self._skipped = 0
         self._status = "ready"
         self._zero = np.zeros(self.n * self.N)
-        self._aba_minv = stacked_aba_minv(sysm.dynamics)   # the engine's own calls
+        if self._sensed:        # the engine's call at the measured q under [sensors]
+            minv = stacked_minv(sysm.dynamics)
+            self._minv = lambda q, dq: minv(q)
+        else:                   # the engine's own call pair without [sensors]
+            aba_minv = stacked_aba_minv(sysm.dynamics)
+            self._minv = lambda q, dq: aba_minv(q, dq, self._zero)[1]
         ff = sysm.feedforward
         self._ff_dynamic = plan.ff_dynamic
         self._ff = ff
@@ -198,7 +212,7 @@ class Controller:
         if not on_time or isinstance(t, bool):
             k = self._next_period(t)
         p = self._plan
-        _, Minv = self._aba_minv(qf, dqf, self._zero)
+        Minv = self._minv(qf, dqf)
         if self._ff_dynamic:
             p.S[L.S_FF] = self._ff.torque(self.system.dynamics, qf.reshape(self.n, self.N),
                                           dqf.reshape(self.n, self.N)).reshape(-1)
@@ -211,6 +225,18 @@ class Controller:
         tau = p.S[L.S_TAUC].reshape(self.n, self.N).copy()
         self._tau = tau
         return tau
+
+    def sensors(self, offset: int = 0):
+        """A fresh :class:`~mmctl.sim.network.Sensors` for the scenario's ``[sensors]``
+        (None without the section): ``qm, dqm = sensors.measure(k, q, dq)`` at step k
+        (k = 0, 1, ... from the reset), then ``update(t, qm, dqm)``, reproduces
+        ``simulate``'s run with the section (the same seeded draws). ``offset``: the flat
+        index of this controller's first joint in a larger formation (its draws' key)."""
+        from .network import Sensors
+        cfg = self.scenario.sensors
+        if cfg is None:
+            return None
+        return Sensors(cfg, self.dt, self.n * self.N, offset=offset)
 
     def agents(self) -> list:
         """One :class:`~mmctl.sim.agents.AgentController` per follower: this law run as

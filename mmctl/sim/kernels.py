@@ -63,8 +63,8 @@ from .._jit import njit  # noqa: E402  (after the dependency registration)
 from ..control.step_kernels import faults_calc  # noqa: E402
 from .controller_kernels import (_iseg, _minv, _seg, control_advance,  # noqa: E402
                                  control_output, leader_view)
-from .network_kernels import (NI_ACTIVE, SI_ACTIVE, network_step,  # noqa: E402
-                              sensors_measure, sensors_restore)
+from .network_kernels import (NI_ACTIVE, SI_ACTIVE, SX_TAU, network_step,  # noqa: E402
+                              sensors_measure, sensors_restore, sensors_swap)
 
 from .layout import *  # noqa: E402,F401,F403  (the arena layout, named once)
 from .layout import (BLK_W, BLK_X, LOG_BLOCK, LOG_ROW, P_TA,  # noqa: E402
@@ -113,8 +113,11 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     its section is absent): the network moves the observers' messages first
     (:func:`~mmctl.sim.network_kernels.network_step`: ``nbr`` then holds what each
     receiver holds, read by the observer's OBS_NETWORK law), and the controller sees
-    the sensors' q, q̇ (:func:`~mmctl.sim.network_kernels.sensors_measure`) while the
-    plant, the log and the metrics keep the true ones."""
+    the sensors' q, q̇ of step k (measured before the call, rows ``SX_QM``, ``SX_DQM``
+    of ``SENX``: :func:`~mmctl.sim.network_kernels.sensors_measure`; ``Minv`` is then
+    the nominal model's M⁻¹ at the measured q) while the plant, the log and the metrics
+    keep the true ones; the step then leaves the plant's total torque τ_applied + Γ − G
+    in ``SENX[SX_TAU]`` for :func:`plant_step_measured`."""
     n = IP[H_N]
     N = IP[H_NJ]
     m = n * N
@@ -129,7 +132,7 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
                      X[X_OBS + 1].reshape((n, N)), nbr)
     sensed = SENI[SI_ACTIVE] != 0
     if sensed:                                                  # the controller's q, q̇
-        sensors_measure(k, dt, SENF, SENI, SENX, q, dq)
+        sensors_swap(SENX, q, dq)
 
     # ---- the controller: the command of this period (after the effort limits)
     code, beta, env = control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst,
@@ -255,7 +258,31 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     # ---- the free torque Γ(t + dt) − G of the next step's ABA
     tf = S[S_TAUF]
     G = S[S_G]
+    if sensed:                                                  # the plant's torque of
+        tot = SENX[SX_TAU]                                      # this step (ABA's input)
+        for j in range(m):
+            tot[j] = tau_a[j] + tf[j]
     disturbance_calc(_seg(P, IP, C_DIST), (k + 1) * dt, tf)
     for j in range(m):
         tf[j] -= G[j]
+    return OK
+
+
+@njit
+def plant_step_measured(k, dt, ddq, q, dq, SENF, SENI, SENX):
+    """The plant's step of the engine with ``[sensors]`` (the fused step having left it
+    alone): semi-implicit Euler from ``ddq`` = ABA(q, q̇, τ_applied + Γ − G) at the true
+    state (eqs. 1-2), then the measurement of step k + 1 into ``SENX`` (the next
+    controller step's q_m, q̇_m, from which the engine evaluates the nominal model).
+    Returns OK or NON_FINITE (q or q̇)."""
+    m = q.shape[0]
+    finite = True
+    for j in range(m):
+        dq[j] = dq[j] + dt * ddq[j]
+        q[j] = q[j] + dt * dq[j]
+        if not (math.isfinite(q[j]) and math.isfinite(dq[j])):
+            finite = False
+    if not finite:
+        return NON_FINITE
+    sensors_measure(k + 1, dt, SENF, SENI, SENX, q, dq)
     return OK

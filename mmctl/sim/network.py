@@ -26,8 +26,8 @@ from . import layout as L
 from . import network_kernels as nk
 from .network_config import period_steps
 
-__all__ = ["attach", "inactive_arrays", "network_arrays", "sensor_arrays", "Network",
-           "Sensors", "network_counts"]
+__all__ = ["attach", "inactive_arrays", "network_arrays", "sensor_arrays", "sensors_exact",
+           "Network", "Sensors", "network_counts"]
 
 
 def inactive_arrays(m: int, N: int) -> dict:
@@ -86,8 +86,9 @@ def network_arrays(cfg, observer_iprm: np.ndarray, dt: float, N: int) -> dict:
             "nnz": nnz}
 
 
-def sensor_arrays(cfg, dt: float, m: int) -> dict:
-    """SENF, SENI, SENX of a [sensors] config."""
+def sensor_arrays(cfg, dt: float, m: int, offset: int = 0) -> dict:
+    """SENF, SENI, SENX of a [sensors] config for m coordinates whose draws are keyed by
+    the flat indices offset, ..., offset + m − 1 (the formation's: 0; arm i's: i N)."""
     F = np.zeros(nk.SF_SIZE)
     F[nk.SF_RES] = 0.0 if cfg.counts_per_rev is None else 2.0 * math.pi / cfg.counts_per_rev
     F[nk.SF_QN] = cfg.q_noise
@@ -98,7 +99,15 @@ def sensor_arrays(cfg, dt: float, m: int) -> dict:
     I[nk.SI_ACTIVE] = 1
     I[nk.SI_DIFF] = int(diff)
     I[nk.SI_SEED] = int(cfg.seed)
+    I[nk.SI_OFFSET] = int(offset)
     return {"SENF": F, "SENI": I, "SENX": np.zeros((nk.SX_ROWS, m))}
+
+
+def sensors_exact(cfg) -> bool:
+    """Whether a [sensors] config measures the true q, q̇ exactly (no quantiser, no
+    noise, q̇ measured): the engine then runs the ideal loop (bit for bit)."""
+    return (cfg.counts_per_rev is None and cfg.q_noise == 0.0 and cfg.dq_noise == 0.0
+            and cfg.velocity == "measured")
 
 
 def _held0(qhat0: np.ndarray, v0: np.ndarray, NI: np.ndarray, nnz: int) -> np.ndarray:
@@ -117,7 +126,8 @@ def _held0(qhat0: np.ndarray, v0: np.ndarray, NI: np.ndarray, nnz: int) -> np.nd
 def attach(plan) -> None:
     """Give an engine plan the scenario's [network] / [sensors] arrays (no-op without
     them): the network's arrays, the held messages as the plan's NBR, the observer's
-    law switched to OBS_NETWORK; the sensors' arrays."""
+    law switched to OBS_NETWORK; the sensors' arrays (unless they measure exactly:
+    :func:`sensors_exact`)."""
     s = plan.sysm.scenario
     n, N, m, dt = plan.n, plan.N, plan.m, plan.dt
     if s.network is not None:
@@ -132,7 +142,7 @@ def attach(plan) -> None:
         plan.NBR = _held0(X[L.X_OBS].reshape(n, N), X[L.X_OBS + 1].reshape(n, N),
                           plan.NETI, arrs["nnz"])
         IP[o + size - 1] = OBS_NETWORK
-    if s.sensors is not None:
+    if s.sensors is not None and not sensors_exact(s.sensors):
         arrs = sensor_arrays(s.sensors, dt, m)
         plan.SENF, plan.SENI, plan.SENX = arrs["SENF"], arrs["SENI"], arrs["SENX"]
 
@@ -226,16 +236,36 @@ class Network:
 
 
 class Sensors:
-    """The [sensors] model on its own: ``measure(k, q, dq) -> (q_m, dq_m)`` for flat
-    (m,) arrays at step k (in order from k = 0), with the engine's kernel."""
+    """The [sensors] model on its own, with the engine's kernel::
 
-    def __init__(self, config, dt: float, m: int):
-        arrs = sensor_arrays(config, float(dt), int(m))
+        sen = ctrl.sensors()                    # Controller / AgentController.sensors()
+        qm, dqm = sen.measure(k, q, dq)         # step k = 0, 1, 2, ... in order
+
+    ``measure`` takes and returns the shape it is given ((m,) or (n, N)); the true
+    arrays are left unchanged. ``offset``: the flat index of the first coordinate, the
+    key of its random draws (the formation's sensors: 0; one arm's, i N), so a per-arm
+    Sensors draws the numbers the formation's does for that arm."""
+
+    def __init__(self, config, dt: float, m: int, offset: int = 0):
+        arrs = sensor_arrays(config, float(dt), int(m), int(offset))
         self._F, self._I, self._X = arrs["SENF"], arrs["SENI"], arrs["SENX"]
         self.dt = float(dt)
+        self.m = int(m)
+        self.offset = int(offset)
+        self.config = config
 
     def measure(self, k: int, q, dq) -> tuple[np.ndarray, np.ndarray]:
-        qm = np.array(q, dtype=float).reshape(-1)
-        dqm = np.array(dq, dtype=float).reshape(-1)
-        nk.sensors_measure(int(k), self.dt, self._F, self._I, self._X, qm, dqm)
-        return qm, dqm
+        q = np.asarray(q, dtype=float)
+        shape = q.shape
+        qf = np.ascontiguousarray(q).reshape(-1)
+        dqf = np.ascontiguousarray(dq, dtype=float).reshape(-1)
+        if qf.size != self.m or dqf.size != self.m:
+            from ..errors import ParameterError
+            raise ParameterError(f"Sensors.measure: q and dq must have {self.m} entries, "
+                                 f"got {qf.size} and {dqf.size}")
+        nk.sensors_measure(int(k), self.dt, self._F, self._I, self._X, qf, dqf)
+        return (self._X[nk.SX_QM].reshape(shape).copy(),
+                self._X[nk.SX_DQM].reshape(shape).copy())
+
+    def __repr__(self) -> str:
+        return f"Sensors(m={self.m}, offset={self.offset}, {self.config})"

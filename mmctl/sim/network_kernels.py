@@ -29,9 +29,11 @@ Layouts (built by :mod:`mmctl.sim.network`):
 * network floats ``NF``: ``[dt, p_gb, p_bg]``, then per edge ``delay`` (s), ``jitter``
   (s), ``loss`` (the Bernoulli rate; the good state's rate under Gilbert–Elliott);
 * ``NRING`` (E, R, 2 N): the messages in flight (q̂ then v);
-* sensor floats ``SF`` (``SF_*``), ints ``SI`` (``SI_*``), state ``SX`` (4, m): the true
-  q, q̇ of the step (restored after the controller), the previous measured q and the
-  filter's output.
+* sensor floats ``SF`` (``SF_*``), ints ``SI`` (``SI_*``: ``SI_OFFSET`` is the flat index
+  of the first coordinate, the key of its draws: a per-arm sensor of arm i has i N),
+  state ``SX`` (``SX_ROWS``, m): the true q, q̇ of the step (restored after the
+  controller), the previous measured q, the filter's output, the measured q_m, q̇_m of
+  the step and the plant's total torque τ_applied + Γ − G of the engine's step.
 """
 from __future__ import annotations
 
@@ -41,7 +43,8 @@ import numpy as np
 
 from .._jit import njit
 
-__all__ = ["uniform", "gauss", "network_step", "sensors_measure"]
+__all__ = ["uniform", "gauss", "network_step", "sensors_measure", "sensors_swap",
+           "sensors_restore"]
 
 # ---- network int header
 (NI_ACTIVE, NI_E, NI_PERIOD, NI_R, NI_MODEL, NI_SEED, NI_N) = range(7)
@@ -59,10 +62,10 @@ ST_LOSS, ST_JITTER, ST_GE = 0, 1, 2
 # ---- sensors
 SF_RES, SF_QN, SF_DQN, SF_A = range(4)            # rad per count (0: none), stds, e^(-wc dt)
 SF_SIZE = 4
-SI_ACTIVE, SI_DIFF, SI_STARTED, SI_SEED = range(4)
-SI_SIZE = 4
-SX_Q, SX_DQ, SX_QPREV, SX_Y = range(4)
-SX_ROWS = 4
+SI_ACTIVE, SI_DIFF, SI_STARTED, SI_SEED, SI_OFFSET = range(5)
+SI_SIZE = 5
+SX_Q, SX_DQ, SX_QPREV, SX_Y, SX_QM, SX_DQM, SX_TAU = range(7)
+SX_ROWS = 7
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -181,23 +184,24 @@ def network_step(k, NF, NI, NRING, qhat, v, held):
 
 @njit
 def sensors_measure(k, dt, SF, SI, SX, q, dq):
-    """The measurement of step k: the true ``q``, ``dq`` (m,) saved in ``SX`` rows
-    SX_Q, SX_DQ and replaced in place by what the sensors read (restore them with
-    :func:`sensors_restore`)."""
+    """The measurement of step k from the true ``q``, ``dq`` (m,) (left unchanged) into
+    ``SX`` rows SX_QM, SX_DQM; coordinate j's draws are keyed by its flat index
+    ``SI[SI_OFFSET] + j``."""
     m = q.shape[0]
     seed = SI[SI_SEED]
+    off = SI[SI_OFFSET]
     res = SF[SF_RES]
     qn = SF[SF_QN]
     dqn = SF[SF_DQN]
     diff = SI[SI_DIFF] != 0
     a = SF[SF_A]
     started = SI[SI_STARTED] != 0
+    qmr = SX[SX_QM]
+    dqmr = SX[SX_DQM]
     for j in range(m):
-        SX[SX_Q, j] = q[j]
-        SX[SX_DQ, j] = dq[j]
         qm = q[j]
         if qn > 0.0:
-            qm += qn * gauss(seed, j, k, 0)
+            qm += qn * gauss(seed, off + j, k, 0)
         if res > 0.0:
             qm = res * math.floor(qm / res + 0.5)
         if diff:
@@ -208,11 +212,25 @@ def sensors_measure(k, dt, SF, SI, SX, q, dq):
             y = a * SX[SX_Y, j] + (1.0 - a) * u
             SX[SX_Y, j] = y
             SX[SX_QPREV, j] = qm
-            dq[j] = y
+            dqmr[j] = y
         elif dqn > 0.0:
-            dq[j] = dq[j] + dqn * gauss(seed, j, k, 1)
-        q[j] = qm
+            dqmr[j] = dq[j] + dqn * gauss(seed, off + j, k, 1)
+        else:
+            dqmr[j] = dq[j]
+        qmr[j] = qm
     SI[SI_STARTED] = 1
+
+
+@njit
+def sensors_swap(SX, q, dq):
+    """Save the true ``q``, ``dq`` in ``SX`` (rows SX_Q, SX_DQ) and put the step's
+    measurement (rows SX_QM, SX_DQM, from :func:`sensors_measure`) in their place, for
+    the controller; :func:`sensors_restore` puts the true ones back."""
+    for j in range(q.shape[0]):
+        SX[SX_Q, j] = q[j]
+        SX[SX_DQ, j] = dq[j]
+        q[j] = SX[SX_QM, j]
+        dq[j] = SX[SX_DQM, j]
 
 
 @njit

@@ -28,7 +28,8 @@ from .disturbance import Disturbance
 from .plant import perturbed_arms
 from .scenario import Scenario, as_array, joint_vector
 
-__all__ = ["System", "default_base_poses", "BATCHED_FROM_ARMS", "stacked_aba_minv"]
+__all__ = ["System", "default_base_poses", "BATCHED_FROM_ARMS", "stacked_aba_minv",
+           "stacked_minv"]
 
 #: ``[simulation] dynamics = "auto"`` uses the batched per-arm backend (ArmBatch) from
 #: this many arms on (its per-step cost is linear in arms; the combined model's grows
@@ -166,3 +167,20 @@ def stacked_aba_minv(dyn):
             last[0], last[1] = Minv, Minv.reshape(nv, dyn.dof)
         return ddq, last[1]
     return aba_minv
+
+
+def stacked_minv(dyn):
+    """``dyn.minv_flat`` (M⁻¹(q) alone, eq. 2) as the fused step reads it, like
+    :func:`stacked_aba_minv`: the controller's model at the measured q under
+    ``[sensors]`` (the engine and :class:`~mmctl.sim.io_controller.Controller`)."""
+    if isinstance(dyn, Formation):
+        return dyn.minv_flat
+    shape = (dyn.n * dyn.dof, dyn.dof)
+    last = [None, None]
+
+    def minv(q):
+        Minv = dyn.minv_flat(q)
+        if Minv is not last[0]:
+            last[0], last[1] = Minv, Minv.reshape(shape)
+        return last[1]
+    return minv
