@@ -1,11 +1,18 @@
-"""Cost of issue 20's [network] + [sensors] in the engine (target: <= 1.3x the ideal run).
+"""Cost of issue 20's [network] + [sensors] in the engine (target: <= 1.3x the ideal run,
+linear in edges at 1000 arms).
 
-    python benchmarks/bench_network.py                 # paper, 350 s, best of 2 each
-    python benchmarks/bench_network.py --duration 60 --arms 70   # linear in edges
+    python benchmarks/bench_network.py                       # paper 60 s + 10..1000 arms
+    python benchmarks/bench_network.py --duration 350 --repeat 3 --arms 0
+    python benchmarks/bench_network.py --duration 0 --arms 10,100,300,1000
 
 The imperfect run is the issue's realistic combination: 10 ms delay + 2 ms jitter, 5 %
 Bernoulli loss, 100 Hz messages, 2^17 counts/rev, differentiated velocity at 50 Hz.
-Times are the loop's CPU time (meta cpu_time_s, the JIT excluded), alternating runs.
+Four variants of each scenario (ideal, network only, sensors only, both) run
+alternately in one process, ``--repeat`` rounds; the figures are the best round of each
+(wall: ``simulate``'s loop wall time; CPU: its thread CPU time, the JIT excluded). The
+formations of ``--arms`` are the Table-2 arms tiled on a ring graph (n edges), for
+``--arms-duration`` seconds: the per-edge cost is the network's increment per step and
+edge, the sensors' the increment per step and joint.
 """
 from __future__ import annotations
 
@@ -13,37 +20,87 @@ import argparse
 import json
 
 from mmctl import load_scenario, simulate
+from mmctl.sim.bench import tiled_scenario
 
-REALISTIC = {"network": {"delay": 0.01, "jitter": 0.002, "loss": 0.05, "period": 0.01},
-             "sensors": {"counts_per_rev": 2 ** 17, "velocity": "differentiated",
-                         "velocity_cutoff": 50.0}}
+NETWORK = {"delay": 0.01, "jitter": 0.002, "loss": 0.05, "period": 0.01}
+SENSORS = {"counts_per_rev": 2 ** 17, "velocity": "differentiated", "velocity_cutoff": 50.0}
+REALISTIC = {"network": NETWORK, "sensors": SENSORS}
+TABLE2_DOF = 2                  # the tiled Table-2 arms' joints
+VARIANTS = {"ideal": {}, "network": {"network": NETWORK}, "sensors": {"sensors": SENSORS},
+            "both": REALISTIC}
+
+
+def compare(base, duration: float, repeat: int) -> dict:
+    """Best-of-``repeat`` wall and CPU seconds of the four variants of ``base``, run
+    alternately, and their ratios to the ideal run."""
+    scens = {k: base.with_overrides(v) if v else base for k, v in VARIANTS.items()}
+    wall = {k: float("inf") for k in scens}
+    cpu = dict(wall)
+    status = {}
+    for _ in range(repeat):
+        for name, scen in scens.items():
+            r = simulate(scen, duration=duration, progress=False)
+            wall[name] = min(wall[name], r.wall_time_s)
+            cpu[name] = min(cpu[name], r.meta["cpu_time_s"])
+            status[name] = r.status
+    steps = int(round(duration / base.simulation.dt))
+    out = {"scenario": base.name, "arms": base.n, "edges": len(base.graph.edges),
+           "steps": steps,
+           "wall_s": wall, "cpu_s": cpu, "status": status,
+           "ratio_wall": {k: wall[k] / wall["ideal"] for k in scens},
+           "ratio_cpu": {k: cpu[k] / cpu["ideal"] for k in scens},
+           "us_per_step_wall": {k: 1e6 * wall[k] / steps for k in scens}}
+    return out
+
+
+def per_edge(res: dict, dof: int) -> dict:
+    """µs per step and edge (network), per step and joint (sensors), from the CPU times."""
+    steps, E, m = res["steps"], res["edges"], res["arms"] * dof
+    c = res["cpu_s"]
+    return {"us_per_edge_step_network": 1e6 * (c["network"] - c["ideal"]) / steps / E,
+            "us_per_joint_step_sensors": 1e6 * (c["sensors"] - c["ideal"]) / steps / m,
+            "us_per_edge_step_both": 1e6 * (c["both"] - c["ideal"]) / steps / E}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--duration", type=float, default=350.0)
-    ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--arms", type=int, default=0, help="tile the paper arms (0: paper's 7)")
+    ap.add_argument("--duration", type=float, default=60.0, help="paper run (s; 0: skip)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--arms", default="10,100,300,1000",
+                    help="tiled ring formations, comma-separated ('0': skip)")
+    ap.add_argument("--arms-duration", type=float, default=1.0)
+    ap.add_argument("--json", action="store_true", help="print the JSON only")
     a = ap.parse_args(argv)
-    base = load_scenario("paper")
-    if a.arms:
-        arms = [base.formation.arms[i % base.n] for i in range(a.arms)]
-        edges = [[i, i + 1] for i in range(1, a.arms)] + [[a.arms, 1]]
-        base = base.with_overrides({"formation": {"arms": arms},
-                                    "graph": {"edges": edges, "pinned": [1]},
-                                    "faults": []})
-    imperfect = base.with_overrides(REALISTIC)
-    best = {"ideal": float("inf"), "imperfect": float("inf")}
+    paper = load_scenario("paper")
     out = {}
-    for _ in range(a.repeat):
-        for name, scen in (("ideal", base), ("imperfect", imperfect)):
-            r = simulate(scen, duration=a.duration, progress=False)
-            best[name] = min(best[name], r.meta["cpu_time_s"])
-            out[name] = {"status": r.status, "network": r.metrics.get("network")}
-    out["cpu_s"] = best
-    out["ratio"] = best["imperfect"] / best["ideal"]
-    out["edges"] = len(base.graph.edges)
-    print(json.dumps(out, indent=1))
+    if a.duration > 0:
+        out["paper"] = compare(paper, a.duration, a.repeat)
+    arms = [int(x) for x in a.arms.split(",") if int(x) > 0]
+    out["tiled"] = []
+    for n in arms:
+        res = compare(tiled_scenario(paper, n, "ring"), a.arms_duration, max(2, a.repeat - 1))
+        res.update(per_edge(res, TABLE2_DOF))
+        out["tiled"].append(res)
+    if a.json:
+        print(json.dumps(out, indent=1))
+        return
+    if "paper" in out:
+        p = out["paper"]
+        print(f"paper, {a.duration:g} s ({p['steps']} steps), best of {a.repeat}:")
+        print("| variant | wall s | µs/step | wall ratio | CPU ratio |")
+        print("|---|---|---|---|---|")
+        for k in VARIANTS:
+            print(f"| {k} | {p['wall_s'][k]:.3f} | {p['us_per_step_wall'][k]:.2f} | "
+                  f"{p['ratio_wall'][k]:.3f} | {p['ratio_cpu'][k]:.3f} |")
+    if out["tiled"]:
+        print("\n| arms (ring) | edges | ideal µs/step | both / ideal (CPU) | network µs per "
+              "edge-step | sensors µs per joint-step | both µs per edge-step |")
+        print("|---|---|---|---|---|---|---|")
+        for r in out["tiled"]:
+            print(f"| {r['arms']} | {r['edges']} | {1e6 * r['cpu_s']['ideal'] / r['steps']:.1f}"
+                  f" | {r['ratio_cpu']['both']:.3f} | {r['us_per_edge_step_network']:.3f} | "
+                  f"{r['us_per_joint_step_sensors']:.3f} | {r['us_per_edge_step_both']:.3f} |")
+    print("\n" + json.dumps(out))
 
 
 if __name__ == "__main__":

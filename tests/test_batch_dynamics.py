@@ -116,6 +116,37 @@ def test_aba_minv_matches_formation_step_and_is_affine(pair, method, seed):
     assert rel(stepped, B.forward_dynamics(q, dq, tau + u)) < TOL
 
 
+@pytest.mark.parametrize("method", ["aba", "rnea"])
+def test_minv_flat_and_aba_flat_are_the_halves_of_aba_minv(pair, method):
+    """The engine's two calls under [sensors] (M⁻¹ at the measured q, ABA at the true
+    state): each equals its half of the fused ``aba_minv`` (bit for bit on the batched
+    backend's ABA columns), at two different states."""
+    F, B = pair
+    if method != B.minv_method:
+        arms, poses, gravity, wg = F.case
+        B = ArmBatch(arms, poses, gravity=gravity, world_gravity=wg, minv_method=method)
+    q, dq, tau, _ = states(B, 11)
+    qm = states(B, 12)[0]
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in (q, dq, tau, qm)]
+    ddq_ref = B.aba_minv(flat[0], flat[1], flat[2])[0].copy()
+    Minv_ref = B.aba_minv(flat[3], flat[1], flat[2])[1].copy()
+    Minv = B.minv_flat(flat[3])
+    ddq = B.aba_flat(flat[0], flat[1], flat[2])
+    if method == "aba":
+        assert np.array_equal(Minv, Minv_ref)
+    assert rel(Minv, Minv_ref) < TOL
+    assert rel(ddq, ddq_ref) < TOL and rel(ddq, F.forward_dynamics(q, dq, tau + (
+        F.paper_gravity if F.gravity_mode == "paper" else 0.0)).reshape(-1)) < TOL
+    N = F.dof
+    iu = np.triu_indices(N)
+    Fm = F.minv_flat(flat[3])
+    blocks = np.stack([Fm[i * N:(i + 1) * N, i * N:(i + 1) * N] for i in range(F.n)])
+    assert rel(blocks[:, iu[0], iu[1]], F.inverse_mass(qm)[:, iu[0], iu[1]]) < TOL
+    assert rel(F.aba_flat(flat[0], flat[1], flat[2]), F.aba_minv(*flat[:3])[0]) < TOL
+    with pytest.raises(ParameterError, match="minv_flat: q must have"):
+        B.minv_flat(flat[3][:-1])
+
+
 def test_mass_matrix_times_inverse_is_identity(pair):
     _, B = pair
     q = states(B, 7)[0]

@@ -8,8 +8,9 @@ disturbance's own call). Such a controller can only evaluate its nominal model (
 eq. 3's Ht, the state-dependent feed-forward) at what it is given, the measured q_m,
 q̇_m; ``simulate`` with the section must give the same trajectory. The encoders here
 are coarse (2^12 counts: r = 1.5e-3 rad) so that M⁻¹(q_m) and M⁻¹(q) differ well above
-the tolerance (the engine of the commit before, which evaluated them at the true q,
-fails these tests by 1e-7 to 1e-4 rad).
+the tolerance (the engine evaluating them at the true q, as the commit before did,
+fails them by 2e-6 rad on the paper formation and 0.6 rad on the UR5s under the
+computed-torque feed-forward).
 """
 from __future__ import annotations
 
