@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 
 from mmctl import load_scenario, simulate
 from mmctl.sim.bench import tiled_scenario
@@ -62,6 +63,74 @@ def per_edge(res: dict, dof: int) -> dict:
             "us_per_edge_step_both": 1e6 * (c["both"] - c["ideal"]) / steps / E}
 
 
+def _best(f, calls: int, rounds: int = 15) -> float:
+    """µs per call of ``f()``: the best of ``rounds`` chunks of ``calls`` (thread CPU)."""
+    best = float("inf")
+    for _ in range(rounds):
+        c0 = time.thread_time()
+        for _ in range(calls):
+            f()
+        best = min(best, (time.thread_time() - c0) / calls)
+    return 1e6 * best
+
+
+def call_costs(arms=(7, 100, 1000, 3000)) -> dict:
+    """µs per call of the per-step calls the two sections add or change: the ideal
+    step's ``aba_minv`` against the sensed step's ``minv_flat`` + ``aba_flat`` (paper
+    formation, and the batched backend at 1000 arms), the sensors' and the plant's small
+    kernels, and the network kernel per edge on tiled rings (its O(edges) claim)."""
+    import numpy as np
+
+    from mmctl._jit import entry_point
+    from mmctl.sim import kernels as sk
+    from mmctl.sim import network_kernels as nk
+    from mmctl.sim.network import network_arrays, sensor_arrays
+    from mmctl.sim.network_config import NetworkConfig, SensorsConfig
+    from mmctl.sim.system import System, stacked_aba_minv, stacked_minv
+    paper = load_scenario("paper")
+    out = {"dynamics": [], "network_step": []}
+    for n in (7, 1000):
+        sysm = System(paper if n == 7 else tiled_scenario(paper, n, "ring"))
+        dyn = sysm.dynamics
+        st = sysm.initial_state()
+        q, dq = st["q"].reshape(-1).copy(), st["dq"].reshape(-1).copy()
+        tau = np.zeros_like(q)
+        am, mi = stacked_aba_minv(dyn), stacked_minv(dyn)
+        reps = 2000 if n == 7 else 5
+        row = {"arms": n, "backend": type(dyn).__name__,
+               "aba_minv_us": _best(lambda: am(q, dq, tau), reps),
+               "minv_flat_us": _best(lambda: mi(q), reps),
+               "aba_flat_us": _best(lambda: dyn.aba_flat(q, dq, tau), reps)}
+        m = q.size
+        sen = sensor_arrays(SensorsConfig(**SENSORS), paper.simulation.dt, m)
+        F, I, X = sen["SENF"], sen["SENI"], sen["SENX"]
+        meas, _ = entry_point(nk.sensors_measure, (0, 1e-3, F, I, X, q, dq))
+        pst, _ = entry_point(sk.plant_step_measured, (0, 1e-3, tau, q.copy(), dq.copy(), F, I, X))
+        qq, dd = q.copy(), dq.copy()
+        row["sensors_measure_us"] = _best(lambda: meas(1, 1e-3, F, I, X, q, dq), reps * 5)
+        row["plant_step_measured_us"] = _best(
+            lambda: pst(1, 1e-3, tau, qq, dd, F, I, X), reps * 5)
+        out["dynamics"].append(row)
+    cfg = NetworkConfig(**NETWORK)
+    for n in arms:
+        sysm = System(paper if n == 7 else tiled_scenario(paper, n, "ring"))
+        kd = sysm.observer.kernel_data()
+        arrs = network_arrays(cfg, kd.iprm, paper.simulation.dt, sysm.N)
+        NF, NI, ring = arrs["NETF"], arrs["NETI"], arrs["NRING"]
+        E = int(NI[nk.NI_E])
+        qhat = np.zeros((sysm.n, sysm.N))
+        held = np.zeros((2 * arrs["nnz"], sysm.N))
+        kk = [0]
+
+        def one():
+            nk.network_step(kk[0], NF, NI, ring, qhat, qhat, held)
+            kk[0] += 1
+        us = _best(one, 1000)
+        out["network_step"].append({"arms": n, "edges": E, "us_per_call": us,
+                                    "us_per_edge": us / E})
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=60.0, help="paper run (s; 0: skip)")
@@ -69,6 +138,9 @@ def main(argv=None):
     ap.add_argument("--arms", default="10,100,300,1000",
                     help="tiled ring formations, comma-separated ('0': skip)")
     ap.add_argument("--arms-duration", type=float, default=1.0)
+    ap.add_argument("--calls", action="store_true",
+                    help="also the per-call costs (Pinocchio calls, the small kernels, the "
+                         "network kernel per edge)")
     ap.add_argument("--json", action="store_true", help="print the JSON only")
     a = ap.parse_args(argv)
     paper = load_scenario("paper")
@@ -81,6 +153,8 @@ def main(argv=None):
         res = compare(tiled_scenario(paper, n, "ring"), a.arms_duration, max(2, a.repeat - 1))
         res.update(per_edge(res, TABLE2_DOF))
         out["tiled"].append(res)
+    if a.calls:
+        out["calls"] = call_costs()
     if a.json:
         print(json.dumps(out, indent=1))
         return
@@ -100,6 +174,19 @@ def main(argv=None):
             print(f"| {r['arms']} | {r['edges']} | {1e6 * r['cpu_s']['ideal'] / r['steps']:.1f}"
                   f" | {r['ratio_cpu']['both']:.3f} | {r['us_per_edge_step_network']:.3f} | "
                   f"{r['us_per_joint_step_sensors']:.3f} | {r['us_per_edge_step_both']:.3f} |")
+    if a.calls:
+        print("\n| arms | backend | aba_minv µs | minv_flat µs | aba_flat µs | sensors_measure "
+              "µs | plant_step_measured µs |")
+        print("|---|---|---|---|---|---|---|")
+        for r in out["calls"]["dynamics"]:
+            print(f"| {r['arms']} | {r['backend']} | {r['aba_minv_us']:.2f} | "
+                  f"{r['minv_flat_us']:.2f} | {r['aba_flat_us']:.2f} | "
+                  f"{r['sensors_measure_us']:.2f} | {r['plant_step_measured_us']:.2f} |")
+        print("\n| arms (ring) | edges | network_step µs | µs per edge |")
+        print("|---|---|---|---|")
+        for r in out["calls"]["network_step"]:
+            print(f"| {r['arms']} | {r['edges']} | {r['us_per_call']:.2f} | "
+                  f"{r['us_per_edge']:.4f} |")
     print("\n" + json.dumps(out))
 
 

@@ -235,8 +235,7 @@ class _Group:
                   A[:m])
 
     def step_minv(self, Qc: np.ndarray, Ac: np.ndarray) -> None:
-        """Fill ``Ac`` (m N, N) with the M^-1 columns ABA(q_i, 0, e_k) of ``Qc`` (each
-        arm's q repeated N times): the column rows of :meth:`step`'s ``"aba"`` method."""
+        """``Ac`` (m N, N) = the M^-1 columns ABA(q_i, 0, e_k) of ``Qc`` (q repeated N times)."""
         self._aba(self.pool0, Qc, self.zeros_big, self.units, Ac)
 
 
@@ -452,11 +451,9 @@ class ArmBatch:
         return self._ddq, self._minv
 
     def minv_flat(self, q_flat: np.ndarray) -> np.ndarray:
-        """Hot loops: the per-arm blocks M_i^-1(q_i) (n, N, N) alone, as :meth:`aba_minv`
-        returns them (the same ABA columns, bit for bit, for ``minv_method="aba"``; the
-        inverse of the RNEA mass matrix otherwise). A preallocated buffer, overwritten by
-        the next call. What the engine's controller step reads at the measured q under
-        ``[sensors]``."""
+        """Hot loops: M_i^-1(q_i) (n, N, N) alone, as :meth:`aba_minv` returns them (its
+        ABA columns bit for bit; inv(M) for the RNEA methods) in a buffer the next call
+        overwrites: the engine's controller model at the measured q (``[sensors]``)."""
         n, N = self._shape
         if q_flat.size != n * N:
             raise ParameterError(f"{_OWNER}.minv_flat: q must have {n * N} entries, got "

@@ -2,8 +2,9 @@
 
 The floor loop makes exactly the dynamics calls the engine makes per step (one
 ``aba_minv`` of the dynamics model: ABA in the world convention, then the inverse mass
-matrix; plus the feed-forward's model call where it is state dependent), for the same
-number of steps, with no controller. ``ratio = engine / floor`` is the engine's own
+matrix; with ``[sensors]`` its two halves ``minv_flat`` and ``aba_flat``; plus the
+feed-forward's model call where it is state dependent), for the same number of steps,
+with no controller. ``ratio = engine / floor`` is the engine's own
 overhead: everything the fused step computes plus the loop.
 
 With an outside plant (``mmctl bench --plant mujoco``) the same scenario also runs on
@@ -24,6 +25,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .engine import System, simulate
+from .network import sensors_exact
 from .scenario import Scenario
 
 GRAPHS = ("chain", "tree", "ring")
@@ -66,6 +68,11 @@ def floor_loop(system: System, steps: int) -> tuple[float, float]:
     dynamic_ff = ff.active and not ff.is_constant(dyn)
     n, N = system.n, system.N
     step = dyn.aba_minv
+    sen = system.scenario.sensors
+    if sen is not None and not sensors_exact(sen):      # M⁻¹ at q_m, then ABA at q
+        def step(q, dq, tau):
+            Minv = dyn.minv_flat(q)
+            return dyn.aba_flat(q, dq, tau), Minv
     t0, c0 = time.perf_counter(), time.thread_time()
     for _ in range(steps):
         ddq, Minv = step(q, dq, tau)

@@ -30,6 +30,12 @@ Issue 20 (``[network]``, ``[sensors]``, off unless the sections are present;
 buffers and the sensors' state; the fused step then moves the observers' messages
 (delay, jitter, period, loss) and hands the controller the measured q, q̇ while the
 plant and the metrics keep the true ones; ``metrics["network"]`` counts the messages.
+With ``[sensors]`` the controller's model is evaluated at the measured state too: per
+step the measurement (:func:`~mmctl.sim.network_kernels.sensors_measure`), M⁻¹(q_m)
+alone (``minv_flat``, eq. 3's Ht) and the feed-forward at (q_m, q̇_m), the fused step
+without the plant, then the plant's ABA at the true state and full torque
+(``aba_flat``) and :func:`~mmctl.sim.kernels.plant_step_measured` (its Euler update and
+the next step's measurement): still two Pinocchio calls a step.
 
 Every component hands the step its parameters and state as kernel data
 (:mod:`mmctl._kdata`, :mod:`mmctl.sim.plan`); the component classes' ``compute`` /
@@ -211,8 +217,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
         plant_measures = py_plant is None       # the fused Euler plant, measured next
         if plant_measures:
             plan.IP[sk.H_PLANT_EULER] = 0
-            py_plant, secs = _measured_plant(plan)
+            pstep, plant_aba, tot, secs = _measured_plant(plan)
             jit_s += secs
+    else:
+        plant_measures = False
     P, IP, XD, W, TH = plan.P, plan.IP, plan.XD, plan.W, plan.TH
     ring, wd, ist, fst, LOG = plan.ring, plan.wd, plan.ist, plan.fst, plan.LOG
     NBR = plan.NBR
@@ -247,6 +255,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                 monitor(k, k * dt, view)
             if py_plant is not None and k < steps:
                 py_plant(plan, k * dt, dt)
+            elif plant_measures and k < steps:              # [sensors]: ABA at the true q
+                code = pstep(k, dt, plant_aba(qf, dqf, tot), qf, dqf, SENF, SENI, SENX)
+                if code:
+                    raise_step_error(plan, code, k)
             if upd is not None and k % log_every == 0:
                 upd(k)
     except SimulationError as exc:
@@ -351,24 +363,18 @@ def _outside_step(plant, plan: Plan):
 
 
 def _measured_plant(plan: Plan):
-    """The engine's plant hook of the fused semi-implicit Euler under ``[sensors]``: the
-    plant's ABA at the true state and the step's total torque τ_applied + Γ − G (left by
-    the fused step in ``SENX[SX_TAU]``), then :func:`~mmctl.sim.kernels.plant_step_measured`
-    (the Euler update and the next step's measurement). One ABA a step: the controller's
-    M⁻¹ at the measured q is the step's other Pinocchio call. Returns (the hook, the
-    seconds its kernel took to compile or load)."""
-    aba = plan.sysm.plant.aba_flat
-    X, SENF, SENI, SENX = plan.X, plan.SENF, plan.SENI, plan.SENX
-    qf, dqf, tot = X[sk.X_Q], X[sk.X_DQ], SENX[nk.SX_TAU]
+    """The plant of the fused semi-implicit Euler under ``[sensors]``, run by the loop
+    after the fused step: the plant's ABA at the true state and the step's total torque
+    τ_applied + Γ − G (left by the fused step in ``SENX[SX_TAU]``), then
+    :func:`~mmctl.sim.kernels.plant_step_measured` (the Euler update and the next step's
+    measurement). One ABA a step: the controller's M⁻¹ at the measured q is the step's
+    other Pinocchio call. Returns (the kernel's entry point, the ABA, the torque row,
+    the seconds the kernel took to compile or load)."""
+    X, SENX = plan.X, plan.SENX
     step, secs = entry_point(sk.plant_step_measured,
-                             (0, plan.dt, np.zeros(plan.m), qf, dqf, SENF, SENI, SENX))
-
-    def advance(plan_, t, dt):
-        k = int(round(t / dt))
-        code = step(k, dt, aba(qf, dqf, tot), qf, dqf, SENF, SENI, SENX)
-        if code:
-            raise_step_error(plan, code, k)
-    return advance, secs
+                             (0, plan.dt, np.zeros(plan.m), X[sk.X_Q], X[sk.X_DQ],
+                              plan.SENF, plan.SENI, SENX))
+    return step, plan.sysm.plant.aba_flat, SENX[nk.SX_TAU], secs
 
 
 def _euler_plant(plan: Plan, t: float, dt: float) -> None:
