@@ -2,7 +2,7 @@
 linear in edges at 1000 arms).
 
     python benchmarks/bench_network.py                       # paper 60 s + 10..1000 arms
-    python benchmarks/bench_network.py --duration 350 --repeat 3 --arms 0
+    python benchmarks/bench_network.py --duration 5 --repeat 12 --calls   # a loaded machine
     python benchmarks/bench_network.py --duration 0 --arms 10,100,300,1000
 
 The imperfect run is the issue's realistic combination: 10 ms delay + 2 ms jitter, 5 %
@@ -12,7 +12,9 @@ alternately in one process, ``--repeat`` rounds; the figures are the best round 
 (wall: ``simulate``'s loop wall time; CPU: its thread CPU time, the JIT excluded). The
 formations of ``--arms`` are the Table-2 arms tiled on a ring graph (n edges), for
 ``--arms-duration`` seconds: the per-edge cost is the network's increment per step and
-edge, the sensors' the increment per step and joint.
+edge, the sensors' the increment per step and joint. ``--calls`` adds the per-call
+costs (thread CPU, best of 15 chunks) of the Pinocchio calls the sensors change and of
+the small kernels, and the network kernel alone on rings of 7 to 3000 edges.
 """
 from __future__ import annotations
 
@@ -138,6 +140,7 @@ def main(argv=None):
     ap.add_argument("--arms", default="10,100,300,1000",
                     help="tiled ring formations, comma-separated ('0': skip)")
     ap.add_argument("--arms-duration", type=float, default=1.0)
+    ap.add_argument("--arms-repeat", type=int, default=3)
     ap.add_argument("--calls", action="store_true",
                     help="also the per-call costs (Pinocchio calls, the small kernels, the "
                          "network kernel per edge)")
@@ -150,7 +153,7 @@ def main(argv=None):
     arms = [int(x) for x in a.arms.split(",") if int(x) > 0]
     out["tiled"] = []
     for n in arms:
-        res = compare(tiled_scenario(paper, n, "ring"), a.arms_duration, max(2, a.repeat - 1))
+        res = compare(tiled_scenario(paper, n, "ring"), a.arms_duration, a.arms_repeat)
         res.update(per_edge(res, TABLE2_DOF))
         out["tiled"].append(res)
     if a.calls:

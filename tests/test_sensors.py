@@ -166,3 +166,17 @@ def test_sensors_of_a_scenario_without_the_section_is_none_and_bad_sizes_are_one
     with pytest.raises(ParameterError, match=r"^Sensors.measure: q and dq must have 14 "
                                              r"entries, got 12 and 14$"):
         sen.measure(0, np.zeros(12), np.zeros(14))
+
+
+def test_a_blow_up_under_sensors_stops_with_a_partial_result_naming_time_and_place():
+    """The sensed plant step's own non-finite check: the engine returns what it had,
+    with the time, arm and joint (the ideal run of these settings blows up too)."""
+    scen = _scen("paper", duration=2.0, sensors=COARSE,
+                 simulation={"dt": 0.02, "log_dt": 0.02}, learner={"lam": 1e4})
+    with np.errstate(all="ignore"):
+        res = simulate(scen, progress=False)
+    assert not res.ok
+    assert res.error is not None and res.error.time is not None
+    assert res.status.startswith(f"t = {res.error.time:.4f} s")
+    assert "non-finite" in res.status or "domain" in res.status, res.status
+    assert 0 < res.traj["t"][-1] <= res.error.time + 1e-12
