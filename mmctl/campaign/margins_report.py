@@ -55,8 +55,8 @@ def write_markdown(res: MarginsResult, path: Path, figure: str | None = "margins
              f"(dt = {res.dt:g} s), {res.steps} bisection steps per axis at most.", ""]
     if res.dropped_sections:
         lines += [f"The scenario's own {', '.join(f'[{s}]' for s in res.dropped_sections)} "
-                  f"section(s) were set aside: each axis varies one impairment of the ideal "
-                  f"loop.", ""]
+                  f"impairments were set aside (their receivers' readings, if any, kept): "
+                  f"each axis varies one impairment of the ideal loop.", ""]
     i = res.ideal
     lines += [f"Ideal loop: max |q − q_L| after Ta = {fmt(i.error)} rad, status {i.status} "
               f"({'meets' if i.meets else 'misses'} the target).", "",

@@ -67,6 +67,16 @@ def leader_calc(seg, t, out):
     leader_signal(t, seg[0:N], seg[N:2 * N], seg[2 * N:3 * N], out)
 
 
+@njit(inline="always")
+def observer_rates(sq, sv, b, qL, v0, v, h, g1, g2, g3):
+    """Eqs. 6-7 of one follower and joint from its row sums ``sq`` = (𝓗 q̂)_i and
+    ``sv`` = (𝓗 v)_i: (q̂̇_i, v̇_i). Every observer law below calls it, so the laws
+    differ only in where their neighbour terms come from."""
+    dq = sq - b * qL
+    dv = sv - b * v0
+    return v - g1 * dq, h - g2 * dq - g3 * dv                          # eqs. 6, 7
+
+
 @njit
 def observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot):
     """Eqs. 6-8 for all followers, written into ``qhat_dot, v_dot, h_dot`` (n, N).
@@ -104,10 +114,8 @@ def observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot):
                 j = col[p]
                 sq += val[p] * qhat[j, s]
                 sv += val[p] * v[j, s]
-            dq = sq - b[i] * qL
-            dv = sv - b[i] * v0
-            qhat_dot[i, s] = v[i, s] - g1 * dq                         # eq. 6
-            v_dot[i, s] = h[i, s] - g2 * dq - g3 * dv                  # eq. 7
+            qhat_dot[i, s], v_dot[i, s] = observer_rates(sq, sv, b[i], qL, v0, v[i, s],
+                                                         h[i, s], g1, g2, g3)
             if coupled == 0:
                 h_dot[i, s] = j0 - g4 * (h[i, s] - h0)                 # eq. 8, resolved
             else:
@@ -176,10 +184,8 @@ def observer_agent_calc(seg, iseg, qhat, v, h, nbr, leader, held_leader, qhat_do
             else:
                 sq += val[p] * nbr[2 * c, s]
                 sv += val[p] * nbr[2 * c + 1, s]
-        dq = sq - b * qL
-        dv = sv - b * v0
-        qhat_dot[0, s] = v[0, s] - g1 * dq                             # eq. 6
-        v_dot[0, s] = h[0, s] - g2 * dq - g3 * dv                      # eq. 7
+        qhat_dot[0, s], v_dot[0, s] = observer_rates(sq, sv, b, qL, v0, v[0, s], h[0, s],
+                                                     g1, g2, g3)
         h_dot[0, s] = j0 - g4 * (h[0, s] - h0)                         # eq. 8, resolved
 
 
@@ -225,10 +231,8 @@ def observer_network_calc(seg, iseg, qhat, v, h, held, leader, qhat_dot, v_dot, 
                 else:
                     sq += val[p] * held[2 * p, s]
                     sv += val[p] * held[2 * p + 1, s]
-            dq = sq - b[i] * qLi
-            dv = sv - b[i] * v0i
-            qhat_dot[i, s] = v[i, s] - g1 * dq                         # eq. 6
-            v_dot[i, s] = h[i, s] - g2 * dq - g3 * dv                  # eq. 7
+            qhat_dot[i, s], v_dot[i, s] = observer_rates(sq, sv, b[i], qLi, v0i, v[i, s],
+                                                         h[i, s], g1, g2, g3)
             h_dot[i, s] = j0 - g4 * (h[i, s] - h0)                     # eq. 8, resolved
 
 
