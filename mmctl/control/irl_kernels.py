@@ -39,7 +39,7 @@ LEARN_CNNODP, LEARN_ACTOR_CRITIC, LEARN_IAC = 0, 1, 2
 IW_COUNT, IW_HEAD, IW_READY, IW_RCOUNT, IW_RHEAD, IW_CAP, IW_L, IW_K, IW_STORE = range(9)
 IW_SIZE = 9
 FW_DT, FW_TOL, FW_W, FW_LAM, FW_Q, FW_R, FW_PERIOD, FW_RLAST = range(8)
-FW_SIZE = 8                     # then cap sample times, cap weights, m scratch
+FW_SIZE = 8                     # then cap sample times, cap weights, 2 m scratch
 # columns of the window data wd[row, j, :]: ∫, Δσ, residual p, (1 + ΔφᵀΔφ)², Δφ (K)
 WD_I, WD_DSIG, WD_P, WD_NORM, WD_DPHI = range(5)
 IW = dict(count=IW_COUNT, head=IW_HEAD, ready=IW_READY, r_count=IW_RCOUNT, r_head=IW_RHEAD,
@@ -128,18 +128,21 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
     disc = fst[wts + cap - 1]                        # e^{−w Tw}
     lam = fst[FW_LAM]
     acc = fst[FW_SIZE + 2 * cap:FW_SIZE + 2 * cap + m]   # the window integrals, per joint
-    for j in range(m):
+    wn = fst[FW_SIZE + 2 * cap + m:FW_SIZE + 2 * cap + 2 * m]   # N e^{−w (t − t1)} of the
+    for j in range(m):                               # previous sample
         acc[j] = 0.0
+        wn[j] = ring[1, o, j] * fst[wts]
     prev = o                                         # ∫ by the trapezoid rule, sample by
-    for i in range(1, cap):                          # sample (each joint sums in order)
-        idx = prev + 1
-        if idx == cap:
-            idx = 0
-        dtm = fst[FW_SIZE + idx] - fst[FW_SIZE + prev]
+    for i in range(1, cap):                          # sample (each joint sums in order):
+        idx = prev + 1                               # piece (dt/2)(N_i w_i + N_{i−1} w_{i−1}),
+        if idx == cap:                               # each product formed once (the same
+            idx = 0                                  # rounding as forming it twice; /2 exact)
+        half = 0.5 * (fst[FW_SIZE + idx] - fst[FW_SIZE + prev])
         wc = fst[wts + i]
-        wp = fst[wts + i - 1]
         for j in range(m):
-            acc[j] += dtm * (0.5 * (ring[1, idx, j] * wc + ring[1, prev, j] * wp))
+            cur = ring[1, idx, j] * wc
+            acc[j] += half * (cur + wn[j])
+            wn[j] = cur
         prev = idx
     for j in range(m):
         wd[0, j, 0] = acc[j]
@@ -241,7 +244,7 @@ def new_window_state(m: int, K: int, cap: int, L: int, store: bool, dt: float, t
     ist = np.zeros(IW_SIZE, dtype=np.int64)
     ist[IW_CAP], ist[IW_L], ist[IW_K] = cap, L, K
     ist[IW_STORE] = int(bool(store) and L > 0 and period is not None)
-    fst = np.zeros(FW_SIZE + 2 * cap + m)             # + scratch: the window integrals
+    fst = np.zeros(FW_SIZE + 2 * cap + 2 * m)         # + scratch: the window integrals, products
     fst[FW_DT], fst[FW_TOL], fst[FW_W], fst[FW_LAM] = dt, tol, w, lam
     fst[FW_Q], fst[FW_R] = Q, R
     fst[FW_PERIOD] = -1.0 if period is None else float(period)

@@ -188,6 +188,19 @@ class _Group:
         return self._columns(self._aba, Q)
 
     # ------------------------------------------------------------------ hot step
+    def minv_step(self, method: str) -> None:
+        """Fill ``A[m:]`` with the M^-1 columns only (the rows of :meth:`step` that a
+        controller needs: N calls per arm instead of N + 1): ABA(q, 0, e_k) with
+        ``"aba"``, else inv(M) with M by RNEA(q, 0, e_k); the same columns as
+        :meth:`step`'s."""
+        m, N = self.m, self.N
+        Q, V, T, A = self.Q, self.V, self.T, self.A
+        if method == "aba":
+            self._aba(self.pool0, Q[m:], V[m:], T[m:], A[m:])
+        else:
+            self._rnea(self.pool0, Q[m:], V[m:], self.Acc[m:], self.Mbig)
+            A[m:].reshape(m, N, N)[...] = np.linalg.inv(self.Mbig.reshape(m, N, N))
+
     def step(self, method: str) -> None:
         """Fill ``A[:m]`` with ABA(q, dq, tau) and ``A[m:]`` with the M^-1 columns.
 
@@ -427,6 +440,23 @@ class ArmBatch:
         np.take(self._A, rows, axis=0, out=self._ddq.reshape(n, N))
         np.take(self._A, self._col_rows, axis=0, out=self._minv.reshape(n * N, N))
         return self._ddq, self._minv
+
+    def minv_stacked(self, q_flat: np.ndarray) -> np.ndarray:
+        """The per-arm blocks M_i^-1 alone, for a controller's hot loop: (n N, N), rows
+        i N .. i N + N - 1 the block of arm i (the same numbers as :meth:`aba_minv`'s
+        ``Minv``, without the step's ABA(q, dq, tau)). A preallocated buffer,
+        overwritten by the next call; ``q_flat`` flat (nN,) float, only its size checked."""
+        n, N = self._shape
+        if q_flat.size != n * N:
+            raise ParameterError(f"{_OWNER}.minv_stacked: q must have {n * N} entries, got "
+                                 f"{q_flat.size}")
+        np.take(np.reshape(q_flat, self._shape), self._src, axis=0, out=self._Q)
+        method = self.minv_method
+        for grp in self.groups:
+            grp.minv_step(method)
+        out = self._minv.reshape(n * N, N)
+        np.take(self._A, self._col_rows, axis=0, out=out)
+        return out
 
     def neutral(self) -> np.ndarray:
         """Zero configuration (n, N)."""

@@ -56,7 +56,7 @@ from . import kernels as sk
 from .metrics import run_metrics
 from .network import attach as attach_imperfections
 from .network import network_counts
-from .jit_step import compiled_step
+from .jit_step import compiled_packed_step
 from .plan import LOG_KEYS_NN, Plan
 from .plant import friction_torque
 from .progress import Progress
@@ -181,7 +181,6 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     steps = int(round(T / dt))
     plan = Plan(sysm, steps, _log_arms(s, sysm.n))
     attach_imperfections(plan)                  # [network], [sensors] (issue 20)
-    step, jit_s = compiled_step(plan, announce=progress is not False)
     dyn = sysm.dynamics
     n, N = plan.n, plan.N
     rk4 = s.simulation.integrator == "rk4"
@@ -196,11 +195,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     ffrow = S[sk.S_FF]
     ff, ff_dyn = sysm.feedforward, plan.ff_dynamic
     aba_minv = stacked_aba_minv(dyn)
-    P, IP, XD, W, TH = plan.P, plan.IP, plan.XD, plan.W, plan.TH
-    ring, wd, ist, fst, LOG = plan.ring, plan.wd, plan.ist, plan.fst, plan.LOG
-    NBR = plan.NBR
-    NETF, NETI, NRING = plan.NETF, plan.NETI, plan.NRING
-    SENF, SENI, SENX = plan.SENF, plan.SENI, plan.SENX
+    IP = plan.IP
+    # the fused step with its 19 fixed arrays in one table argument (mmctl.sim.packed),
+    # built after everything above that could rebind a plan array; ``_keep`` holds them
+    step, tbl, _keep, jit_s = compiled_packed_step(plan, announce=progress is not False)
     log_every = plan.log_every
     view = StepView(plan) if monitor is not None else None
     bar = Progress(steps, enabled=progress, label=s.name)       # the clock starts after the JIT
@@ -216,8 +214,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
             ddq0, Minv = aba_minv(qf, dqf, tauf)
             if ff_dyn:
                 ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
-            code = step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, NBR, LOG,
-                        NETF, NETI, NRING, SENF, SENI, SENX)
+            code = step(k, tbl, ddq0, Minv)
             if code:
                 raise_step_error(plan, code, k)
             if monitor is not None:

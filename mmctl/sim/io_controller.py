@@ -17,9 +17,12 @@ disturbance observer. Actuator faults and the disturbance Γ(t) belong to the pl
 
 ``update`` is one call into the compiled kernels the engine runs
 (:func:`mmctl.sim.controller_kernels.controller_update`: the same
-``control_output`` / ``control_advance`` as :func:`mmctl.sim.kernels.formation_step`),
-after one Pinocchio call for M⁻¹(q) of the nominal model (eq. 3's Ht) and, for the
-state-dependent feed-forward kinds, one for G(q) or C(q, q̇) q̇ + G(q). A loop of
+``control_output`` / ``control_advance`` as :func:`mmctl.sim.kernels.formation_step`;
+its fixed arrays passed as one table, :mod:`mmctl.sim.packed`), after one Pinocchio
+call for M⁻¹(q) of the nominal model (eq. 3's Ht: ``computeMinverse(q)`` on the
+combined model, the M⁻¹ columns alone on the batched one, the same numbers as the
+engine's ABA + M⁻¹ pair) and, for the state-dependent feed-forward kinds, one for G(q)
+or C(q, q̇) q̇ + G(q). A loop of
 ``update`` and an exact plant integration therefore gives ``simulate``'s numbers
 (``tests/test_io_controller.py``).
 
@@ -42,16 +45,18 @@ from .._jit import entry_point
 from ..control import step_kernels as cs
 from ..errors import DomainError, ParameterError, SimulationError
 from . import layout as L
-from .controller_kernels import control_advance, controller_update
+from .controller_kernels import control_advance
+from .packed import CONTROLLER_SPEC, controller_update_packed, table
 from .plan import Plan
 from .scenario import Scenario
 from .stops import raise_step_error
-from .system import System, stacked_aba_minv
+from .system import System, stacked_minv
 
 __all__ = ["Controller", "ControllerState"]
 
 #: H_STEPS of a controller: no last step (the saturated-time count runs every period)
 _NO_LAST_STEP = 2 ** 62
+_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -161,8 +166,9 @@ class Controller:
         self._k = k0 - 1                         # the next update is period k0
         self._skipped = 0
         self._status = "ready"
-        self._zero = np.zeros(self.n * self.N)
-        self._aba_minv = stacked_aba_minv(sysm.dynamics)   # the engine's own calls
+        self._shape = (self.n, self.N)
+        self._tau_c = plan.S[L.S_TAUC].reshape(self.n, self.N)     # the command (a view)
+        self._minv = stacked_minv(sysm.dynamics)        # M⁻¹(q) alone, as the step reads it
         ff = sysm.feedforward
         self._ff_dynamic = plan.ff_dynamic
         self._ff = ff
@@ -172,9 +178,11 @@ class Controller:
         p = self._plan
         m = self.n * self.N
         Minv0 = np.zeros((m, m) if self.system.formation is not None else (m, self.N))
-        args = (0, p.P, p.IP, Minv0, np.zeros(m), np.zeros(m), p.X, p.XD, p.S, p.W, p.TH,
-                p.ring, p.wd, p.ist, p.fst, p.NBR, self._info)
-        self._update, s1 = entry_point(controller_update, args)
+        # the fixed arrays in one table argument; _keep holds them (reset rebinds all)
+        self._tbl, self._keep = table((p.P, p.IP, p.X, p.XD, p.S, p.W, p.TH, p.ring, p.wd,
+                                       p.ist, p.fst, p.NBR, self._info), CONTROLLER_SPEC)
+        args = (0, self._tbl, Minv0, np.zeros(m), np.zeros(m))
+        self._update, s1 = entry_point(controller_update_packed, args)
         self._advance, s2 = entry_point(control_advance, (p.P, p.IP, p.X, p.XD, p.S, p.TH))
         self._jit_s += s1 + s2
 
@@ -197,18 +205,16 @@ class Controller:
             on_time = False
         if not on_time or isinstance(t, bool):
             k = self._next_period(t)
-        p = self._plan
-        _, Minv = self._aba_minv(qf, dqf, self._zero)
+        Minv = self._minv(qf)
         if self._ff_dynamic:
-            p.S[L.S_FF] = self._ff.torque(self.system.dynamics, qf.reshape(self.n, self.N),
-                                          dqf.reshape(self.n, self.N)).reshape(-1)
-        code = self._update(k, p.P, p.IP, Minv, qf, dqf, p.X, p.XD, p.S, p.W, p.TH, p.ring,
-                            p.wd, p.ist, p.fst, p.NBR, self._info)
+            self._plan.S[L.S_FF] = self._ff.torque(self.system.dynamics, qf.reshape(self._shape),
+                                                   dqf.reshape(self._shape)).reshape(-1)
+        code = self._update(k, self._tbl, Minv, qf, dqf)
         if code:
             self._stop(code, k)
         self._k = k
         self._status = "ok"
-        tau = p.S[L.S_TAUC].reshape(self.n, self.N).copy()
+        tau = self._tau_c.copy()
         self._tau = tau
         return tau
 
@@ -285,9 +291,12 @@ class Controller:
     def _flat(self, name: str, a) -> np.ndarray:
         """A measurement as the kernel's flat contiguous float64 (m,) (finiteness is
         checked in the kernel, naming the arm and joint)."""
+        if type(a) is np.ndarray and a.shape == self._shape and a.dtype == _F64 \
+                and a.flags.c_contiguous:               # the common case: a view, no copy
+            return a.reshape(-1)
         if type(a) is not np.ndarray or a.dtype != np.float64 or not a.flags.c_contiguous:
             a = np.ascontiguousarray(_real(f"Controller.update: {name}", a))
-        if a.shape != (self.n, self.N):
+        if a.shape != self._shape:
             raise ParameterError(f"Controller.update: {name} must have shape ({self.n}, "
                                  f"{self.N}) (arms, joints), got {a.shape}")
         return a.reshape(-1)

@@ -10,6 +10,7 @@ from numba import typeof
 
 from .._jit import on_compile
 from . import kernels as sk
+from . import packed as _packed
 
 #: seconds the first compile of the fused step takes (measured on the 2-core machine)
 COMPILE_ESTIMATE_S = 45
@@ -35,3 +36,22 @@ def compiled_step(plan, announce: bool = True):
     entry = sk.formation_step.overloads[sk.formation_step.signatures[
         sk.formation_step.signatures.index(sig)]].entry_point
     return entry, _time.perf_counter() - t0
+
+
+def compiled_packed_step(plan, announce: bool = True):
+    """(entry point of :func:`mmctl.sim.packed.formation_step_packed` for this plan, its
+    table of the plan's fixed arrays, the arrays (keep them alive with the table), the
+    seconds the compile or cache load took). Call as ``entry(k, T, ddq0, Minv)``: one
+    argument for the 19 arrays that :meth:`Plan.args` passes one by one. Build it after
+    everything that rebinds a plan array (``mmctl.sim.network.attach``)."""
+    t0 = _time.perf_counter()
+    nv = plan.m
+    Minv0 = np.zeros((nv, nv) if plan.sysm.formation is not None else (nv, plan.N))
+    full = plan.args(0, np.zeros(nv), Minv0)
+    T, keep = _packed.table(full[1:3] + full[5:], _packed.FORMATION_SPEC)
+    sig = tuple(typeof(a) for a in (0, T, full[3], Minv0))
+    fn = _packed.formation_step_packed
+    with on_compile(_say_compiling if announce else lambda: None):
+        fn.compile(sig)
+    entry = fn.overloads[fn.signatures[fn.signatures.index(sig)]].entry_point
+    return entry, T, keep, _time.perf_counter() - t0

@@ -7,6 +7,8 @@ and the stand-alone :class:`mmctl.sim.io_controller.Controller`.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pinocchio as pin
 
@@ -28,7 +30,8 @@ from .disturbance import Disturbance
 from .plant import perturbed_arms
 from .scenario import Scenario, as_array, joint_vector
 
-__all__ = ["System", "default_base_poses", "BATCHED_FROM_ARMS", "stacked_aba_minv"]
+__all__ = ["System", "default_base_poses", "BATCHED_FROM_ARMS", "stacked_aba_minv",
+           "stacked_minv"]
 
 #: ``[simulation] dynamics = "auto"`` uses the batched per-arm backend (ArmBatch) from
 #: this many arms on (its per-step cost is linear in arms; the combined model's grows
@@ -166,3 +169,15 @@ def stacked_aba_minv(dyn):
             last[0], last[1] = Minv, Minv.reshape(nv, dyn.dof)
         return ddq, last[1]
     return aba_minv
+
+
+def stacked_minv(dyn):
+    """M⁻¹(q) alone, in the layout of :func:`stacked_aba_minv`'s, for a controller (which
+    needs no q̈_free): ``pin.computeMinverse(model, data, q)`` on the combined model (its
+    upper triangle equals the ABA + ``computeMinverse`` pair's, at about 0.6x the cost),
+    or the batched backend's M⁻¹ columns alone (:meth:`ArmBatch.minv_stacked`: N
+    instead of N + 1 ABAs per arm). The output is Pinocchio's or the backend's buffer,
+    overwritten by the next call."""
+    if isinstance(dyn, Formation):
+        return functools.partial(pin.computeMinverse, dyn.model, dyn.data)
+    return dyn.minv_stacked
