@@ -74,7 +74,8 @@ def run(args) -> int:
             return 0
         print(f"scenario {r['scenario']}: {r['arms']} arms, {r['updates']} Controller.update "
               f"calls: {r['us_per_update']:.1f} us a call, {r['us_per_arm_update']:.2f} us "
-              f"per arm; the engine's step {r['us_per_step_engine']:.1f} us "
+              f"per arm (its Pinocchio M^-1 call alone {r['us_per_update_floor']:.1f} us); "
+              f"the engine's step {r['us_per_step_engine']:.1f} us "
               f"(update / engine step {r['update_over_engine_step']:.2f})")
         return 0
     if args.duration is not None:

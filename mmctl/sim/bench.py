@@ -126,21 +126,36 @@ def bench_controller(scenario: Scenario, updates: int = 3000) -> dict:
     timed call: semi-implicit Euler on the scenario's own dynamics backend, batched
     from 100 arms on); the seconds inside ``update``
     only, per call and per arm, and the engine's cost per step on the same horizon in
-    the same run (the ratio: what the Python call costs over the fused loop)."""
+    the same run (the ratio: what the Python call costs over the fused loop). The floor
+    (``us_per_update_floor``): the update's one Pinocchio call, M⁻¹(q)
+    (:func:`~mmctl.sim.system.stacked_minv`), timed alone right after each update.
+    ``cpu_us_*``: the same with this thread's CPU time (each includes about one
+    ``thread_time`` call, ~0.1-0.3 µs; robust on a loaded machine, where the wall
+    figures count the time the thread waits for a core)."""
     from .io_controller import Controller
+    from .system import stacked_minv
     system = System(scenario)
     ctrl = Controller(scenario, system=system)
     dyn = system.plant
+    minv = stacked_minv(system.dynamics)      # the update's Pinocchio call, timed alone
     q, dq = ctrl.initial_state()
     dt = ctrl.dt
     warm = min(50, updates)
-    spent = 0.0
-    clock = time.perf_counter
+    spent = floor = cpu = cpu_floor = 0.0
+    clock, cclock = time.perf_counter, time.thread_time
     for k in range(updates + warm):
+        c0 = cclock()
         t0 = clock()
         tau = ctrl.update(k * dt, q, dq)
+        t1 = clock()
+        c1 = cclock()
+        minv(q.reshape(-1))
+        t2 = clock()
         if k >= warm:
-            spent += clock() - t0
+            spent += t1 - t0
+            floor += t2 - t1
+            cpu += c1 - c0
+            cpu_floor += cclock() - c1
         t = k * dt
         dq = dq + dt * dyn.forward_dynamics(q, dq, system.apply_faults(tau, t),
                                             system.disturbance(t))
@@ -150,8 +165,13 @@ def bench_controller(scenario: Scenario, updates: int = 3000) -> dict:
     n = ctrl.n
     us = 1e6 * spent / updates
     eng = 1e6 * res.wall_time_s / int(round(T / dt))
+    fl = 1e6 * floor / updates
     return {"scenario": scenario.name, "arms": n, "updates": updates,
             "us_per_update": us, "us_per_arm_update": us / n,
+            "us_per_update_floor": fl, "us_per_arm_update_floor": fl / n,
+            "update_over_floor": us / fl if fl > 0 else float("inf"),
+            "cpu_us_per_update": 1e6 * cpu / updates,
+            "cpu_us_per_update_floor": 1e6 * cpu_floor / updates,
             "us_per_step_engine": eng, "update_over_engine_step": us / eng,
             "status": ctrl.state.status}
 
