@@ -265,7 +265,7 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                            status=status, wall_time_s=wall, error=err)
     res.metrics = run_metrics(res)              # the dict metrics.json holds
     if s.network is not None and res.metrics:  # the messages of the graph (issue 20)
-        res.metrics["network"] = network_counts(NETI)
+        res.metrics["network"] = network_counts(plan.NETI)
     return res
 
 
