@@ -10,13 +10,15 @@ compensation (eqs. 37-42). The rest of the fused simulation step
 :func:`controller_integrate` (explicit Euler of the controller's states, γ̂ projected
 onto >= 0), :func:`faults_calc` (every actuator fault, eq. 4), the effort limits
 :func:`actuator_saturate` / :func:`actuator_scale` and
-:func:`controller_antiwindup` (R-7), and :func:`mass_times` (M u for the
-inverse-dynamics feed-forward, issue 14).
+:func:`controller_antiwindup` (R-7), the actuators' own law :func:`actuators_limit`
+(off, clamp, scale) and :func:`actuators_windup`, :func:`minv_entry` and
+:func:`mass_times` (M u for the inverse-dynamics feed-forward, issue 14).
 
 Data. Every kernel here reads its component's segment of the engine's arenas (a
 :class:`~mmctl._kdata.KernelData` built by the component's ``kernel_data()``); the
 slot constants of those segments (``QP_*``, ``ISF_*``, ``BS_*``, ``LR_*``, ``CP_*``,
-``ICT_*``, ``IFF_*``/``FF_*``, ``IAC_*``/``AC_*``, ``FT_*``), the controller's
+``ICT_*``, ``IAC_*``/``AC_*``, ``FT_*``; the feed-forward's ``IFF_LAW``/``FF_*`` and the
+disturbance observer's are next to their own kernels), the controller's
 workspace rows ``CW_*``, state rows ``CX_*`` and learner memory ``TH_*`` are named
 here, next to the kernels that read them. Conventions as in
 :mod:`mmctl.control.kernels` (joints flattened, j = i*N + s; outputs into
@@ -39,6 +41,7 @@ _jit.cache_depends_on(__file__, _ck.__file__, _irl.__file__, _iac.__file__, _cp.
                       _lp.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._kdata import Layout  # noqa: E402
 from .._params import common_slots, islots, option_codes, slots  # noqa: E402
 from .irl_kernels import LEARN_ACTOR_CRITIC, LEARN_IAC, learner_update  # noqa: E402
 from .kernels import (BASIS_FEATURES, BASIS_GRAD_SIGMA, COMP_COMMAND,  # noqa: E402
@@ -48,7 +51,8 @@ from .kernels import (BASIS_FEATURES, BASIS_GRAD_SIGMA, COMP_COMMAND,  # noqa: E
 
 __all__ = [
     "surface_calc", "controller_calc", "controller_integrate", "faults_calc",
-    "actuator_saturate", "actuator_scale", "controller_antiwindup", "mass_times",
+    "actuator_saturate", "actuator_scale", "actuators_limit", "actuators_windup",
+    "controller_antiwindup", "mass_times", "minv_entry",
     "CW_ROWS", "CX_ROWS", "CTRL_OK", "CTRL_QPPC_DOMAIN", "CTRL_SURFACE_DOMAIN",
 ]
 
@@ -59,7 +63,8 @@ __all__ = [
 # simulation step (mmctl.sim.kernels) and the component's class reads a slot. The
 # slots of declared parameters are generated from the declarations
 # (mmctl._params.slots: the float segment is pack_params(params), in declaration
-# order); the others (codes, derived sizes) are numbered here.
+# order); the others (codes, derived sizes, rows) by a Layout (mmctl._kdata): their
+# order declared once, as names, read by name.
 #
 # QPPC (mmctl.control.qppc.QPPC):            float [beta0, beta_inf, Ta, edge margin
 #                                            (0: stop at the domain edge)]
@@ -68,10 +73,12 @@ QP_BETA0, QP_BETA_INF, QP_TA, QP_EDGE = slots(_cp.QPPCParams)("beta0", "beta_inf
 # surface (mmctl.control.surfaces):          float [the kind's parameters, see
 #                                            surface_eval], int [kind, uses QPPC,
 #                                            acts on QPPC's Z (A-7)]
-ISF_KIND, ISF_USES_QPPC, ISF_CASE_QPPC = range(3)
+ISF_KIND, ISF_USES_QPPC, ISF_CASE_QPPC = Layout("surface int", ("kind", "uses_qppc", "case_qppc"))(
+    "kind", "uses_qppc", "case_qppc")
 # basis (mmctl.control.basis):               float [eps, scale, powers (K)], int [kind, K]
-BS_EPS, BS_SCALE, BS_POW = range(3)
-IBS_KIND, IBS_K = range(2)
+BS_EPS, BS_SCALE, BS_POW = Layout("basis float", ("eps", "scale", "powers"))("eps", "scale",
+                                                                         "powers")
+IBS_KIND, IBS_K = Layout("basis int", ("kind", "K"))("kind", "K")
 # learner (mmctl.control.learners):          float [lam, p0, R, (pa), ...: the kind's
 #                                            declared parameters], int [law, learner
 #                                            kind (-1: none), weight offset of the
@@ -83,40 +90,55 @@ LR_PA = common_slots(_LEARNERS[1:], "pa")[0]            # actor-critic kinds onl
 #: declared parameters, then the step tolerance) and its Kf identifier powers; its
 #: memory is (diag (1, m, D_SIZE), unused, ist, [fst | ref (m)])
 LR_IAC = 0
-ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = range(5)
-# compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor, ν], int [enabled]
-CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU = slots(_cp.FaultCompensationParams)(
-    "k11", "k12", "k21", "k22", "boundary_floor", "rate_bound")
+ILR_LAW, ILR_KIND, ILR_OFF, ILR_K, ILR_KW = Layout(
+    "learner int", ("law", "kind", "offset", "K", "n_weights"))("law", "kind", "offset", "K",
+                                                                "n_weights")
+# compensator (mmctl.control.compensation):  float [k11, k12, k21, k22, floor, ν, δ], int [enabled]
+CP_K11, CP_K12, CP_K21, CP_K22, CP_FLOOR, CP_NU, CP_DZ = slots(_cp.FaultCompensationParams)(
+    "k11", "k12", "k21", "k22", "boundary_floor", "rate_bound", "deadzone")
 (ICP_ENABLED,) = islots(_cp.FaultCompensationParams)("enabled")
 # controller (mmctl.control.controller):     int [effort: 0 torque, 1 acceleration]
-ICT_EFFORT = 0
-# feed-forward (mmctl.control.feedforward):  int [active, kind (FF_*)]
-IFF_ACTIVE, IFF_KIND = range(2)
-FF_NONE, FF_GRAVITY, FF_NONLINEAR, FF_INVERSE_DYNAMICS = range(4)
+(ICT_EFFORT,) = Layout("controller int", ("effort",))("effort")
+# feed-forward (mmctl.control.feedforward):  its own kernels and slots (IFF_LAW, FF_*)
 # actuators (mmctl.control.actuators):        int [saturate, anti-windup, mode];
 #                                            float [limit (m)]
+#                                            then [law (AC_LAW_*: off, clamp, scale)]
 IAC_SATURATE, IAC_ANTIWINDUP, IAC_MODE = islots(_cp.ActuatorParams)("saturate", "antiwindup",
                                                                    "mode")
+IAC_LAW = islots(_cp.ActuatorParams).size
 AC_MODE_CLAMP, AC_MODE_SCALE = option_codes(_cp.ActuatorParams, "mode")("clamp", "scale")
+AC_LAWS = Layout("actuator laws", ("off",) + _cp.ACTUATOR_MODES)
+AC_LAW_OFF, AC_LAW_CLAMP, AC_LAW_SCALE = AC_LAWS("off", "clamp", "scale")
 AC_LIMIT = 0
 # faults (mmctl.control.faults.ActuatorFaults): int [count]; float per fault
 #                                            [Phi, bias, amp, omega, onset, mask (m)]
-FT_PHI, FT_BIAS, FT_AMP, FT_OMEGA, FT_ONSET, FT_MASK = range(6)
+FT_PHI, FT_BIAS, FT_AMP, FT_OMEGA, FT_ONSET, FT_MASK = Layout(
+    "fault float", ("Phi", "bias", "amp", "omega", "onset", "mask"))(
+    "Phi", "bias", "amp", "omega", "onset", "mask")
 
 # The controller's workspace W (rows, m): its outputs (public, read by the engine
 # for logging and the command) and its scratch rows.
+CW = Layout("controller workspace", (
+    "E", "Edot", "e", "Z", "Zdot", "r", "rr", "rho", "ones", "sigma", "F", "sdot", "dsdq",
+    "tau_h", "effort", "tau_g", "alpha", "g1dot", "g2dot"))
 (CW_E, CW_EDOT, CW_E_VEL, CW_Z, CW_ZDOT, CW_R, CW_RR, CW_RHO, CW_ONES, CW_SIGMA, CW_F,
- CW_SDOT, CW_DSDQ, CW_TAUH, CW_EFFORT, CW_TAUG, CW_ALPHA, CW_G1D, CW_G2D) = range(19)
-CW_ROWS = 19
+ CW_SDOT, CW_DSDQ, CW_TAUH, CW_EFFORT, CW_TAUG, CW_ALPHA, CW_G1D, CW_G2D) = CW(
+    "E", "Edot", "e", "Z", "Zdot", "r", "rr", "rho", "ones", "sigma", "F", "sdot", "dsdq",
+    "tau_h", "effort", "tau_g", "alpha", "g1dot", "g2dot")
+CW_ROWS = CW.size
 # The controller's state rows (integrated and projected by
 # controller_integrate): the surface integral, γ̂1, γ̂2
-CX_SURF, CX_G1, CX_G2 = range(3)
-CX_ROWS = 3
+CX = Layout("controller states", ("surface", "gamma1", "gamma2"))
+CX_SURF, CX_G1, CX_G2 = CX("surface", "gamma1", "gamma2")
+CX_ROWS = CX.size
 # The learner's memory TH (4, m, max(K, n_weights, 1)): θ̂, θ̂̇, φ, ∂φ/∂σ
-TH_THETA, TH_THETA_DOT, TH_PHI, TH_GRAD = range(4)
+TH_THETA, TH_THETA_DOT, TH_PHI, TH_GRAD = Layout(
+    "learner memory", ("theta", "theta_dot", "phi", "grad"))("theta", "theta_dot", "phi", "grad")
 
 # controller_calc return codes
-CTRL_OK, CTRL_QPPC_DOMAIN, CTRL_SURFACE_DOMAIN = 0, 1, 2
+CTRL_OK, CTRL_QPPC_DOMAIN, CTRL_SURFACE_DOMAIN = Layout(
+    "controller codes", ("ok", "qppc_domain", "surface_domain"))("ok", "qppc_domain",
+                                                                 "surface_domain")
 
 
 @njit
@@ -198,7 +220,7 @@ def controller_calc(t, qp, sfs, sfi, bss, bsi, lrs, lri, cps, cpi, cti, q, dq, q
                           cps[CP_K11], cps[CP_K12], cps[CP_K21], W[CW_TAUG:CW_TAUG + 2])
         compensation_eval(COMP_DERIVATIVES, tau_h, sigma, F, W[CW_ALPHA], X[CX_G1], X[CX_G2],
                           bnd, cps[CP_K11], cps[CP_K12], cps[CP_K21], XD[CX_G1:CX_G1 + 2],
-                          cps[CP_NU])
+                          cps[CP_NU], cps[CP_DZ])
     else:
         for j in range(m):
             tau_g[j] = tau_h[j]
@@ -335,6 +357,43 @@ def controller_antiwindup(sat, XD, TH, KW):
             XD[CX_G2, j] = 0.0
         for c in range(KW):
             theta_dot[j, c] = 0.0
+
+
+@njit
+def minv_entry(Minv, j, jb, a, b, N):
+    """M⁻¹ entry (j, jb) of one arm (flat indices j = i N + a, jb = i N + b) from the
+    upper triangle: ``Minv`` is the dense (nv, nv) matrix or the stacked blocks (nv, N)."""
+    if Minv.shape[1] == N:                                      # per-arm blocks
+        if b >= a:
+            return Minv[j, b]
+        return Minv[jb, a]
+    if jb >= j:
+        return Minv[j, jb]
+    return Minv[jb, j]
+
+
+@njit
+def actuators_limit(seg, iseg, tau_u, ff, N, sat, tau_c):
+    """The actuators' effort limits by their own law (``IAC_LAW``: off, clamp, scale;
+    R-7, R-12): ``tau_c`` = the limited command ``tau_u`` (m,) (``ff``: its
+    feed-forward part, kept by the scale law), ``sat`` the saturation side. Returns
+    the number of limited joints (0 when off)."""
+    for j in range(tau_c.shape[0]):
+        tau_c[j] = tau_u[j]
+    law = iseg[IAC_LAW]
+    if law == AC_LAW_CLAMP:
+        return actuator_saturate(seg, iseg, tau_c, sat)
+    if law == AC_LAW_SCALE:
+        return actuator_scale(seg, tau_c, ff, N, sat)
+    return 0
+
+
+@njit
+def actuators_windup(iseg, sat, nsat, XD, TH, KW):
+    """The actuators' anti-windup (``[actuators] antiwindup``): the controller's
+    conditional integration (:func:`controller_antiwindup`) on the limited joints."""
+    if nsat > 0 and iseg[IAC_ANTIWINDUP] != 0:
+        controller_antiwindup(sat, XD, TH, KW)
 
 
 @njit

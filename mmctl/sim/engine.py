@@ -30,6 +30,12 @@ Issue 20 (``[network]``, ``[sensors]``, off unless the sections are present;
 buffers and the sensors' state; the fused step then moves the observers' messages
 (delay, jitter, period, loss) and hands the controller the measured q, q̇ while the
 plant and the metrics keep the true ones; ``metrics["network"]`` counts the messages.
+With ``[sensors]`` the controller's model is evaluated at the measured state too: per
+step the measurement (:func:`~mmctl.sim.network_kernels.sensors_measure`), M⁻¹(q_m)
+alone (``minv_flat``, eq. 3's Ht) and the feed-forward at (q_m, q̇_m), the fused step
+without the plant, then the plant's ABA at the true state and full torque
+(``aba_flat``) and :func:`~mmctl.sim.kernels.plant_step_measured` (its Euler update and
+the next step's measurement): still two Pinocchio calls a step.
 
 Every component hands the step its parameters and state as kernel data
 (:mod:`mmctl._kdata`, :mod:`mmctl.sim.plan`); the component classes' ``compute`` /
@@ -53,6 +59,7 @@ from ..errors import DomainError, MmctlError, ParameterError, SimulationError
 from ..models import Formation
 from ..control import step_kernels as cs
 from . import kernels as sk
+from . import network_kernels as nk
 from .metrics import run_metrics
 from .network import attach as attach_imperfections
 from .network import network_counts
@@ -65,7 +72,7 @@ from .scenario import Scenario
 from .stops import check_finite as _check_finite  # noqa: F401 (tests' oracle loop)
 from .stops import check_finite, domain_to_simulation_error, raise_step_error  # noqa: F401
 from .system import (BATCHED_FROM_ARMS, System, _pose_list, default_base_poses,  # noqa: F401
-                     stacked_aba_minv)
+                     stacked_aba_minv, stacked_minv)
 
 __all__ = ["System", "simulate", "StepView", "SimulationResult", "LOG_KEYS_NN", "run_meta",
            "default_base_poses", "default_log_arms", "LOG_ALL_ARMS_UP_TO"]
@@ -195,10 +202,30 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     ffrow = S[sk.S_FF]
     ff, ff_dyn = sysm.feedforward, plan.ff_dynamic
     aba_minv = stacked_aba_minv(dyn)
+    jit_s = 0.0
+    SENF, SENI, SENX = plan.SENF, plan.SENI, plan.SENX
+    # [sensors] (issue 20): the controller's model at the measured q_m, q̇_m (M⁻¹ and the
+    # feed-forward), the plant's ABA at the true state after the controller step
+    sensed = SENI[nk.SI_ACTIVE] != 0
+    if sensed:
+        minv_c = stacked_minv(dyn)
+        qm, dqm = SENX[nk.SX_QM], SENX[nk.SX_DQM]
+        ddq0 = np.zeros(plan.m)                 # unread: the fused step skips the plant
+        measure, secs = entry_point(nk.sensors_measure, (0, dt, SENF, SENI, SENX, qf, dqf))
+        jit_s += secs
+        measure(0, dt, SENF, SENI, SENX, qf, dqf)
+        plant_measures = py_plant is None       # the fused Euler plant, measured next
+        if plant_measures:
+            plan.IP[sk.H_PLANT_EULER] = 0
+            pstep, plant_aba, tot, secs = _measured_plant(plan)
+            jit_s += secs
+    else:
+        plant_measures = False
     IP = plan.IP
     # the fused step with its 19 fixed arrays in one table argument (mmctl.sim.packed),
     # built after everything above that could rebind a plan array; ``_keep`` holds them
-    step, tbl, _keep, jit_s = compiled_packed_step(plan, announce=progress is not False)
+    step, tbl, _keep, secs = compiled_packed_step(plan, announce=progress is not False)
+    jit_s += secs
     log_every = plan.log_every
     view = StepView(plan) if monitor is not None else None
     bar = Progress(steps, enabled=progress, label=s.name)       # the clock starts after the JIT
@@ -211,9 +238,16 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
         for k in range(steps + 1):
             if hold is not None:
                 hold[:] = tauf                                  # Γ(t) − G of this step
-            ddq0, Minv = aba_minv(qf, dqf, tauf)
-            if ff_dyn:
-                ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
+            if sensed:                                          # the measured state
+                if k and not plant_measures:
+                    measure(k, dt, SENF, SENI, SENX, qf, dqf)
+                Minv = minv_c(qm)
+                if ff_dyn:
+                    ffrow[:] = ff.torque(dyn, qm.reshape(n, N), dqm.reshape(n, N)).reshape(-1)
+            else:
+                ddq0, Minv = aba_minv(qf, dqf, tauf)
+                if ff_dyn:
+                    ffrow[:] = ff.torque(dyn, qf.reshape(n, N), dqf.reshape(n, N)).reshape(-1)
             code = step(k, tbl, ddq0, Minv)
             if code:
                 raise_step_error(plan, code, k)
@@ -221,6 +255,10 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                 monitor(k, k * dt, view)
             if py_plant is not None and k < steps:
                 py_plant(plan, k * dt, dt)
+            elif plant_measures and k < steps:              # [sensors]: ABA at the true q
+                code = pstep(k, dt, plant_aba(qf, dqf, tot), qf, dqf, SENF, SENI, SENX)
+                if code:
+                    raise_step_error(plan, code, k)
             if upd is not None and k % log_every == 0:
                 upd(k)
     except SimulationError as exc:
@@ -322,6 +360,21 @@ def _outside_step(plant, plan: Plan):
             qf[:] = q.reshape(-1)
             dqf[:] = dq.reshape(-1)
     return advance, hold
+
+
+def _measured_plant(plan: Plan):
+    """The plant of the fused semi-implicit Euler under ``[sensors]``, run by the loop
+    after the fused step: the plant's ABA at the true state and the step's total torque
+    τ_applied + Γ − G (left by the fused step in ``SENX[SX_TAU]``), then
+    :func:`~mmctl.sim.kernels.plant_step_measured` (the Euler update and the next step's
+    measurement). One ABA a step: the controller's M⁻¹ at the measured q is the step's
+    other Pinocchio call. Returns (the kernel's entry point, the ABA, the torque row,
+    the seconds the kernel took to compile or load)."""
+    X, SENX = plan.X, plan.SENX
+    step, secs = entry_point(sk.plant_step_measured,
+                             (0, plan.dt, np.zeros(plan.m), X[sk.X_Q], X[sk.X_DQ],
+                              plan.SENF, plan.SENI, SENX))
+    return step, plan.sysm.plant.aba_flat, SENX[nk.SX_TAU], secs
 
 
 def _euler_plant(plan: Plan, t: float, dt: float) -> None:

@@ -24,7 +24,11 @@ combined model, the M⁻¹ columns alone on the batched one, the same numbers as
 engine's ABA + M⁻¹ pair) and, for the state-dependent feed-forward kinds, one for G(q)
 or C(q, q̇) q̇ + G(q). A loop of
 ``update`` and an exact plant integration therefore gives ``simulate``'s numbers
-(``tests/test_io_controller.py``).
+(``tests/test_io_controller.py``). With ``[sensors]`` the controller sees only what it
+is given: ``sen = ctrl.sensors(); qm, dqm = sen.measure(k, q, dq); ctrl.update(t, qm,
+dqm)`` over a plant at the true state gives ``simulate``'s run with the section, whose
+controller evaluates its model (M⁻¹, the feed-forward) at the measured q_m, q̇_m too
+(``tests/test_sensors.py``).
 
 Time. Period k is at t = t0 + (k − k0) dt on the grid of ``reset``'s t0; ``update`` takes
 a t within half a period of the next grid point and uses the grid time. With
@@ -168,7 +172,9 @@ class Controller:
         self._status = "ready"
         self._shape = (self.n, self.N)
         self._tau_c = plan.S[L.S_TAUC].reshape(self.n, self.N)     # the command (a view)
-        self._minv = stacked_minv(sysm.dynamics)        # M⁻¹(q) alone, as the step reads it
+        # M⁻¹(q) alone (computeMinverse(q) / the M⁻¹ columns): the same numbers as the
+        # engine's ABA + M⁻¹ pair (tests/test_packed.py), at the measured q
+        self._minv = stacked_minv(sysm.dynamics)
         ff = sysm.feedforward
         self._ff_dynamic = plan.ff_dynamic
         self._ff = ff
@@ -217,6 +223,18 @@ class Controller:
         tau = self._tau_c.copy()
         self._tau = tau
         return tau
+
+    def sensors(self, offset: int = 0):
+        """A fresh :class:`~mmctl.sim.network.Sensors` for the scenario's ``[sensors]``
+        (None without the section): ``qm, dqm = sensors.measure(k, q, dq)`` at step k
+        (k = 0, 1, ... from the reset), then ``update(t, qm, dqm)``, reproduces
+        ``simulate``'s run with the section (the same seeded draws). ``offset``: the flat
+        index of this controller's first joint in a larger formation (its draws' key)."""
+        from .network import Sensors
+        cfg = self.scenario.sensors
+        if cfg is None:
+            return None
+        return Sensors(cfg, self.dt, self.n * self.N, offset=offset)
 
     def agents(self) -> list:
         """One :class:`~mmctl.sim.agents.AgentController` per follower: this law run as

@@ -44,6 +44,7 @@ import math
 
 from .. import _jit
 from ..control import disturbance_observer as _dob
+from ..control import feedforward as _ff
 from ..control import iac_kernels as _iac
 from ..control import irl_kernels as _irl
 from ..control import kernels as _ck
@@ -56,15 +57,16 @@ from . import network_kernels as _nk
 # this module's cached machine code embeds the kernels below (the composed control step
 # and, through it, the law kernels): recompile when any of them changes
 _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk.__file__,
-                      _iac.__file__, _dob.__file__, _ctk.__file__, _layout.__file__,
-                      _nk.__file__)
+                      _iac.__file__, _dob.__file__, _ff.__file__, _ctk.__file__,
+                      _layout.__file__, _nk.__file__)
 
 from .._jit import njit  # noqa: E402  (after the dependency registration)
 from ..control.step_kernels import faults_calc  # noqa: E402
+from ..multiagent.kernels import leader_calc  # noqa: E402
 from .controller_kernels import (_iseg, _minv, _seg, control_advance,  # noqa: E402
                                  control_output, leader_view)
-from .network_kernels import (NI_ACTIVE, SI_ACTIVE, network_step,  # noqa: E402
-                              sensors_measure, sensors_restore)
+from .network_kernels import (NI_ACTIVE, SI_ACTIVE, SX_TAU, network_step,  # noqa: E402
+                              sensors_measure, sensors_restore, sensors_swap)
 
 from .layout import *  # noqa: E402,F401,F403  (the arena layout, named once)
 from .layout import (BLK_W, BLK_X, LOG_BLOCK, LOG_ROW, P_TA,  # noqa: E402
@@ -110,11 +112,15 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     :func:`~mmctl.sim.controller_kernels.control_advance`: the kernels
     :class:`~mmctl.sim.io_controller.Controller` runs) around the plant step (actuator
     faults, semi-implicit Euler), the log and the metrics. Issue 20 (each skipped when
-    its section is absent): the network moves the observers' messages first
+    its section is absent): the network moves the observers' messages and the leader's
+    signal to the pinned followers first
     (:func:`~mmctl.sim.network_kernels.network_step`: ``nbr`` then holds what each
     receiver holds, read by the observer's OBS_NETWORK law), and the controller sees
-    the sensors' q, q̇ (:func:`~mmctl.sim.network_kernels.sensors_measure`) while the
-    plant, the log and the metrics keep the true ones."""
+    the sensors' q, q̇ of step k (measured before the call, rows ``SX_QM``, ``SX_DQM``
+    of ``SENX``: :func:`~mmctl.sim.network_kernels.sensors_measure`; ``Minv`` is then
+    the nominal model's M⁻¹ at the measured q) while the plant, the log and the metrics
+    keep the true ones; the step then leaves the plant's total torque τ_applied + Γ − G
+    in ``SENX[SX_TAU]`` for :func:`plant_step_measured`."""
     n = IP[H_N]
     N = IP[H_NJ]
     m = n * N
@@ -124,12 +130,14 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     dq = X[X_DQ]
 
     # ---- the network: every receiver's held messages of step k (issue 20)
-    if NETI[NI_ACTIVE] != 0:
+    if NETI[NI_ACTIVE] != 0:                                    # (the leader's signal of
+        lead = leader_view(S, N)                                # step k for its edges)
+        leader_calc(_seg(P, IP, C_LEADER), t, lead)
         network_step(k, NETF, NETI, NRING, X[X_OBS].reshape((n, N)),
-                     X[X_OBS + 1].reshape((n, N)), nbr)
+                     X[X_OBS + 1].reshape((n, N)), lead, nbr)
     sensed = SENI[SI_ACTIVE] != 0
     if sensed:                                                  # the controller's q, q̇
-        sensors_measure(k, dt, SENF, SENI, SENX, q, dq)
+        sensors_swap(SENX, q, dq)
 
     # ---- the controller: the command of this period (after the effort limits)
     code, beta, env = control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst,
@@ -255,7 +263,31 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     # ---- the free torque Γ(t + dt) − G of the next step's ABA
     tf = S[S_TAUF]
     G = S[S_G]
+    if sensed:                                                  # the plant's torque of
+        tot = SENX[SX_TAU]                                      # this step (ABA's input)
+        for j in range(m):
+            tot[j] = tau_a[j] + tf[j]
     disturbance_calc(_seg(P, IP, C_DIST), (k + 1) * dt, tf)
     for j in range(m):
         tf[j] -= G[j]
+    return OK
+
+
+@njit
+def plant_step_measured(k, dt, ddq, q, dq, SENF, SENI, SENX):
+    """The plant's step of the engine with ``[sensors]`` (the fused step having left it
+    alone): semi-implicit Euler from ``ddq`` = ABA(q, q̇, τ_applied + Γ − G) at the true
+    state (eqs. 1-2), then the measurement of step k + 1 into ``SENX`` (the next
+    controller step's q_m, q̇_m, from which the engine evaluates the nominal model).
+    Returns OK or NON_FINITE (q or q̇)."""
+    m = q.shape[0]
+    finite = True
+    for j in range(m):
+        dq[j] = dq[j] + dt * ddq[j]
+        q[j] = q[j] + dt * dq[j]
+        if not (math.isfinite(q[j]) and math.isfinite(dq[j])):
+            finite = False
+    if not finite:
+        return NON_FINITE
+    sensors_measure(k + 1, dt, SENF, SENI, SENX, q, dq)
     return OK

@@ -7,8 +7,6 @@ and the stand-alone :class:`mmctl.sim.io_controller.Controller`.
 """
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import pinocchio as pin
 
@@ -104,7 +102,8 @@ class System:
                                            d.bias * effort_limit, d.onset, d.phase)
         self.feedforward = FeedForward(s.feedforward.kind, s.feedforward.scale)
         self.actuators = Actuators(s.actuators, effort_limit)
-        self.dob = DisturbanceObserver(s.disturbance_observer)
+        self.dob = DisturbanceObserver(s.disturbance_observer,
+                                       inner_loop=self.feedforward.inverse_dynamics)
 
     def apply_faults(self, tau_cmd: np.ndarray, t: float) -> np.ndarray:
         """The torque reaching the joints (eq. 4, every fault in turn)."""
@@ -172,12 +171,17 @@ def stacked_aba_minv(dyn):
 
 
 def stacked_minv(dyn):
-    """M⁻¹(q) alone, in the layout of :func:`stacked_aba_minv`'s, for a controller (which
-    needs no q̈_free): ``pin.computeMinverse(model, data, q)`` on the combined model (its
-    upper triangle equals the ABA + ``computeMinverse`` pair's, at about 0.6x the cost),
-    or the batched backend's M⁻¹ columns alone (:meth:`ArmBatch.minv_stacked`: N
-    instead of N + 1 ABAs per arm). The output is Pinocchio's or the backend's buffer,
-    overwritten by the next call."""
+    """``dyn.minv_flat`` (M⁻¹(q) alone, eq. 2) as the fused step reads it, like
+    :func:`stacked_aba_minv`: the controller's model at the measured q under
+    ``[sensors]`` (the engine and :class:`~mmctl.sim.io_controller.Controller`)."""
     if isinstance(dyn, Formation):
-        return functools.partial(pin.computeMinverse, dyn.model, dyn.data)
-    return dyn.minv_stacked
+        return dyn.minv_flat
+    shape = (dyn.n * dyn.dof, dyn.dof)
+    last = [None, None]
+
+    def minv(q):
+        Minv = dyn.minv_flat(q)
+        if Minv is not last[0]:
+            last[0], last[1] = Minv, Minv.reshape(shape)
+        return last[1]
+    return minv
