@@ -17,9 +17,12 @@ disturbance observer. Actuator faults and the disturbance Γ(t) belong to the pl
 
 ``update`` is one call into the compiled kernels the engine runs
 (:func:`mmctl.sim.controller_kernels.controller_update`: the same
-``control_output`` / ``control_advance`` as :func:`mmctl.sim.kernels.formation_step`),
-after one Pinocchio call for M⁻¹(q) of the nominal model (eq. 3's Ht) and, for the
-state-dependent feed-forward kinds, one for G(q) or C(q, q̇) q̇ + G(q). A loop of
+``control_output`` / ``control_advance`` as :func:`mmctl.sim.kernels.formation_step`;
+its fixed arrays passed as one table, :mod:`mmctl.sim.packed`), after one Pinocchio
+call for M⁻¹(q) of the nominal model (eq. 3's Ht: ``computeMinverse(q)`` on the
+combined model, the M⁻¹ columns alone on the batched one, the same numbers as the
+engine's ABA + M⁻¹ pair) and, for the state-dependent feed-forward kinds, one for G(q)
+or C(q, q̇) q̇ + G(q). A loop of
 ``update`` and an exact plant integration therefore gives ``simulate``'s numbers
 (``tests/test_io_controller.py``). With ``[sensors]`` the controller sees only what it
 is given: ``sen = ctrl.sensors(); qm, dqm = sen.measure(k, q, dq); ctrl.update(t, qm,
@@ -46,17 +49,18 @@ from .._jit import entry_point
 from ..control import step_kernels as cs
 from ..errors import DomainError, ParameterError, SimulationError
 from . import layout as L
-from .controller_kernels import control_advance, controller_update
+from .controller_kernels import control_advance
+from .packed import CONTROLLER_SPEC, controller_update_packed, table
 from .plan import Plan
 from .scenario import Scenario
 from .stops import raise_step_error
-from .network import sensors_exact
-from .system import System, stacked_aba_minv, stacked_minv
+from .system import System, stacked_minv
 
 __all__ = ["Controller", "ControllerState"]
 
 #: H_STEPS of a controller: no last step (the saturated-time count runs every period)
 _NO_LAST_STEP = 2 ** 62
+_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -113,10 +117,6 @@ class Controller:
         self.dt = float(scenario.simulation.dt)
         self.joint_names = [[str(nm) for nm in a.joint_names] for a in sysm.dynamics.arms]
         self._fingerprint = hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
-        sen = scenario.sensors
-        #: whether the scenario's [sensors] measure anything but the true state (the
-        #: engine then evaluates the controller's model at the measured q alone)
-        self._sensed = sen is not None and not sensors_exact(sen)
         self._jit_s = 0.0
         self._plan: Plan | None = None
         q0, dq0 = self.initial_state()
@@ -170,13 +170,11 @@ class Controller:
         self._k = k0 - 1                         # the next update is period k0
         self._skipped = 0
         self._status = "ready"
-        self._zero = np.zeros(self.n * self.N)
-        if self._sensed:        # the engine's call at the measured q under [sensors]
-            minv = stacked_minv(sysm.dynamics)
-            self._minv = lambda q, dq: minv(q)
-        else:                   # the engine's own call pair without [sensors]
-            aba_minv = stacked_aba_minv(sysm.dynamics)
-            self._minv = lambda q, dq: aba_minv(q, dq, self._zero)[1]
+        self._shape = (self.n, self.N)
+        self._tau_c = plan.S[L.S_TAUC].reshape(self.n, self.N)     # the command (a view)
+        # M⁻¹(q) alone (computeMinverse(q) / the M⁻¹ columns): the same numbers as the
+        # engine's ABA + M⁻¹ pair (tests/test_packed.py), at the measured q
+        self._minv = stacked_minv(sysm.dynamics)
         ff = sysm.feedforward
         self._ff_dynamic = plan.ff_dynamic
         self._ff = ff
@@ -186,9 +184,11 @@ class Controller:
         p = self._plan
         m = self.n * self.N
         Minv0 = np.zeros((m, m) if self.system.formation is not None else (m, self.N))
-        args = (0, p.P, p.IP, Minv0, np.zeros(m), np.zeros(m), p.X, p.XD, p.S, p.W, p.TH,
-                p.ring, p.wd, p.ist, p.fst, p.NBR, self._info)
-        self._update, s1 = entry_point(controller_update, args)
+        # the fixed arrays in one table argument; _keep holds them (reset rebinds all)
+        self._tbl, self._keep = table((p.P, p.IP, p.X, p.XD, p.S, p.W, p.TH, p.ring, p.wd,
+                                       p.ist, p.fst, p.NBR, self._info), CONTROLLER_SPEC)
+        args = (0, self._tbl, Minv0, np.zeros(m), np.zeros(m))
+        self._update, s1 = entry_point(controller_update_packed, args)
         self._advance, s2 = entry_point(control_advance, (p.P, p.IP, p.X, p.XD, p.S, p.TH))
         self._jit_s += s1 + s2
 
@@ -211,18 +211,16 @@ class Controller:
             on_time = False
         if not on_time or isinstance(t, bool):
             k = self._next_period(t)
-        p = self._plan
-        Minv = self._minv(qf, dqf)
+        Minv = self._minv(qf)
         if self._ff_dynamic:
-            p.S[L.S_FF] = self._ff.torque(self.system.dynamics, qf.reshape(self.n, self.N),
-                                          dqf.reshape(self.n, self.N)).reshape(-1)
-        code = self._update(k, p.P, p.IP, Minv, qf, dqf, p.X, p.XD, p.S, p.W, p.TH, p.ring,
-                            p.wd, p.ist, p.fst, p.NBR, self._info)
+            self._plan.S[L.S_FF] = self._ff.torque(self.system.dynamics, qf.reshape(self._shape),
+                                                   dqf.reshape(self._shape)).reshape(-1)
+        code = self._update(k, self._tbl, Minv, qf, dqf)
         if code:
             self._stop(code, k)
         self._k = k
         self._status = "ok"
-        tau = p.S[L.S_TAUC].reshape(self.n, self.N).copy()
+        tau = self._tau_c.copy()
         self._tau = tau
         return tau
 
@@ -311,9 +309,12 @@ class Controller:
     def _flat(self, name: str, a) -> np.ndarray:
         """A measurement as the kernel's flat contiguous float64 (m,) (finiteness is
         checked in the kernel, naming the arm and joint)."""
+        if type(a) is np.ndarray and a.shape == self._shape and a.dtype == _F64 \
+                and a.flags.c_contiguous:               # the common case: a view, no copy
+            return a.reshape(-1)
         if type(a) is not np.ndarray or a.dtype != np.float64 or not a.flags.c_contiguous:
             a = np.ascontiguousarray(_real(f"Controller.update: {name}", a))
-        if a.shape != (self.n, self.N):
+        if a.shape != self._shape:
             raise ParameterError(f"Controller.update: {name} must have shape ({self.n}, "
                                  f"{self.N}) (arms, joints), got {a.shape}")
         return a.reshape(-1)
