@@ -189,7 +189,7 @@ BAD = [
      'key = "qppc.beta0"\nvalues = []\n',
      r"camp\.toml: \[\[axis\]\] #2 \(key = 'qppc\.beta0'\): values is empty"),
     ('[[axis]]\nkind = "grid"\nkey = "faults[0].Phi"\nvalues = [0.5, 1.5]\n',
-     r"\[\[axis\]\] #1 \(key = 'faults\[0\]\.Phi'\): value 1\.5 is rejected: .*Phi.*must be in \(0, 1\]"),
+     r"\[\[axis\]\] #1 \(key = 'faults\[0\]\.Phi'\): value 1\.5 is rejected: .*Phi.*must be a number > 0 and <= 1"),
     ('[[axis]]\nkind = "grid"\nkey = "faults[2].Phi"\nvalues = [0.5]\n',
      r"\[\[axis\]\] #1 \(key = 'faults\[2\]\.Phi'\): .*out of range"),
     ('[[axis]]\nkind = "grid"\nkey = "nosuch.x"\nvalues = [1]\n',
