@@ -39,8 +39,6 @@ loaded when a viewer asks for them).
 """
 from __future__ import annotations
 
-import functools
-import importlib.metadata
 import math
 import os
 import re
@@ -53,7 +51,9 @@ import pinocchio as pin
 
 from .._checks import path_problem
 from ..errors import ModelError
-from .table2 import TABLE2, TABLE2_NAMES, ArmParams, get_params
+from .robot_data import (EXAMPLE_ROBOTS, example_robot_data_dir, example_robot_names,
+                         known_robot_names)
+from .table2 import TABLE2, ArmParams, get_params
 from .urdf_checks import (MMCTL_ELEMENT, ModelWarning, captured_c_stderr, check_inertials,
                           check_numbers, check_structure, declared_efforts, mmctl_gravity,
                           parse_xml, parse_yourdfpy, pinocchio_xml, read_source,
@@ -68,27 +68,6 @@ __all__ = ["ArmModel", "load_arm", "EXAMPLE_ROBOTS", "example_robot_data_dir",
 #: magnitude used by the physical gravity mode (Pinocchio's default), m/s^2
 from .table2 import STANDARD_GRAVITY, TABLE2_GRAVITY, URDF_GRAVITY  # noqa: E402,F401
 
-#: example-robot-data fixed-base arms: name -> path under ``robots/``
-EXAMPLE_ROBOTS: dict[str, str] = {
-    "double_pendulum": "double_pendulum_description/urdf/double_pendulum.urdf",
-    "double_pendulum_continuous": "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
-    "double_pendulum_simple": "double_pendulum_description/urdf/double_pendulum_simple.urdf",
-    "asr_twodof": "asr_twodof_description/urdf/TwoDofs.urdf",
-    "ur3": "ur_description/urdf/ur3_robot.urdf",
-    "ur3_gripper": "ur_description/urdf/ur3_gripper.urdf",
-    "ur3_limited": "ur_description/urdf/ur3_joint_limited_robot.urdf",
-    "ur5": "ur_description/urdf/ur5_robot.urdf",
-    "ur5_gripper": "ur_description/urdf/ur5_gripper.urdf",
-    "ur5_limited": "ur_description/urdf/ur5_joint_limited_robot.urdf",
-    "ur10": "ur_description/urdf/ur10_robot.urdf",
-    "ur10_limited": "ur_description/urdf/ur10_joint_limited_robot.urdf",
-    "panda": "panda_description/urdf/panda.urdf",
-    "kinova": "kinova_description/robots/kinova.urdf",
-    "xarm7": "xarm_description/urdf/xarm7.urdf",
-    "z1": "z1_description/urdf/z1.urdf",
-    "so100": "so_arm_description/urdf/so100.urdf",
-    "so101": "so_arm_description/urdf/so101.urdf",
-}
 
 #: default lock rule: a movable joint whose name contains "gripper" or "finger" (any
 #: case) is locked at 0, e.g. panda_finger_joint1/2, z1's jointGripper, so100's gripper
@@ -119,43 +98,6 @@ def default_locked_joints(model: pin.Model) -> list[str]:
     """
     names = [n for n in list(model.names)[1:] if DEFAULT_LOCK_PATTERN.search(n)]
     return [] if len(names) >= model.njoints - 1 else names
-
-
-# ----------------------------------------------------------------------------------
-# example-robot-data lookup
-# ----------------------------------------------------------------------------------
-@functools.lru_cache(maxsize=1)
-def example_robot_data_dir() -> Path:
-    """``.../share`` folder holding ``example-robot-data/robots`` (the package dir).
-
-    Located through the installed distribution's file list (the wheel has no Python
-    module). Raises :class:`ModelError` if example-robot-data is not installed.
-    """
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        raise ModelError("example-robot-data is not installed "
-                         "(pip install example-robot-data)") from None
-    for f in dist.files or ():
-        parts = Path(str(f)).parts
-        for k in range(len(parts) - 2):
-            if parts[k] == "share" and parts[k + 1] == "example-robot-data" \
-                    and parts[k + 2] == "robots":
-                share = Path(dist.locate_file(Path(*parts[:k + 1])))
-                if (share / "example-robot-data" / "robots").is_dir():
-                    return share.resolve()
-    raise ModelError("example-robot-data is installed but its "
-                     "share/example-robot-data/robots folder was not found")
-
-
-def example_robot_names() -> tuple[str, ...]:
-    """Names :meth:`ArmModel.from_example_robot_data` accepts."""
-    return tuple(EXAMPLE_ROBOTS)
-
-
-def known_robot_names() -> tuple[str, ...]:
-    """Every robot name :func:`load_arm` accepts (Table 2, then example-robot-data)."""
-    return TABLE2_NAMES + example_robot_names()
 
 
 def _unique_frame_names(model: pin.Model) -> None:
