@@ -239,6 +239,7 @@ def test_robustness_bad_input_is_one_line(argv, expect, capsys):
 
 
 # ------------------------------------------------------------ the matrix (short)
+@pytest.mark.slow            # 30 s; the CLI's checks and outside plants run by default
 def test_robustness_matrix_short_horizon(capsys, tmp_path):
     """ur3, panda and double_pendulum over every fault case and level, 7.5 s (faults
     from 7 s). What holds at this horizon (measured; the full matrix is in

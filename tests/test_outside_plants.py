@@ -41,8 +41,10 @@ def _any_arm(arm):
         "faults": [{"arms": [2], "joints": [1, 2], "Phi": 0.8, "onset": 8.0}]})
 
 
-@pytest.mark.parametrize("engine", ["mujoco", "drake"])
-@pytest.mark.parametrize("arm", ["ur5", "panda", "z1"])
+@pytest.mark.parametrize("arm, engine", [
+    ("ur5", "mujoco"), ("panda", "mujoco"), ("z1", "mujoco"), ("ur5", "drake"),
+    pytest.param("panda", "drake", marks=pytest.mark.slow),
+    pytest.param("z1", "drake", marks=pytest.mark.slow)])
 def test_any_arm_on_a_rigid_outside_plant_matches_the_engine(arm, engine):
     gap, _, _ = _gap(_any_arm(arm), engine, 15.0)
     assert gap <= 1e-10

@@ -209,7 +209,8 @@ def _check_folder_invariants(out: Path) -> None:
         assert {"meta.json", "metrics.json", "trajectory.npz"} <= names
 
 
-@pytest.mark.parametrize("delay", [1.5, 2.5, 3.5, 4.5])
+@pytest.mark.parametrize("delay", [1.5] + [pytest.param(d, marks=pytest.mark.slow)
+                                           for d in (2.5, 3.5, 4.5)])
 def test_killed_run_leaves_only_complete_files(tmp_path, delay):
     """Kill `mmctl run` at several moments (during start-up, the simulation and the
     writing of results and figures) over a folder holding a previous complete result:

@@ -578,6 +578,7 @@ def test_browser_shows_the_arms_offline(chromium, tmp_path):
 
 
 @pytest.mark.browser
+@pytest.mark.slow            # the offline browser path is test_browser_shows_the_arms_offline
 def test_browser_shows_example_robot_data_arms(chromium, tmp_path, ur5_html):
     out, _ = ur5_html
     page = tmp_path / "ur5.html"
