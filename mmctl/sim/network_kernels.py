@@ -56,32 +56,44 @@ import math
 import numpy as np
 
 from .._jit import njit
+from .._kdata import Layout
 
 __all__ = ["uniform", "gauss", "network_step", "leader_predict", "sensors_measure",
            "sensors_swap", "sensors_restore"]
 
 # ---- network int header
-(NI_ACTIVE, NI_E, NI_PERIOD, NI_R, NI_MODEL, NI_SEED, NI_N, NI_EG) = range(8)
-NI_HEAD = 8
+_NI = Layout("network int header", ("active", "E", "period", "R", "model", "seed", "n", "EG"))
+(NI_ACTIVE, NI_E, NI_PERIOD, NI_R, NI_MODEL, NI_SEED, NI_N, NI_EG) = _NI(*_NI.names)
+NI_HEAD = _NI.size
 #: the per-edge int blocks after the header, in order
-(NB_SENDER, NB_POS, NB_GE, NB_HELD, NB_SENT, NB_LOST, NB_STALE, NB_USE) = range(8)
-N_NB = 8
+_NB = Layout("network edge blocks", ("sender", "pos", "ge", "held", "sent", "lost", "stale",
+                                     "use"))
+(NB_SENDER, NB_POS, NB_GE, NB_HELD, NB_SENT, NB_LOST, NB_STALE, NB_USE) = _NB(*_NB.names)
+N_NB = _NB.size
 # ---- network float header
-NF_DT, NF_PGB, NF_PBG = range(3)
-NF_HEAD = 3
+_NF = Layout("network float header", ("dt", "p_gb", "p_bg"))
+NF_DT, NF_PGB, NF_PBG = _NF(*_NF.names)
+NF_HEAD = _NF.size
 # loss models
-LOSS_BERNOULLI, LOSS_GE = 0, 1
+LOSS_BERNOULLI, LOSS_GE = Layout("loss models", ("bernoulli", "gilbert_elliott"))(
+    "bernoulli", "gilbert_elliott")
 # random streams
-ST_LOSS, ST_JITTER, ST_GE = 0, 1, 2
-# ---- sensors
-SF_RES, SF_QN, SF_DQN, SF_A = range(4)            # rad per count (0: none), stds, e^(-wc dt)
-SF_P11, SF_P12, SF_P21, SF_P22 = range(4, 8)      # the velocity observer's e^(A dt)
-SF_SIZE = 8
-SI_ACTIVE, SI_DIFF, SI_STARTED, SI_SEED, SI_OFFSET = range(5)   # SI_DIFF: the law VEL_*
-SI_SIZE = 5
-VEL_MEASURED, VEL_DIFFERENTIATED, VEL_OBSERVER = range(3)
-SX_Q, SX_DQ, SX_QPREV, SX_Y, SX_QM, SX_DQM, SX_TAU = range(7)
-SX_ROWS = 7
+ST_LOSS, ST_JITTER, ST_GE = Layout("random streams", ("loss", "jitter", "ge"))(
+    "loss", "jitter", "ge")
+# ---- sensors: floats (rad per count (0: none), stds, e^(-wc dt), the velocity
+# observer's e^(A dt)), ints (SI_DIFF: the velocity law VEL_*), state rows
+_SF = Layout("sensor floats", ("res", "q_noise", "dq_noise", "a", "p11", "p12", "p21", "p22"))
+SF_RES, SF_QN, SF_DQN, SF_A, SF_P11, SF_P12, SF_P21, SF_P22 = _SF(*_SF.names)
+SF_SIZE = _SF.size
+_SI = Layout("sensor ints", ("active", "law", "started", "seed", "offset"))
+SI_ACTIVE, SI_DIFF, SI_STARTED, SI_SEED, SI_OFFSET = _SI(*_SI.names)
+SI_SIZE = _SI.size
+VEL_MEASURED, VEL_DIFFERENTIATED, VEL_OBSERVER = Layout(
+    "velocity laws", ("measured", "differentiated", "observer"))("measured", "differentiated",
+                                                                 "observer")
+_SX = Layout("sensor state rows", ("q", "dq", "qprev", "y", "qm", "dqm", "tau"))
+SX_Q, SX_DQ, SX_QPREV, SX_Y, SX_QM, SX_DQM, SX_TAU = _SX(*_SX.names)
+SX_ROWS = _SX.size
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
