@@ -77,6 +77,20 @@ def observer_rates(sq, sv, b, qL, v0, v, h, g1, g2, g3):
     return v - g1 * dq, h - g2 * dq - g3 * dv                          # eqs. 6, 7
 
 
+@njit(inline="always")
+def _formation_rows(seg, iseg):
+    """The formation layout's arrays (n, nnz, ptr, col, g1..g4, b, val): 𝓗 in CSR form,
+    the gains and the pinning vector, as :func:`observer_calc` and
+    :func:`observer_network_calc` read them."""
+    n = iseg[IOB_N]
+    nnz = iseg[IOB_NNZ]
+    ptr = iseg[IOB_PTR:IOB_PTR + n + 1]
+    col = iseg[IOB_PTR + n + 1:IOB_PTR + n + 1 + nnz]
+    b = seg[OB_B:OB_B + n]
+    val = seg[OB_B + n:OB_B + n + nnz]
+    return n, nnz, ptr, col, seg[OB_G1], seg[OB_G2], seg[OB_G3], seg[OB_G4], b, val
+
+
 @njit
 def observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot):
     """Eqs. 6-8 for all followers, written into ``qhat_dot, v_dot, h_dot`` (n, N).
@@ -89,18 +103,9 @@ def observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot):
     Coupled = 0: ḣ_i = ḣ_0 − g4 (h_i − h_0) (the resolved eq. 8); 1: solve
     𝓗 ḣ = −g4 (𝓗 h − b h_0) + b ḣ_0 with the dense LU factors of 𝓗 (O(n²) a step).
     """
-    n = iseg[IOB_N]
+    n, nnz, ptr, col, g1, g2, g3, g4, b, val = _formation_rows(seg, iseg)
     coupled = iseg[IOB_COUPLED]
-    nnz = iseg[IOB_NNZ]
-    ptr = iseg[IOB_PTR:IOB_PTR + n + 1]
-    col = iseg[IOB_PTR + n + 1:IOB_PTR + n + 1 + nnz]
     piv = iseg[IOB_PTR + n + 1 + nnz:IOB_PTR + n + 1 + nnz + n]
-    g1 = seg[OB_G1]
-    g2 = seg[OB_G2]
-    g3 = seg[OB_G3]
-    g4 = seg[OB_G4]
-    b = seg[OB_B:OB_B + n]
-    val = seg[OB_B + n:OB_B + n + nnz]
     N = qhat.shape[1]
     for s in range(N):
         qL = leader[0, s]
@@ -199,16 +204,7 @@ def observer_network_calc(seg, iseg, qhat, v, h, held, leader, qhat_dot, v_dot, 
     unpinned follower's diagonal rows are unused). The resolved eq. 8 uses ``leader``'s
     h_0, ḣ_0. The sums run in the order of :func:`observer_calc`: with every message
     delivered at once the same numbers, bit for bit."""
-    n = iseg[IOB_N]
-    nnz = iseg[IOB_NNZ]
-    ptr = iseg[IOB_PTR:IOB_PTR + n + 1]
-    col = iseg[IOB_PTR + n + 1:IOB_PTR + n + 1 + nnz]
-    g1 = seg[OB_G1]
-    g2 = seg[OB_G2]
-    g3 = seg[OB_G3]
-    g4 = seg[OB_G4]
-    b = seg[OB_B:OB_B + n]
-    val = seg[OB_B + n:OB_B + n + nnz]
+    n, nnz, ptr, col, g1, g2, g3, g4, b, val = _formation_rows(seg, iseg)
     N = qhat.shape[1]
     for s in range(N):
         qL = leader[0, s]
