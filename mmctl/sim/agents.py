@@ -44,7 +44,7 @@ import numpy as np
 from .._kdata import KernelData, ipack, pack
 from ..errors import ParameterError
 from ..multiagent.kernels import OBS_AGENT, OBS_AGENT_HELD
-from .layout import C_OBSERVER, H_TABLE, X_OBS
+from .layout import C_OBSERVER, X_OBS
 from .system import System, _pose_list
 
 __all__ = ["AgentController", "AgentMessage", "AgentObserver", "agent_controllers"]
@@ -169,10 +169,7 @@ class AgentController:
             if msg is None:
                 raise ParameterError(f"agent {self.id}: the inbox misses in-neighbour {j} at "
                                      f"step {k} (it holds {sorted(inbox)})")
-            if msg.step != k:
-                raise ParameterError(f"agent {self.id}: the message from in-neighbour {j} is "
-                                     f"for step {msg.step}, this update is step {k} "
-                                     f"({'stale' if msg.step < k else 'early'})")
+            self._check_step(msg, k, f"the message from in-neighbour {j}")
             nbr[2 * c] = msg.qhat
             nbr[2 * c + 1] = msg.v
         lead = inbox.get(0)
@@ -180,18 +177,18 @@ class AgentController:
             if not self.pinned:
                 raise ParameterError(f"agent {self.id}: the inbox has a leader message (id "
                                      f"0), but follower {self.id} is not pinned")
-            if lead.step != k:
-                raise ParameterError(f"agent {self.id}: the leader's message (id 0) is for "
-                                     f"step {lead.step}, this update is step {k} "
-                                     f"({'stale' if lead.step < k else 'early'})")
+            self._check_step(lead, k, "the leader's message (id 0)")
             nbr[-2] = lead.qhat
             nbr[-1] = lead.v
-        law = OBS_AGENT if lead is None else OBS_AGENT_HELD
-        IP = ctrl._plan.IP
-        IP[IP[H_TABLE + 4 * C_OBSERVER + 2] + IP[H_TABLE + 4 * C_OBSERVER + 3] - 1] = law
+        ctrl._plan.int_segment(C_OBSERVER)[-1] = OBS_AGENT if lead is None else OBS_AGENT_HELD
         tau = ctrl.update(t, np.asarray(q_i, dtype=float).reshape(1, self.N),
                           np.asarray(dq_i, dtype=float).reshape(1, self.N))
         return tau[0], self._message(ctrl._k + 1)
+
+    def _check_step(self, msg, k: int, what: str) -> None:
+        if msg.step != k:
+            raise ParameterError(f"agent {self.id}: {what} is for step {msg.step}, this "
+                                 f"update is step {k} ({'stale' if msg.step < k else 'early'})")
 
     def __repr__(self) -> str:
         return (f"AgentController(id={self.id}, in_neighbours={self.in_neighbours}, "

@@ -166,9 +166,6 @@ def attach(plan) -> None:
     s = plan.sysm.scenario
     n, N, m, dt = plan.n, plan.N, plan.m, plan.dt
     if s.network is not None:
-        IP = plan.IP
-        o = int(IP[L.H_TABLE + 4 * L.C_OBSERVER + 2])
-        size = int(IP[L.H_TABLE + 4 * L.C_OBSERVER + 3])
         obs_kd = plan.sysm.observer.kernel_data(n, N, dt)
         lead_prm = plan.sysm.leader.kernel_data(n, N, dt).prm
         arrs = network_arrays(s.network, obs_kd, lead_prm, dt, N)
@@ -177,7 +174,7 @@ def attach(plan) -> None:
         X = plan.X
         plan.NBR = _held0(X[L.X_OBS].reshape(n, N), X[L.X_OBS + 1].reshape(n, N),
                           _leader_at(lead_prm, 0.0, N), plan.NETI, arrs["nnz"])
-        IP[o + size - 1] = OBS_NETWORK
+        plan.int_segment(L.C_OBSERVER)[-1] = OBS_NETWORK
     if s.sensors is not None and not sensors_exact(s.sensors):
         arrs = sensor_arrays(s.sensors, dt, m)
         plan.SENF, plan.SENI, plan.SENX = arrs["SENF"], arrs["SENI"], arrs["SENX"]

@@ -122,6 +122,12 @@ class Plan:
                 self.ring, self.wd, self.ist, self.fst, self.NBR, self.LOG, self.NETF,
                 self.NETI, self.NRING, self.SENF, self.SENI, self.SENX)
 
+    def int_segment(self, c: int) -> np.ndarray:
+        """Component ``c``'s int kernel data in the arena (a view of ``IP``: writing it
+        changes what the step reads; its last int selects the law where it has one)."""
+        o = int(self.IP[sk.H_TABLE + 4 * c + 2])
+        return self.IP[o:o + int(self.IP[sk.H_TABLE + 4 * c + 3])]
+
     def nn(self, a: np.ndarray) -> np.ndarray:
         return a.reshape(self.n, self.N)
 
