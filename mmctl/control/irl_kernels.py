@@ -29,7 +29,7 @@ from .._kdata import Layout
 __all__ = [
     "irl_record", "irl_reset", "irl_reset_window", "learner_update", "new_window_state",
     "LEARN_CNNODP", "LEARN_ACTOR_CRITIC", "LEARN_IAC", "IW", "FW", "IW_SIZE", "FW_SIZE",
-    "WD_I", "WD_DSIG", "WD_P", "WD_NORM", "WD_DPHI",
+    "WD_I", "WD_DSIG", "WD_P", "WD_NORM", "WD_DPHI", "JOINT_PAD", "padded_joints",
 ]
 
 # learner kinds: the learners with an IRL window (learner_update's ``kind``), and the
@@ -47,7 +47,8 @@ _FW = Layout("IRL window float", ("dt", "tol", "w", "lam", "Q", "R", "period", "
 FW_DT, FW_TOL, FW_W, FW_LAM, FW_Q, FW_R, FW_PERIOD, FW_RLAST = _FW(
     "dt", "tol", "w", "lam", "Q", "R", "period", "r_last_t")
 FW_SIZE = _FW.size              # then cap sample times, cap weights, 2 m scratch
-# columns of the window data wd[row, j, :]: ∫, Δσ, residual p, (1 + ΔφᵀΔφ)², Δφ (K)
+# fields of the window data wd[row, :, j] (joints contiguous, so that the kernels' loops
+# over joints vectorise): ∫, Δσ, residual p, (1 + ΔφᵀΔφ)², Δφ (K)
 WD_I, WD_DSIG, WD_P, WD_NORM, WD_DPHI = Layout(
     "IRL window data", ("i", "dsig", "p", "norm", "dphi"))("i", "dsig", "p", "norm", "dphi")
 IW = {name: getattr(_IW, name) for name in _IW.names}
@@ -60,9 +61,9 @@ def irl_reset_window(ist, fst, wd):
     ist[IW_COUNT] = 0
     ist[IW_HEAD] = -1
     ist[IW_READY] = 0
-    for j in range(wd.shape[1]):
-        for c in range(wd.shape[2]):
-            wd[0, j, c] = 0.0
+    for c in range(wd.shape[1]):
+        for j in range(wd.shape[2]):
+            wd[0, c, j] = 0.0
 
 
 @njit
@@ -79,7 +80,7 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
     """Record (t, σ, N(σ, τ), φ) in the IRL window ring buffer (eq. 34) and, once the
     window is full, its residual data (∫, Δσ, Δφ) and the FIFO replay stack (eq. 35).
 
-    ``ring`` (2+K, cap, m): σ, N = Qσ² + Rτ², φ_k per sample (joints contiguous); ``wd`` (1+L, m, 4+K):
+    ``ring`` (2+K, cap, m): σ, N = Qσ² + Rτ², φ_k per sample (joints contiguous); ``wd`` (1+L, 4+K, m):
     row 0 the window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ), rows 1.. the replay samples
     (∫_l, Δσ_l, p_l, (1 + Δφ_lᵀΔφ_l)², Δφ_l); ``ist``/``fst`` the integer / float
     state (layouts IW_*, FW_*; fst holds the
@@ -107,6 +108,7 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
         ist[IW_COUNT] = min(ist[IW_COUNT] + 1, cap)
     h = ist[IW_HEAD]
     m = sigma.shape[0]
+    mp = ring.shape[2]                               # m padded (padded_joints)
     K = ist[IW_K]
     Q = fst[FW_Q]
     R = fst[FW_R]
@@ -133,9 +135,9 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
             idx = 0
     disc = fst[wts + cap - 1]                        # e^{−w Tw}
     lam = fst[FW_LAM]
-    acc = fst[FW_SIZE + 2 * cap:FW_SIZE + 2 * cap + m]   # the window integrals, per joint
-    wn = fst[FW_SIZE + 2 * cap + m:FW_SIZE + 2 * cap + 2 * m]   # N e^{−w (t − t1)} of the
-    for j in range(m):                               # previous sample
+    acc = fst[FW_SIZE + 2 * cap:FW_SIZE + 2 * cap + mp]  # the window integrals, per joint
+    wn = fst[FW_SIZE + 2 * cap + mp:FW_SIZE + 2 * cap + 2 * mp]  # N e^{−w (t − t1)} of the
+    for j in range(mp):                              # previous sample
         acc[j] = 0.0
         wn[j] = ring[1, o, j] * fst[wts]
     prev = o                                         # ∫ by the trapezoid rule, sample by
@@ -145,22 +147,27 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
             idx = 0                                  # rounding as forming it twice; /2 exact)
         half = 0.5 * (fst[FW_SIZE + idx] - fst[FW_SIZE + prev])
         wc = fst[wts + i]
-        for j in range(m):
+        for j in range(mp):
             cur = ring[1, idx, j] * wc
             acc[j] += half * (cur + wn[j])
             wn[j] = cur
         prev = idx
-    for j in range(m):
-        wd[0, j, 0] = acc[j]
-        sh = ring[0, h, j]
-        so = ring[0, o, j]
-        wd[0, j, WD_DSIG] = lam * (disc * (sh * sh) - so * so)
-        nd = 0.0
-        for k in range(K):
-            dk = disc * ring[2 + k, h, j] - ring[2 + k, o, j]
-            wd[0, j, WD_DPHI + k] = dk
-            nd += dk * dk
-        wd[0, j, WD_NORM] = (1.0 + nd) * (1.0 + nd)
+    for j in range(mp):                              # (per-joint arithmetic in the
+        wd[0, WD_I, j] = acc[j]                      # order of the scalar reading;
+        sh = ring[0, h, j]                           # the loops run over contiguous
+        so = ring[0, o, j]                           # joints, k outside)
+        wd[0, WD_DSIG, j] = lam * (disc * (sh * sh) - so * so)
+        wn[j] = 0.0                                  # now Δφᵀ Δφ
+    for k in range(K):
+        rh = ring[2 + k, h]
+        ro = ring[2 + k, o]
+        dst = wd[0, WD_DPHI + k]
+        for j in range(mp):
+            dk = disc * rh[j] - ro[j]
+            dst[j] = dk
+            wn[j] += dk * dk
+    for j in range(mp):
+        wd[0, WD_NORM, j] = (1.0 + wn[j]) * (1.0 + wn[j])
     ist[IW_READY] = 1
     # ---- replay stack: one sample every period (FIFO of L)
     if ist[IW_STORE] == 0:
@@ -175,12 +182,12 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
         fst[FW_RLAST] = t
     else:
         return
-    for j in range(m):
-        wd[1 + row, j, WD_I] = wd[0, j, WD_I]
-        wd[1 + row, j, WD_DSIG] = wd[0, j, WD_DSIG]
-        wd[1 + row, j, WD_NORM] = wd[0, j, WD_NORM]
-        for k in range(K):
-            wd[1 + row, j, WD_DPHI + k] = wd[0, j, WD_DPHI + k]
+    for c in range(WD_DPHI + K):                     # (p is the update's)
+        if c != WD_P:
+            src = wd[0, c]
+            dst = wd[1 + row, c]
+            for j in range(mp):
+                dst[j] = src[j]
 
 
 @njit
@@ -202,55 +209,100 @@ def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, 
     nw = theta.shape[1]
     if ist[IW_READY] == 0:
         for j in range(m):
-            wd[0, j, WD_P] = 0.0
+            wd[0, WD_P, j] = 0.0
             for k in range(nw):
                 out[j, k] = 0.0
         return 0
     K = ist[IW_K]
     c = ist[IW_RCOUNT]
     D = WD_DPHI
-    for j in range(m):
-        acc = 0.0
-        for k in range(K):
-            acc += theta[j, k] * wd[0, j, D + k]
-        p = wd[0, j, WD_I] + wd[0, j, WD_DSIG] + acc
-        wd[0, j, WD_P] = p
-        ratio = p / wd[0, j, WD_NORM]
-        if kind == LEARN_ACTOR_CRITIC:
+    # scratch (fst, after the sample times and weights): the window's p/(1 + ΔφᵀΔφ)²,
+    # a replay sample's residual, θ̂ and the replay sum with joints contiguous (K, m);
+    # every joint's arithmetic is the scalar reading's, in its order
+    mp = ring.shape[2]
+    s0 = FW_SIZE + 2 * ist[IW_CAP]
+    ratio = fst[s0:s0 + mp]
+    al = fst[s0 + mp:s0 + 2 * mp]
+    thT = fst[s0 + 2 * mp:s0 + (2 + K) * mp].reshape((K, mp))
+    acc = fst[s0 + (2 + K) * mp:s0 + (2 + 2 * K) * mp].reshape((K, mp))
+    for k in range(K):
+        tk = thT[k]
+        for j in range(m):
+            tk[j] = theta[j, k]
+        for j in range(m, mp):                       # the padding: zeros
+            tk[j] = 0.0
+    for j in range(mp):
+        al[j] = 0.0
+    for k in range(K):
+        tk = thT[k]
+        dk = wd[0, D + k]
+        for j in range(mp):
+            al[j] += tk[j] * dk[j]
+    for j in range(mp):
+        p = wd[0, WD_I, j] + wd[0, WD_DSIG, j] + al[j]
+        wd[0, WD_P, j] = p
+        ratio[j] = p / wd[0, WD_NORM, j]
+    if kind == LEARN_ACTOR_CRITIC:
+        for j in range(m):
             for k in range(K):
-                out[j, k] = -p0 * wd[0, j, D + k] * ratio
+                out[j, k] = -p0 * wd[0, D + k, j] * ratio[j]
                 out[j, K + k] = -pa * (theta[j, K + k] - theta[j, k])
-            continue
-        if c == 0:
+        return 1
+    if c == 0:
+        for j in range(m):
             for k in range(K):
-                out[j, k] = -p0 * wd[0, j, D + k] * ratio
-            continue
-        for k in range(K):                           # Σ_l Δφ_l p_l/(1 + Δφ_lᵀΔφ_l)²
-            out[j, k] = 0.0
-        for ll in range(c):
-            r = 1 + ll
-            al = 0.0
-            for k in range(K):
-                al += wd[r, j, D + k] * theta[j, k]
-            pl = wd[r, j, WD_I] + wd[r, j, WD_DSIG] + al
-            wd[r, j, WD_P] = pl
-            rl = pl / wd[r, j, WD_NORM]
-            for k in range(K):
-                out[j, k] += wd[r, j, D + k] * rl
+                out[j, k] = -p0 * wd[0, D + k, j] * ratio[j]
+        return 1
+    for k in range(K):                               # Σ_l Δφ_l p_l/(1 + Δφ_lᵀΔφ_l)²
+        ak = acc[k]
+        for j in range(mp):
+            ak[j] = 0.0
+    for ll in range(c):
+        r = 1 + ll
+        for j in range(mp):
+            al[j] = 0.0
         for k in range(K):
-            out[j, k] = -p0 * wd[0, j, D + k] * ratio - p0 * out[j, k]
+            dk = wd[r, D + k]
+            tk = thT[k]
+            for j in range(mp):
+                al[j] += dk[j] * tk[j]
+        for j in range(mp):
+            pl = wd[r, WD_I, j] + wd[r, WD_DSIG, j] + al[j]
+            wd[r, WD_P, j] = pl
+            al[j] = pl / wd[r, WD_NORM, j]
+        for k in range(K):
+            dk = wd[r, D + k]
+            ak = acc[k]
+            for j in range(mp):
+                ak[j] += dk[j] * al[j]
+    for j in range(m):
+        for k in range(K):
+            out[j, k] = -p0 * wd[0, D + k, j] * ratio[j] - p0 * acc[k, j]
     return 1
+
+
+#: the joint axis of the window's arrays is padded to a multiple of this (zeros, which
+#: stay zeros: N = 0, Δφ = 0, (1 + ΔφᵀΔφ)² = 1), so that the loops over joints run whole
+#: vector iterations at small m (14 joints: no scalar remainder); only the first m are read
+JOINT_PAD = 16
+
+
+def padded_joints(m: int) -> int:
+    """m rounded up to a multiple of :data:`JOINT_PAD`."""
+    return -(-int(m) // JOINT_PAD) * JOINT_PAD
 
 
 def new_window_state(m: int, K: int, cap: int, L: int, store: bool, dt: float, tol: float,
                      w: float, lam: float, Q: float, R: float, period: float | None):
     """Allocate the (ring, wd, ist, fst) arrays of an IRL window (see irl_record)."""
-    ring = np.zeros((2 + K, cap, m))
-    wd = np.zeros((1 + max(L, 1), m, WD_DPHI + K))
+    mp = padded_joints(m)
+    ring = np.zeros((2 + K, cap, mp))
+    wd = np.zeros((1 + max(L, 1), WD_DPHI + K, mp))
     ist = np.zeros(IW_SIZE, dtype=np.int64)
     ist[IW_CAP], ist[IW_L], ist[IW_K] = cap, L, K
     ist[IW_STORE] = int(bool(store) and L > 0 and period is not None)
-    fst = np.zeros(FW_SIZE + 2 * cap + 2 * m)         # + scratch: the window integrals, products
+    fst = np.zeros(FW_SIZE + 2 * cap + (2 + 2 * K) * mp)  # + scratch (irl_record,
+    # learner_update: mp window integrals and products, then 2 mp + 2 K mp)
     fst[FW_DT], fst[FW_TOL], fst[FW_W], fst[FW_LAM] = dt, tol, w, lam
     fst[FW_Q], fst[FW_R] = Q, R
     fst[FW_PERIOD] = -1.0 if period is None else float(period)

@@ -21,7 +21,7 @@ class IRLWindow:
     The state lives in four preallocated arrays that the kernels
     (:func:`mmctl.control.irl_kernels.irl_record`, ``learner_update``) update in place
     (joints flattened, m = n*N): ``ring`` (2+K, cap, m) the samples' σ, N, φ; ``wd``
-    (1+L, m, 4+K) the window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ) in row 0 and the replay
+    (1+L, 4+K, m) the window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ) in row 0 and the replay
     samples in rows 1..; ``ist`` / ``fst`` the counters and the sample times (layouts
     ``mmctl.control.irl_kernels.IW`` / ``FW``). The fused simulation step updates the
     same arrays, so a learner's history is the same whichever engine path ran.
@@ -62,20 +62,20 @@ class IRLWindow:
 
     @property
     def I(self) -> np.ndarray:                       # noqa: E743 (eq. 34's integral)
-        return self._nn(self.wd[0, :, _irl.WD_I].copy())
+        return self._nn(self.wd[0, _irl.WD_I, :self.m].copy())
 
     @property
     def dsig(self) -> np.ndarray:
-        return self._nn(self.wd[0, :, _irl.WD_DSIG].copy())
+        return self._nn(self.wd[0, _irl.WD_DSIG, :self.m].copy())
 
     @property
     def dphi(self) -> np.ndarray:
-        return self._nn(self.wd[0, :, _irl.WD_DPHI:].copy())
+        return self._nn(self.wd[0, _irl.WD_DPHI:, :self.m].T.copy())
 
     @property
     def residual(self) -> np.ndarray:
         """p of the last :func:`learner_update` (n, N)."""
-        return self._nn(self.wd[0, :, _irl.WD_P].copy())
+        return self._nn(self.wd[0, _irl.WD_P, :self.m].copy())
 
     # -- recording
     def record(self, t, sigma, tau, phi) -> None:
@@ -98,14 +98,14 @@ class IRLWindow:
     def replay_arrays(self):
         """Views (∫_l, Δσ_l, Δφ_l) of the stored samples, (count, n, N[, K])."""
         c = self.r_count
-        rows = self.wd[1:1 + c]
-        return (rows[:, :, _irl.WD_I].reshape((c,) + self.shape),
-                rows[:, :, _irl.WD_DSIG].reshape((c,) + self.shape),
-                rows[:, :, _irl.WD_DPHI:].reshape((c,) + self.shape + (self.K,)))
+        rows = self.wd[1:1 + c, :, :self.m]
+        return (rows[:, _irl.WD_I].reshape((c,) + self.shape),
+                rows[:, _irl.WD_DSIG].reshape((c,) + self.shape),
+                rows[:, _irl.WD_DPHI:].transpose(0, 2, 1).reshape((c,) + self.shape + (self.K,)))
 
     def replay_residuals(self) -> np.ndarray:
         """p_l of the last update, (count, n, N)."""
         c = self.r_count
-        return self.wd[1:1 + c, :, _irl.WD_P].reshape((c,) + self.shape).copy()
+        return self.wd[1:1 + c, _irl.WD_P, :self.m].reshape((c,) + self.shape).copy()
 
 
