@@ -234,8 +234,12 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
     k = 0
     t0 = _time.perf_counter()
     c0 = _time.thread_time()
+    fast = (hold is None and not sensed and not ff_dyn and monitor is None
+            and py_plant is None)
     try:
-        for k in range(steps + 1):
+        if fast:        # the common case: the pair of Pinocchio calls, the fused step
+            k = _plain_loop(step, tbl, aba_minv, qf, dqf, tauf, steps, upd, log_every, plan)
+        for k in ([] if fast else range(steps + 1)):
             if hold is not None:
                 hold[:] = tauf                                  # Γ(t) − G of this step
             if sensed:                                          # the measured state
@@ -263,7 +267,9 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
                 upd(k)
     except SimulationError as exc:
         status, err = str(exc), exc
+        k = getattr(exc, "step", k)
     except MmctlError as exc:
+        k = getattr(exc, "step", k)
         status = f"t = {k * dt:.4f} s: {exc}"
         err = SimulationError(status, time=k * dt)
     finally:
@@ -308,6 +314,32 @@ def simulate(scenario: Scenario, *, duration: float | None = None, progress: boo
 
 
 _PLANT_NAMES = {"PinocchioPlant": "pinocchio", "MujocoPlant": "mujoco", "DrakePlant": "drake"}
+
+
+def _plain_loop(step, tbl, aba_minv, qf, dqf, tauf, steps, upd, log_every, plan) -> int:
+    """The engine loop without outside plant, sensors, state-dependent feed-forward or
+    monitor (the loop below with its tests hoisted: the same calls in the same order).
+    Returns the last step; an error raised in step k carries ``step = k``."""
+    k = 0
+    try:
+        if upd is None:
+            for k in range(steps + 1):
+                ddq0, Minv = aba_minv(qf, dqf, tauf)
+                code = step(k, tbl, ddq0, Minv)
+                if code:
+                    raise_step_error(plan, code, k)
+            return k
+        for k in range(steps + 1):
+            ddq0, Minv = aba_minv(qf, dqf, tauf)
+            code = step(k, tbl, ddq0, Minv)
+            if code:
+                raise_step_error(plan, code, k)
+            if k % log_every == 0:
+                upd(k)
+    except MmctlError as exc:
+        exc.step = k
+        raise
+    return k
 
 
 def _outside_plant(plant, plan: Plan):
