@@ -30,6 +30,10 @@ MAX_WINDOW_SAMPLES = 1_000_000
 MAX_MAGNITUDE = 1e9
 #: random states per arm of ``mmctl validate --states``
 MAX_VALIDATE_STATES = 10_000_000
+#: the largest formation a scenario may describe (issue 10 runs 2000 arms), and the
+#: most edges its communication graph may list
+MAX_ARMS = 100_000
+MAX_EDGES = 1_000_000
 
 
 def bounded_count(what: str, count: float, limit: int) -> int:

@@ -9,6 +9,12 @@ one-line doc::
         gain: float = param(2.0, check=positive, unit="1/s", doc="the loop gain (eq. 1)")
         mode: str = param("fast", check=OneOf(("fast", "slow")), doc="which law")
 
+A check is a :class:`Range`, a choice (:class:`OneOf`), a per-joint :class:`Vector`, a
+:class:`Selection` of indices, or a list of :class:`Names`, :class:`Poses` or
+:class:`Pairs` ([from, to]); ``required=True`` marks a key a scenario file must give
+(its default is only a placeholder the check refuses). A default of None means
+"unset" (accepted as such; the component derives the value).
+
 Everything else is derived from that declaration:
 
 * the check of the dataclass (:class:`Params.__post_init__` runs
@@ -43,7 +49,8 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["Param", "param", "Range", "OneOf", "Vector", "Selection", "positive", "nonnegative", "between",
+__all__ = ["Param", "param", "Range", "OneOf", "Vector", "Selection", "Names", "Poses", "Pairs",
+           "positive", "nonnegative", "between",
            "Params", "check_declared", "declared", "declaration", "pack_params",
            "ipack_params", "slots", "islots", "Slots", "option_codes", "common_slots"]
 
@@ -141,8 +148,8 @@ class Selection:
         if self.base != 1:                      # a component's own (Python) form
             return (("None, " if self.none_ok else "") + f"a list of {self.base}-based "
                     f"{self.noun} numbers" + (" or a boolean mask" if self.mask_ok else ""))
-        return ", ".join(f'"{w}"' for w in self.words) + \
-            f" or a list of 1-based {self.noun} numbers"
+        text = f"a list of 1-based {self.noun} numbers"
+        return ", ".join(f'"{w}"' for w in self.words) + f" or {text}" if self.words else text
 
     def holds(self, x: Any) -> bool:
         if x is None:
@@ -157,6 +164,81 @@ class Selection:
             all(_is_int(v) and v >= self.base for v in x) and len(set(x)) == len(x)
 
 
+@dataclass(frozen=True)
+class Names:
+    """A list of ``min_len``..``max_len`` names (non-blank strings): ``noun`` names,
+    ``detail`` saying what a name may be (arms: a Table-2 name, a URDF path, ...).
+    Stored as a tuple."""
+    noun: str = "arm"
+    detail: str = ""
+    min_len: int = 0
+    max_len: int | None = None
+    kind = "names"
+
+    def describe(self, noun: str = "") -> str:
+        return f"a list of {self.noun} names" + (f" ({self.detail})" if self.detail else "")
+
+    def holds(self, x: Any) -> bool:
+        return isinstance(x, (tuple, list)) and _sized(self, x) and \
+            all(isinstance(v, str) and v.strip() for v in x)
+
+    def stored(self, x):
+        return tuple(x)
+
+
+@dataclass(frozen=True)
+class Poses:
+    """A list of ``min_len``..``max_len`` poses ``[x, y, z, roll, pitch, yaw]`` (six
+    finite numbers: m, rad), e.g. one base pose per arm. Stored as a tuple of tuples."""
+    min_len: int = 1
+    max_len: int | None = None
+    kind = "poses"
+    #: one pose, as the messages name it
+    row = "[x, y, z, roll, pitch, yaw] (6 numbers)"
+
+    def describe(self, noun: str = "") -> str:
+        return "a list of [x, y, z, roll, pitch, yaw] poses"
+
+    def holds(self, x: Any) -> bool:
+        return isinstance(x, (tuple, list)) and _sized(self, x) and all(
+            isinstance(r, (tuple, list)) and len(r) == 6 and
+            all(_is_real(v) and math.isfinite(v) for v in r) for r in x)
+
+    def stored(self, x):
+        return tuple(tuple(float(v) for v in r) for r in x)
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """A list of at most ``max_len`` directed pairs ``[from, to]`` of 1-based ``noun``
+    numbers (``rows`` of which ``row`` is one: graph edges, ``to`` receives from
+    ``from``): no pair twice, ``from != to``. Stored as a tuple of tuples."""
+    noun: str = "follower"
+    rows: str = "edges"
+    row: str = "edge"
+    max_len: int | None = None
+    min_len = 0
+    kind = "pairs"
+
+    def describe(self, noun: str = "") -> str:
+        return f"a list of [from, to] pairs of {self.noun} numbers"
+
+    def holds(self, x: Any) -> bool:
+        if not (isinstance(x, (tuple, list)) and _sized(self, x)):
+            return False
+        pairs = [tuple(r) for r in x if isinstance(r, (tuple, list))]
+        return len(pairs) == len(x) and len(set(pairs)) == len(pairs) and all(
+            len(r) == 2 and r[0] != r[1] and all(_is_int(v) and v >= 1 for v in r)
+            for r in pairs)
+
+    def stored(self, x):
+        return tuple(tuple(int(v) for v in r) for r in x)
+
+
+def _sized(check, x) -> bool:
+    return len(x) >= check.min_len and (check.max_len is None or len(x) <= check.max_len)
+
+
 #: > 0 and >= 0 (finite)
 positive = Range(lo=0.0, lo_open=True)
 nonnegative = Range(lo=0.0)
@@ -169,21 +251,29 @@ def between(lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = Fals
 
 # ---------------------------------------------------------------------- declaration
 #: the parameter kinds (from the annotation): a float, an int, a bool, a string, a
-#: float or None, a non-empty tuple of ints; a :class:`Vector` or :class:`Selection`
-#: check gives its own kind ("vector", "selection") whatever the annotation
+#: float or None, a non-empty tuple of ints; a :class:`Vector`, :class:`Selection`,
+#: :class:`Names`, :class:`Poses` or :class:`Pairs` check gives its own kind
+#: (:data:`CHECK_KINDS`) whatever the annotation
 KINDS = {"float": "float", "int": "int", "bool": "bool", "str": "str",
          "float | None": "float?", "tuple[int, ...]": "ints"}
+CHECK_KINDS = ("vector", "selection", "names", "poses", "pairs")
+
+#: the checks a declaration may give
+Check = Range | OneOf | Vector | Selection | Names | Poses | Pairs
 
 
 @dataclass(frozen=True)
 class Param:
     """One parameter's declaration (``dataclasses.field(...).metadata["param"]``);
-    ``name``/``kind``/``default`` are filled in from the dataclass field."""
-    check: Range | OneOf | Vector | Selection | None = None
+    ``name``/``kind``/``default`` are filled in from the dataclass field; ``required``:
+    a scenario file must give the key (the default is only a placeholder, which the
+    check refuses)."""
+    check: Check | None = None
     unit: str = ""
     doc: str = ""
     pack: bool | Callable | None = None
     ipack: bool | Callable = False
+    required: bool = False
     name: str = ""
     kind: str = ""
     default: Any = None
@@ -194,7 +284,7 @@ class Param:
 
     def describe(self) -> str:
         """What the value must be (the text after "must be")."""
-        if self.kind in ("vector", "selection"):
+        if self.kind in CHECK_KINDS:
             return self.check.describe()
         if self.kind == "bool":
             return "true or false"
@@ -212,12 +302,12 @@ class Param:
         return (self.check or Range()).describe()
 
 
-def param(default: Any, *, check: Range | OneOf | Vector | Selection | None = None,
-          unit: str = "", doc: str = "",
-          pack: bool | Callable | None = None, ipack: bool | Callable = False):
+def param(default: Any, *, check: Check | None = None, unit: str = "", doc: str = "",
+          pack: bool | Callable | None = None, ipack: bool | Callable = False,
+          required: bool = False):
     """A dataclass field declaring one parameter (see the module docstring)."""
     return dataclasses.field(default=default, metadata={"param": Param(
-        check=check, unit=unit, doc=doc, pack=pack, ipack=ipack)})
+        check=check, unit=unit, doc=doc, pack=pack, ipack=ipack, required=required)})
 
 
 _CACHE: dict[type, tuple[Param, ...]] = {}
@@ -260,9 +350,10 @@ def _is_int(v: Any) -> bool:
 
 
 def _problem(p: Param, v: Any) -> str | None:
-    """None if ``v`` is a valid value of ``p``, else what it must be."""
+    """None if ``v`` is a valid value of ``p``, else what it must be (None is valid
+    where the default is None: "unset", the default applies)."""
     kind, check = p.kind, p.check
-    if kind == "float?" and v is None:
+    if v is None and (kind == "float?" or p.default is None and not p.required):
         return None
     if kind in ("float", "float?"):
         ok = _is_real(v) and (check or Range()).holds(float(v))
@@ -272,7 +363,7 @@ def _problem(p: Param, v: Any) -> str | None:
         ok = isinstance(v, (bool, np.bool_))
     elif kind == "str":
         ok = isinstance(v, str) and (check is None or check.holds(v))
-    elif kind in ("vector", "selection"):
+    elif kind in CHECK_KINDS:
         ok = check.holds(v)
     else:
         return None                              # "ints": checked entry by entry
@@ -299,7 +390,9 @@ def check_declared(obj) -> None:
         bad = _problem(p, v)
         if bad:
             raise ParameterError(f"{owner}.{p.name} must be {bad}, got {v!r}")
-        if isinstance(v, list) and p.kind in ("vector", "selection"):
+        if isinstance(v, (list, tuple)) and hasattr(p.check, "stored"):
+            object.__setattr__(obj, p.name, p.check.stored(v))
+        elif isinstance(v, list) and p.kind in ("vector", "selection"):
             object.__setattr__(obj, p.name, tuple(v))
 
 
