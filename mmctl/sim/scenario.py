@@ -42,8 +42,8 @@ from ..control.learners import LEARNER_PARAMS
 from ..control.qppc import QPPCParams
 from ..control.surfaces import SURFACE_PARAMS
 from .._checks import toml_error
+from .._params import declared
 from ..errors import MmctlError, ScenarioError
-from ..models.formation import GRAVITY_MODES
 from ..multiagent.graph import CommGraph
 from ..multiagent.observer import ObserverParams
 from . import schema as sc
@@ -188,7 +188,7 @@ _TOP_KEYS = ("name", "description", "simulation", "formation", "graph", "leader"
              "compensation", "faults", "actuators", "plant", "disturbance_observer",
              "network", "sensors")
 
-#: plain sections: TOML table name -> dataclass (keys: mmctl.sim.schema.SECTION_KEYS)
+#: plain sections: TOML table name -> dataclass (every key declared, mmctl._params)
 SECTIONS: dict[str, type] = {
     "simulation": SimulationConfig, "formation": FormationConfig, "graph": GraphConfig,
     "leader": LeaderConfig, "initial": InitialConfig, "disturbance": DisturbanceConfig,
@@ -201,7 +201,6 @@ COMPONENTS: dict[str, tuple[dict, str, dict]] = {
     "surface": (SURFACE_PARAMS, "agitsmc", {}),
     "learner": (LEARNER_PARAMS, "cnnodp", sc.LEARNER_EXTRA),
 }
-sc.add_key("formation", "gravity", sc.Choice(GRAVITY_MODES))
 # the [learner] keys of no learner class, from their declarations
 sc.LEARNER_EXTRA.update(sc.declared_keys("learner", LearnerOptions), basis_options=None)
 sc.BASIS_OPTIONS.update({kind: sc.Table(sc.declared_keys(f"learner.basis.{kind}", *classes))
@@ -293,7 +292,13 @@ def _build(cls, table: dict, where: str):
 def _section(raw: dict, name: str):
     cls = SECTIONS[name]
     where = f"[{name}]"
-    return _build(cls, _check_table(raw.get(name, {}), where, _field_keys(name, cls)), where)
+    keys = _field_keys(name, cls)
+    table = _check_table(raw.get(name, {}), where, keys)
+    for p in declared(cls):
+        if p.required and p.name not in table:
+            raise ScenarioError(f"{where} {p.name} is required: give "
+                                f"{keys[p.name].describe()}")
+    return _build(cls, table, where)
 
 
 #: sections whose absence means "ideal" (the Scenario field is None): name -> (class, keys)

@@ -107,27 +107,18 @@ def check_cross(s: Scenario, N: int | None) -> None:
     if sim.log_dt > sim.duration:
         raise ScenarioError(f"[simulation] log_dt = {toml_repr(sim.log_dt)}: must be <= "
                             f"duration (= {sim.duration:g})")
-    if s.formation.base_poses is not None and len(s.formation.base_poses) != n:
-        raise ScenarioError(f"[formation] base_poses: has {len(s.formation.base_poses)} poses "
-                            f"for {n} arms")
     if s.disturbance.arms != "all":
         in_range("[disturbance]", "arms", s.disturbance.arms, n, "arm")
     log_arms = getattr(sim, "log_arms", "all")
     if isinstance(log_arms, tuple):
         in_range("[simulation]", "log_arms", log_arms, n, "arm")
-    seen = {}
+    # [graph]: the pairs' shape, self-loops and repeats are the declared check's
+    # (mmctl._params.Pairs); the follower numbers against the arm count are checked here
     for k, (a, b) in enumerate(s.graph.edges, start=1):
         for x in (a, b):
             if x > n:
                 raise ScenarioError(f"[graph] edges[{k}] = {toml_repr([a, b])}: follower {x} "
                                     f"outside 1..{n} ([formation] arms lists {n})")
-        if a == b:
-            raise ScenarioError(f"[graph] edges[{k}] = {toml_repr([a, b])}: a follower cannot "
-                                f"receive from itself")
-        if (a, b) in seen:
-            raise ScenarioError(f"[graph] edges[{k}] = {toml_repr([a, b])}: the same edge as "
-                                f"edges[{seen[(a, b)]}]")
-        seen[(a, b)] = k
     in_range("[graph]", "pinned", s.graph.pinned, n, "follower")
     try:
         s.comm_graph()

@@ -3,14 +3,14 @@ section of the experiment itself ([simulation], [formation], [graph], [leader],
 [initial], [disturbance], [feedforward]) and :class:`ComponentConfig`, the chosen
 kind and parameter dataclass of a component section ([surface], [learner]).
 
-[simulation], [leader], [initial], [disturbance] and [feedforward] declare each key
-once (:mod:`mmctl._params`: default, check, unit, one-line doc), from which the
-schema's check and message, the resolved-scenario dump and the key tables of
-``docs/scenarios.md`` come; ``check_together`` holds what spans their own keys (those
-across sections are in :mod:`mmctl.sim.scenario_checks`). [formation] and [graph]
-(lists of names, poses and pairs) keep their key tables in :mod:`mmctl.sim.schema`. The loader, :mod:`mmctl.sim.scenario`, builds them
-from the parsed TOML into a :class:`~mmctl.sim.scenario.Scenario` (and they are
-importable from there too); the components' parameter dataclasses
+Every section declares each key once (:mod:`mmctl._params`: default, check, unit,
+one-line doc; [formation] and [graph] with the list checks ``Names``, ``Poses`` and
+``Pairs``), from which the schema's check and message, the resolved-scenario dump and
+the key tables of ``docs/scenarios.md`` come; ``check_together`` holds what spans
+their own keys (those across sections, and what needs the arms or the file system,
+are in :mod:`mmctl.sim.scenario_checks`). The loader, :mod:`mmctl.sim.scenario`,
+builds them from the parsed TOML into a :class:`~mmctl.sim.scenario.Scenario` (and
+they are importable from there too); the components' parameter dataclasses
 (``ObserverParams``, ``QPPCParams``, ...) and ``[plant]``'s
 :class:`~mmctl.sim.plant.PlantConfig` live with their components.
 """
@@ -19,10 +19,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from .._params import OneOf, Params, Range, Selection, Vector, nonnegative, param, positive
+from .._checks import MAX_ARMS, MAX_EDGES
+from .._params import (Names, OneOf, Pairs, Params, Poses, Range, Selection, Vector,
+                       nonnegative, param, positive)
 from ..control.feedforward import FEEDFORWARD_KINDS
 from ..errors import ScenarioError
 from ..models.formation import GRAVITY_MODES
+from .schema import toml_repr
 
 __all__ = [
     "SimulationConfig", "FormationConfig", "GraphConfig", "LeaderConfig", "InitialConfig",
@@ -81,40 +84,53 @@ class SimulationConfig(Params):
 
 
 @dataclass(frozen=True)
-class FormationConfig:
+class FormationConfig(Params):
     """[formation]: arm specs (Table-2 name, URDF path or example-robot-data name),
     base poses ``[x, y, z, roll, pitch, yaw]`` (m, rad; default: a row along x),
     gravity mode and the paper's constant gravity vector, locked joints for
-    example-robot-data arms (e.g. grippers)."""
-    arms: tuple[str, ...] = ()
-    base_poses: tuple[tuple[float, ...], ...] | None = None
-    gravity: str = "paper"
-    paper_gravity: tuple[float, ...] | None = None
-    locked_joints: tuple[str, ...] = ()
-    spacing: float | None = None
+    example-robot-data arms (e.g. grippers). Whether an arm spec names a known arm or
+    an existing file is checked at load (:func:`mmctl.sim.scenario_checks.check_arms`)."""
+    arms: tuple[str, ...] = param(
+        (), check=Names("arm", "Table-2 names, URDF paths, robot names", min_len=1,
+                        max_len=MAX_ARMS), required=True,
+        doc="the followers' arms, one entry each: Table-2 names (\"R-1\"), URDF paths, or "
+            "example-robot-data names (\"ur5\", \"panda\")")
+    base_poses: tuple[tuple[float, ...], ...] | None = param(
+        None, check=Poses(max_len=MAX_ARMS), unit="m, rad",
+        doc="one base pose per arm (unset: a row along x, spacing apart)")
+    gravity: str = param("paper", check=OneOf(GRAVITY_MODES),
+                         doc="\"paper\": the constant vector paper_gravity; \"physical\": G(q) "
+                             "from the model; \"none\" (A-2)")
+    paper_gravity: tuple[float, ...] | None = param(
+        None, check=Vector(scalar=False), unit="N·m",
+        doc="G of Table 3, the constant joint torque of gravity = \"paper\" (unset: "
+            "[9.8, 9.8])")
+    locked_joints: tuple[str, ...] = param(
+        (), check=Names("joint"), doc="joints locked at 0 (e.g. grippers): the Pinocchio "
+                                      "reduced model")
+    spacing: float | None = param(None, check=positive, unit="m",
+                                  doc="the spacing of the default base row (unset: 1.25 × "
+                                      "the largest reach)")
 
-    def __post_init__(self):
-        if not self.arms:
-            raise ScenarioError("[formation] arms must list at least one arm")
-        if self.gravity not in GRAVITY_MODES:
-            raise ScenarioError(f"[formation] gravity must be one of {GRAVITY_MODES}, "
-                                f"got {self.gravity!r}")
-        if self.base_poses is not None:
-            if len(self.base_poses) != len(self.arms):
-                raise ScenarioError(f"[formation] base_poses has {len(self.base_poses)} entries "
-                                    f"for {len(self.arms)} arms")
-            for k, p in enumerate(self.base_poses):
-                if len(p) != 6:
-                    raise ScenarioError(f"[formation] base_poses[{k}] must be [x, y, z, roll, "
-                                        f"pitch, yaw], got {list(p)!r}")
+    def check_together(self) -> None:
+        if self.base_poses is not None and len(self.base_poses) != len(self.arms):
+            raise ScenarioError(f"[formation] base_poses = {toml_repr(self.base_poses)}: one "
+                                f"pose per arm: has {len(self.base_poses)} poses, [formation] "
+                                f"arms lists {len(self.arms)}")
 
 
 @dataclass(frozen=True)
-class GraphConfig:
+class GraphConfig(Params):
     """[graph]: ``edges = [[from, to], ...]`` (1-based followers; ``to`` receives from
-    ``from``) and ``pinned`` (1-based followers that receive the leader)."""
-    edges: tuple[tuple[int, int], ...] = ()
-    pinned: tuple[int, ...] = ()
+    ``from``) and ``pinned`` (1-based followers that receive the leader). That every
+    number is a follower of [formation] arms and that the leader reaches every
+    follower is checked at load (:func:`mmctl.sim.scenario_checks.check_cross`)."""
+    edges: tuple[tuple[int, int], ...] = param(
+        (), check=Pairs("follower", max_len=MAX_EDGES),
+        doc="follower to receives follower from (each pair once, from ≠ to)")
+    pinned: tuple[int, ...] = param(
+        (), check=Selection("follower", words=()), required=True,
+        doc="the followers that receive the leader; the leader must reach every follower")
 
 
 @dataclass(frozen=True)

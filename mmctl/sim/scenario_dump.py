@@ -187,11 +187,7 @@ def dump_scenario(s: Scenario, resolved: dict | None = None, *,
     out = [_HEADER, f"name = {toml_value(s.name)}", f"description = {toml_value(s.description)}"]
     for sec in _ORDER:
         obj = getattr(s, sec)
-        lines = _field_lines(obj, res, sec)
-        if sec == "graph":
-            lines = [f"edges = {toml_value([list(e) for e in obj.edges])}",
-                     f"pinned = {toml_value(list(obj.pinned))}"]
-        out += ["", f"[{sec}]"] + lines
+        out += ["", f"[{sec}]"] + _field_lines(obj, res, sec)
     for name in COMPONENTS:
         out += [""] + _component_lines(s, name)
     for f in s.faults:

@@ -30,9 +30,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .._checks import toml_error
+from .._checks import MAX_ARMS, toml_error
 from ..errors import ScenarioError
-from .schema import MAX_ARMS, toml_repr
+from .schema import toml_repr
 
 __all__ = ["BUILTIN", "builtin_path", "read_toml", "shipped_scenarios", "merge_tables",
            "resolve_extends", "parse_set", "parse_sets", "blame_set", "EXTENDS"]

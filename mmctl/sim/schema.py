@@ -10,18 +10,18 @@ non-finite numbers are rejected everywhere.
 Adding a key
 ------------
 A key is declared once, in its section's parameter dataclass, with
-:func:`mmctl._params.param` (default, range / options / :class:`~mmctl._params.Vector`
-/ :class:`~mmctl._params.Selection`, unit, doc): the components' sections (``[qppc]``,
-``[compensation]``, ``[observer]``, ``[surface.<kind>]``, ``[learner]`` with its
-``basis``, ``effort`` and ``basis_options``, ``[actuators]``,
-``[disturbance_observer]``, ``[[faults]]``) and the experiment's own (``[simulation]``,
-``[leader]``, ``[initial]``, ``[disturbance]``, ``[feedforward]``, ``[plant]``: their
-dataclasses are in :mod:`mmctl.sim.scenario_config` and :mod:`mmctl.sim.plant`). Its
-key, its check and message here (:func:`checker_for_param`), its kernel slot, its line
-in the resolved-scenario dump and its row in ``docs/scenarios.md`` all come from that
-declaration (docs/architecture.md, "One declaration per parameter"). An entry of
-:data:`SECTION_KEYS` only refines the check for scenario files, or (``[formation]``,
-``[graph]``: lists of names, poses and pairs) is the key's check.
+:func:`mmctl._params.param` (default, check -- a range, options, a
+:class:`~mmctl._params.Vector`, :class:`~mmctl._params.Selection`, a list of
+:class:`~mmctl._params.Names`, :class:`~mmctl._params.Poses` or
+:class:`~mmctl._params.Pairs` --, unit, doc): every section, the components' (their
+dataclasses live with them) and the experiment's own (:mod:`mmctl.sim.scenario_config`,
+:mod:`mmctl.sim.plant`). Its check and message here (:func:`checker_for_param`), its
+kernel slot, its line in the resolved-scenario dump and its row in
+``docs/scenarios.md`` all come from that declaration (docs/architecture.md, "One
+declaration per parameter"); an entry of :data:`SECTION_KEYS` only refines the check
+for scenario files. What a value alone cannot tell (an arm spec naming no file, an
+index past the arm count, a graph the leader does not reach) is checked across keys
+in :mod:`mmctl.sim.scenario_checks`.
 
 Adding a section: define its dataclass, add it to :data:`mmctl.sim.scenario.SECTIONS`
 (with a field of the same name on :class:`~mmctl.sim.scenario.Scenario`, with a
@@ -35,12 +35,12 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from .._checks import MAX_MAGNITUDE, MAX_REPLAY, MAX_WINDOW_SAMPLES
+from .._checks import MAX_ARMS, MAX_MAGNITUDE, MAX_REPLAY, MAX_WINDOW_SAMPLES  # noqa: F401
 from .._params import KINDS, OneOf, Param, Range
 
 __all__ = ["Bad", "Number", "Integer", "Bool", "Choice", "Text", "Vector", "ListOf",
-           "Selection", "Table", "SECTION_KEYS", "add_key", "toml_repr", "checker_for_field",
-           "checker_for_param"]
+           "Selection", "IndexList", "PairList", "Table", "SECTION_KEYS", "add_key",
+           "toml_repr", "checker_for_field", "checker_for_param"]
 
 
 class Bad(Exception):
@@ -320,8 +320,9 @@ class Selection:
     words: tuple = ("all",)
 
     def describe(self) -> str:
-        return f'{", ".join(json.dumps(w) for w in self.words)} or a list of 1-based ' \
-            f'{self.noun} numbers'
+        text = f"a list of 1-based {self.noun} numbers"
+        return f'{", ".join(json.dumps(w) for w in self.words)} or {text}' if self.words \
+            else text
 
     def __call__(self, v: Any):
         if isinstance(v, str) and v in self.words:
@@ -349,6 +350,36 @@ class IndexList:
                 raise Bad(f"{self.noun} {x} is listed twice", index=k, value=x)
             seen.add(x)
         return idx
+
+
+@dataclasses.dataclass(frozen=True)
+class PairList:
+    """A list of at most ``max_len`` directed pairs [from, to] of 1-based ``noun``
+    numbers (``rows``: what they are, e.g. edges), each pair once, from != to; ``key``
+    names the key in the message about a repeated pair. Returns a tuple of tuples."""
+    noun: str = "follower"
+    rows: str = "edges"
+    key: str = "edges"
+    max_len: int | None = None
+    row: str = "edge"
+
+    def describe(self) -> str:
+        return f"a list of [from, to] pairs of {self.noun} numbers"
+
+    def __call__(self, v: Any) -> tuple:
+        entry = Integer(lo=1, what=f"a {self.noun} number (an integer >= 1)")
+        pair = ListOf(entry, length=2, noun="numbers",
+                      desc=f"a pair [from, to] of {self.noun} numbers")
+        pairs = ListOf(pair, max_len=self.max_len, noun=self.rows, desc=self.describe())(v)
+        seen: dict = {}
+        for k, (a, b) in enumerate(pairs, start=1):
+            if a == b:
+                raise Bad(f"a {self.noun} cannot receive from itself", index=k, value=[a, b])
+            if (a, b) in seen:
+                raise Bad(f"the same {self.row} as {self.key}[{seen[(a, b)]}]",
+                          index=k, value=[a, b])
+            seen[(a, b)] = k
+        return pairs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -398,7 +429,16 @@ def checker_for_param(p: Param) -> Callable:
                       scalar=p.check.scalar, words=p.check.words)
     if p.kind == "selection":            # a file writes "all" and 1-based numbers
         return Selection(p.check.noun, words=p.check.words if p.check.base == 1 else ("all",))
-    return Choice(p.check.options) if isinstance(p.check, OneOf) else Text()
+    c = p.check
+    if p.kind == "names":
+        return ListOf(Text(nonempty=True), min_len=c.min_len, max_len=c.max_len,
+                      noun=f"{c.noun}s", desc=c.describe())
+    if p.kind == "poses":
+        return ListOf(ListOf(Number(), length=6, noun="numbers", desc=c.row),
+                      min_len=c.min_len, max_len=c.max_len, noun="poses", desc=c.describe())
+    if p.kind == "pairs":
+        return PairList(c.noun, rows=c.rows, key=p.name, max_len=c.max_len, row=c.row)
+    return Choice(c.options) if isinstance(c, OneOf) else Text()
 
 
 def declared_keys(section: str, *classes, more: tuple = ()) -> dict:
@@ -434,10 +474,6 @@ def add_key(section: str, key: str, checker: Callable) -> None:
     SECTION_KEYS.setdefault(section, {})[key] = checker
 
 
-_POS = Number(lo=0.0, lo_open=True)
-_NONNEG = Number(lo=0.0)
-_VEC = Vector(scalar=False)
-
 def _refused(problem: str) -> Callable:
     """The checker of a key that a kind's dataclass has but the kind does not use."""
     def check(v: Any):
@@ -445,40 +481,16 @@ def _refused(problem: str) -> Callable:
     return check
 
 
-#: the largest formation a scenario may describe (issue 10 runs 2000 arms)
-MAX_ARMS = 100_000
-
-#: section -> key -> checker. The plain sections list every key; the component
-#: sections only refine (the rest comes from the parameter dataclass's fields).
+#: section -> key -> checker: refinements, for scenario files, of the checks the
+#: declarations give (every key of every section is declared, mmctl._params)
 SECTION_KEYS: dict[str, dict[str, Callable]] = {
-    "formation": {
-        "arms": ListOf(Text(nonempty=True), min_len=1, max_len=MAX_ARMS, noun="arms",
-                       desc="a list of arm names (Table-2 names, URDF paths, robot names)"),
-        "base_poses": ListOf(ListOf(Number(), length=6, noun="numbers",
-                                    desc="[x, y, z, roll, pitch, yaw] (6 numbers)"),
-                             min_len=1, max_len=MAX_ARMS, noun="poses",
-                             desc="a list of [x, y, z, roll, pitch, yaw] poses"),
-        "gravity": None,            # Choice(GRAVITY_MODES), set by scenario.py
-        "paper_gravity": _VEC,
-        "locked_joints": ListOf(Text(nonempty=True), noun="joint names",
-                                desc="a list of joint names"),
-        "spacing": _POS,
-    },
-    "graph": {
-        "edges": ListOf(ListOf(Integer(lo=1, what="a follower number (an integer >= 1)"),
-                               length=2, noun="numbers",
-                               desc="a pair [from, to] of follower numbers"),
-                        max_len=1_000_000, noun="edges",
-                        desc="a list of [from, to] pairs of follower numbers"),
-        "pinned": IndexList("follower", min_len=1),
-    },
-    # component sections (declared parameters, mmctl._params): refinements only
     # the identifier-actor-critic has no IRL window and no replay (A-12): refused, not ignored
     "learner.identifier_actor_critic": {k: _refused(f"the identifier-actor-critic has no "
                                                     f"{what} (A-12), so {k} would be ignored; "
                                                     f"remove it or move it to [learner.cnnodp]")
                                         for k, what in (("Tw", "IRL window"), ("L", "replay"))},
-    "surface.case3": {"eps": _POS},     # a scenario asks eps > 0 (the class allows 0, k9 >= 1)
+    # a scenario asks eps > 0 (the class allows 0, k9 >= 1)
+    "surface.case3": {"eps": Number(lo=0.0, lo_open=True)},
 }
 
 #: the [learner] keys that are no learner's parameters (``basis``, ``effort``: the
