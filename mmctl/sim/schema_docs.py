@@ -36,8 +36,9 @@ def component_sections() -> list[tuple[str, str, type]]:
     from ..control.faults import FaultParams
     from .scenario import SECTIONS
     out = []
-    for name in ("simulation", "leader", "initial", "disturbance", "feedforward", "plant",
-                 "observer", "qppc", "compensation", "actuators", "disturbance_observer"):
+    for name in ("simulation", "formation", "graph", "leader", "initial", "disturbance",
+                 "feedforward", "plant", "observer", "qppc", "compensation", "actuators",
+                 "disturbance_observer"):
         out.append((f"`[{name}]`", name, SECTIONS[name]))
     for comp in ("surface", "learner"):
         registry = COMPONENTS[comp][0]
@@ -74,6 +75,8 @@ def param_rows(title: str, section: str, cls, *more: str) -> list[str]:
         default = "unset" if p.default is None else sc.toml_repr(p.default)
         if p.kind == "selection" and p.default is None:
             default = '"all"'
+        if p.required:
+            default = "**required**"
         rows.append(f"| {_cell(title) if k == 0 else ''} | `{p.name}` | {_cell(default)} | "
                     f"{_cell(p.unit)} | {_cell(accepted)} | {_cell(p.doc)} |")
     return rows
