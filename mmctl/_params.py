@@ -226,10 +226,9 @@ class Pairs:
     def holds(self, x: Any) -> bool:
         if not (isinstance(x, (tuple, list)) and _sized(self, x)):
             return False
-        pairs = [tuple(r) for r in x if isinstance(r, (tuple, list))]
-        return len(pairs) == len(x) and len(set(pairs)) == len(pairs) and all(
-            len(r) == 2 and r[0] != r[1] and all(_is_int(v) and v >= 1 for v in r)
-            for r in pairs)
+        ok = all(isinstance(r, (tuple, list)) and len(r) == 2 and r[0] != r[1] and
+                 all(_is_int(v) and v >= 1 for v in r) for r in x)
+        return ok and len({tuple(r) for r in x}) == len(x)
 
     def stored(self, x):
         return tuple(tuple(int(v) for v in r) for r in x)
