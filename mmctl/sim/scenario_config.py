@@ -127,7 +127,8 @@ class GraphConfig(Params):
     follower is checked at load (:func:`mmctl.sim.scenario_checks.check_cross`)."""
     edges: tuple[tuple[int, int], ...] = param(
         (), check=Pairs("follower", max_len=MAX_EDGES),
-        doc="follower to receives follower from (each pair once, from ≠ to)")
+        doc="[from, to]: follower to receives from follower from (each pair once, "
+            "from ≠ to)")
     pinned: tuple[int, ...] = param(
         (), check=Selection("follower", words=()), required=True,
         doc="the followers that receive the leader; the leader must reach every follower")
