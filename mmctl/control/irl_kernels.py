@@ -80,7 +80,8 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
     """Record (t, σ, N(σ, τ), φ) in the IRL window ring buffer (eq. 34) and, once the
     window is full, its residual data (∫, Δσ, Δφ) and the FIFO replay stack (eq. 35).
 
-    ``ring`` (2+K, cap, m): σ, N = Qσ² + Rτ², φ_k per sample (joints contiguous); ``wd`` (1+L, 4+K, m):
+    ``ring`` (2+K, cap, mp): σ, N = Qσ² + Rτ², φ_k per sample (joints contiguous, m of
+    them padded to mp = :func:`padded_joints` (m) with zeros); ``wd`` (1+L, 4+K, mp):
     row 0 the window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ), rows 1.. the replay samples
     (∫_l, Δσ_l, p_l, (1 + Δφ_lᵀΔφ_l)², Δφ_l); ``ist``/``fst`` the integer / float
     state (layouts IW_*, FW_*; fst holds the
