@@ -127,3 +127,33 @@ def test_window_integral_is_the_discounted_trapezoid_of_the_samples():
     I, _, _ = lr.window_data
     np.testing.assert_allclose(I, expect, rtol=1e-13)
     assert math.isfinite(float(I.sum())) and np.all(I > 0)
+
+
+@pytest.mark.parametrize("k0", [0, 63_900, 127_950, 255_980])
+def test_window_weights_are_the_exp_of_each_offset_across_binades(k0):
+    """The window's weights, kept from step to step per sample age (irl_record's
+    cache), equal math.exp(−w (t_i − t1)) of that step's offsets bit for bit, also as
+    t = k dt crosses a power of two (0.064 .. 0.256 s, 64 s, 128 s, 256 s), where the
+    offsets change in their last bits; and a reset empties the cache."""
+    from mmctl.control import irl_kernels as irl
+    m, K, cap, w, dt = 3, 2, 21, 0.7, 1e-3
+    ring, wd, ist, fst = irl.new_window_state(m, K, cap, 4, True, dt, 1e-6 * dt, w, 1.0,
+                                              1.0, 1.0, 5 * dt)
+    rng = np.random.default_rng(k0)
+    times, wts0 = fst[irl.FW_SIZE:irl.FW_SIZE + cap], irl.FW_SIZE + cap
+    checked = 0
+    for k in range(k0, k0 + 400):
+        irl.irl_record(k * dt, rng.normal(size=m), rng.normal(size=m),
+                       rng.normal(size=(m, K)), ring, wd, ist, fst)
+        if ist[irl.IW_COUNT] < cap:
+            continue
+        o = (ist[irl.IW_HEAD] + 1) % cap
+        order = [(o + i) % cap for i in range(cap)]
+        expect = [math.exp(-w * (times[i] - times[o])) for i in order]
+        assert fst[wts0:wts0 + cap].tolist() == expect, k
+        checked += 1
+    assert checked == 400 - cap + 1
+    c0 = fst.size - 4 * cap                              # the cache: then emptied by reset
+    assert np.isfinite(fst[c0:c0 + cap]).all()
+    irl.irl_reset(ist, fst, wd)
+    assert np.isnan(fst[c0:c0 + cap]).all() and np.isnan(fst[c0 + 2 * cap:c0 + 3 * cap]).all()

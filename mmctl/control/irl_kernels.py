@@ -46,7 +46,7 @@ IW_SIZE = _IW.size
 _FW = Layout("IRL window float", ("dt", "tol", "w", "lam", "Q", "R", "period", "r_last_t"))
 FW_DT, FW_TOL, FW_W, FW_LAM, FW_Q, FW_R, FW_PERIOD, FW_RLAST = _FW(
     "dt", "tol", "w", "lam", "Q", "R", "period", "r_last_t")
-FW_SIZE = _FW.size              # then cap sample times, cap weights, 2 m scratch
+FW_SIZE = _FW.size              # then cap sample times, cap weights, scratch, the weight cache
 # fields of the window data wd[row, :, j] (joints contiguous, so that the kernels' loops
 # over joints vectorise): ∫, Δσ, residual p, (1 + ΔφᵀΔφ)², Δφ (K)
 WD_I, WD_DSIG, WD_P, WD_NORM, WD_DPHI = Layout(
@@ -57,13 +57,21 @@ FW = {name: getattr(_FW, name) for name in _FW.names}
 
 @njit
 def irl_reset_window(ist, fst, wd):
-    """Forget the sampled window (not the replay stack)."""
+    """Forget the sampled window (not the replay stack) and empty the weights' cache
+    (it holds only exact values, but emptied, a run's state depends on the run alone)."""
     ist[IW_COUNT] = 0
     ist[IW_HEAD] = -1
     ist[IW_READY] = 0
     for c in range(wd.shape[1]):
         for j in range(wd.shape[2]):
             wd[0, c, j] = 0.0
+    cap = ist[IW_CAP]
+    c0 = FW_SIZE + 2 * cap + (2 + 2 * ist[IW_K]) * wd.shape[2]
+    for i in range(cap):
+        fst[c0 + i] = math.nan
+        fst[c0 + cap + i] = 0.0
+        fst[c0 + 2 * cap + i] = math.nan
+        fst[c0 + 3 * cap + i] = 0.0
 
 
 @njit
@@ -128,9 +136,25 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
     t1 = fst[FW_SIZE + o]
     w = fst[FW_W]
     wts = FW_SIZE + cap
+    # the weights e^{−w (t_i − t1)}, each offset's two last (offset, weight) pairs kept: the
+    # offset of a sample i places older is one of the (at most) two floats next to i dt
+    # while t stays in one binade, so the exp is evaluated only when t crosses a power
+    # of two (the same exp of the same offset: the same weight, bit for bit)
+    c0 = FW_SIZE + 2 * cap + (2 + 2 * K) * mp
     idx = o                                          # ring indices without a modulo
     for i in range(cap):
-        fst[wts + i] = math.exp(-w * (fst[FW_SIZE + idx] - t1))
+        d = fst[FW_SIZE + idx] - t1
+        if d == fst[c0 + i]:
+            wv = fst[c0 + cap + i]
+        elif d == fst[c0 + 2 * cap + i]:
+            wv = fst[c0 + 3 * cap + i]
+        else:
+            wv = math.exp(-w * d)
+            fst[c0 + 2 * cap + i] = fst[c0 + i]
+            fst[c0 + 3 * cap + i] = fst[c0 + cap + i]
+            fst[c0 + i] = d
+            fst[c0 + cap + i] = wv
+        fst[wts + i] = wv
         idx += 1
         if idx == cap:
             idx = 0
@@ -302,8 +326,10 @@ def new_window_state(m: int, K: int, cap: int, L: int, store: bool, dt: float, t
     ist = np.zeros(IW_SIZE, dtype=np.int64)
     ist[IW_CAP], ist[IW_L], ist[IW_K] = cap, L, K
     ist[IW_STORE] = int(bool(store) and L > 0 and period is not None)
-    fst = np.zeros(FW_SIZE + 2 * cap + (2 + 2 * K) * mp)  # + scratch (irl_record,
-    # learner_update: mp window integrals and products, then 2 mp + 2 K mp)
+    c0 = FW_SIZE + 2 * cap + (2 + 2 * K) * mp
+    fst = np.zeros(c0 + 4 * cap)     # + scratch (irl_record, learner_update: mp window
+    # integrals and products, then 2 mp + 2 K mp), then the weights' cache (irl_record:
+    # 2 x (cap offsets, cap weights); irl_reset empties it: nan offsets)
     fst[FW_DT], fst[FW_TOL], fst[FW_W], fst[FW_LAM] = dt, tol, w, lam
     fst[FW_Q], fst[FW_R] = Q, R
     fst[FW_PERIOD] = -1.0 if period is None else float(period)
