@@ -263,10 +263,15 @@ def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, 
         dk = wd[0, D + k]
         for j in range(mp):
             al[j] += tk[j] * dk[j]
+    # (p formed in the scratch, then stored: a loop that stores into wd while it reads
+    # wd does not vectorise, the compiler cannot tell the rows apart)
     for j in range(mp):
-        p = wd[0, WD_I, j] + wd[0, WD_DSIG, j] + al[j]
-        wd[0, WD_P, j] = p
-        ratio[j] = p / wd[0, WD_NORM, j]
+        ratio[j] = wd[0, WD_I, j] + wd[0, WD_DSIG, j] + al[j]
+    pw = wd[0, WD_P]
+    for j in range(mp):
+        pw[j] = ratio[j]
+    for j in range(mp):
+        ratio[j] = ratio[j] / wd[0, WD_NORM, j]
     if kind == LEARN_ACTOR_CRITIC:
         for j in range(m):
             for k in range(K):
@@ -292,9 +297,12 @@ def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, 
             for j in range(mp):
                 al[j] += dk[j] * tk[j]
         for j in range(mp):
-            pl = wd[r, WD_I, j] + wd[r, WD_DSIG, j] + al[j]
-            wd[r, WD_P, j] = pl
-            al[j] = pl / wd[r, WD_NORM, j]
+            al[j] = wd[r, WD_I, j] + wd[r, WD_DSIG, j] + al[j]
+        pw = wd[r, WD_P]
+        for j in range(mp):
+            pw[j] = al[j]
+        for j in range(mp):
+            al[j] = al[j] / wd[r, WD_NORM, j]
         for k in range(K):
             dk = wd[r, D + k]
             ak = acc[k]
