@@ -261,3 +261,22 @@ def test_controller_over_a_simulator_plant_matches_simulate(kind):
     assert err <= 1e-9, f"{kind}: max |q - simulate q| = {err:.3g} rad"
     assert np.abs(np.array(taus) - res.traj["tau_cmd"][:-1]).max() <= \
         1e-9 * max(1.0, np.abs(taus).max())
+
+
+@pytest.mark.parametrize("form", [
+    lambda a: np.asfortranarray(a),                      # F order: copied, not misread
+    lambda a: np.repeat(a, 2, axis=1)[:, ::2],           # a strided view
+    lambda a: a.astype(np.float32).astype(np.float64).tolist(),   # a nested list
+    lambda a: a.astype(np.dtype(">f8")),                 # an equal but other dtype
+])
+def test_update_reads_every_array_form_as_the_plain_float64_array(form):
+    """The update's fast path (a C-contiguous float64 (n, N) array, read as a view) and
+    its checked path (anything else, converted) give the same torques bit for bit."""
+    scen = load_scenario("paper")
+    a, b = Controller(scen), Controller(scen)
+    q, dq = a.initial_state()
+    q = np.ascontiguousarray(q + 0.01 * np.arange(q.size).reshape(q.shape))
+    q = np.asarray(np.asarray(q, dtype=np.float32), dtype=np.float64)   # lists: exact
+    for k in range(3):
+        t = k * a.dt
+        np.testing.assert_array_equal(a.update(t, form(q), form(dq)), b.update(t, q, dq))

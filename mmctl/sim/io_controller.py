@@ -201,8 +201,15 @@ class Controller:
         if self._status not in ("ready", "ok"):
             raise SimulationError(f"Controller.update: the controller stopped ({self._status}); "
                                   f"call reset() first")
-        qf = self._flat("q", q)
-        dqf = self._flat("dq", dq)
+        shape = self._shape
+        if type(q) is np.ndarray and type(dq) is np.ndarray and q.dtype is _F64 \
+                and dq.dtype is _F64 and q.shape == shape and dq.shape == shape \
+                and q.flags.c_contiguous and dq.flags.c_contiguous:     # the common case
+            qf = q.reshape(-1)
+            dqf = dq.reshape(-1)
+        else:
+            qf = self._flat("q", q)
+            dqf = self._flat("dq", dq)
         k = self._k + 1
         dt = self.dt
         try:
