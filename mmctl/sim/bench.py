@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .engine import System, simulate
+from .system import stacked_aba_minv
 from .network import sensors_exact
 from .scenario import Scenario
 
@@ -67,7 +68,7 @@ def floor_loop(system: System, steps: int) -> tuple[float, float]:
     ff = system.feedforward
     dynamic_ff = ff.active and not ff.is_constant(dyn)
     n, N = system.n, system.N
-    step = dyn.aba_minv
+    step = stacked_aba_minv(dyn)                        # the engine's own call
     sen = system.scenario.sensors
     if sen is not None and not sensors_exact(sen):      # M⁻¹ at q_m, then ABA at q
         def step(q, dq, tau):
