@@ -86,9 +86,12 @@ def test_toy_declaration_gives_check_schema_packing_slot_dump_and_docs_row():
 
 
 # --------------------------------------------------------- the package's components
+#: the sections whose parameters are packed for a kernel (their own slots)
+_PACKED = ("observer", "qppc", "compensation", "actuators", "disturbance_observer")
+
+
 def _declared_classes():
-    out = {name: SECTIONS[name] for name in ("observer", "qppc", "compensation", "actuators",
-                                               "disturbance_observer")}
+    out = {name: SECTIONS[name] for name in _PACKED}
     out.update({f"surface.{k}": c for k, c in SURFACE_PARAMS.items()})
     out.update({f"learner.{k}": c for k, c in LEARNER_PARAMS.items() if k != "none"})
     return out
@@ -97,14 +100,18 @@ def _declared_classes():
 CLASSES = _declared_classes()
 
 
-@pytest.mark.parametrize("section", sorted(CLASSES))
+@pytest.mark.parametrize("section", sorted(set(CLASSES) | set(SECTIONS)))
 def test_every_scenario_parameter_is_declared_with_a_doc(section):
-    cls = CLASSES[section]
+    """Every key of every section (the plain ones too: [formation], [graph], ...) and of
+    every surface and learner kind is declared with a doc; a kernel's parameters pack
+    into exactly its slots."""
+    cls = CLASSES.get(section) or SECTIONS[section]
     decl = {p.name: p for p in declared(cls)}
     for f in dataclasses.fields(cls):
         assert f.name in decl, f"{cls.__name__}.{f.name} has no param(...) declaration"
         assert decl[f.name].doc, f"{cls.__name__}.{f.name} has no doc"
-    assert len(pack_params(cls())) == slots(cls).size
+    if section in CLASSES:
+        assert len(pack_params(cls())) == slots(cls).size
 
 
 def _perturbed(p, value):

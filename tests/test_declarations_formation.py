@@ -138,15 +138,6 @@ def test_the_file_check_accepts_what_the_declaration_holds(section, key):
 
 
 # ------------------------------------------------------- the package's two sections
-@pytest.mark.parametrize("section", sorted(SECTIONS))
-def test_every_section_key_is_declared_with_a_doc(section):
-    cls = SECTIONS[section]
-    decl = {p.name: p for p in declared(cls)}
-    for f in dataclasses.fields(cls):
-        assert f.name in decl, f"{cls.__name__}.{f.name} has no param(...) declaration"
-        assert decl[f.name].doc, f"{cls.__name__}.{f.name} has no doc"
-
-
 def test_formation_and_graph_checks_come_from_the_declarations():
     assert "formation" not in sc.SECTION_KEYS and "graph" not in sc.SECTION_KEYS
     for section in ("formation", "graph"):
