@@ -137,6 +137,8 @@ class FaultCompensator:
         m = g1.size
         out = np.empty((2, m))
         z = np.zeros(m)
+        # every argument given (nu, dz unused here): a call that leaves numba's defaults
+        # out misses its C dispatcher and re-resolves the types each time (~3 ms a call)
         _k.compensation_eval(_k.COMP_PROJECT, z, z, z, z, flat(g1, g1.shape), flat(g2, g2.shape),
-                             0.0, 0.0, 0.0, 0.0, out)
+                             0.0, 0.0, 0.0, 0.0, out, np.inf, 0.0)
         return out[0].reshape(g1.shape), out[1].reshape(g2.shape)
