@@ -157,21 +157,40 @@ def test_a_set_that_breaks_another_key_names_the_file_and_the_options():
 
 
 def _mmctl(*args, cwd=None):
+    """``python -m mmctl ARGS``: the console entry point, in a fresh process."""
     return subprocess.run([sys.executable, "-m", "mmctl", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=300)
 
 
-@pytest.mark.parametrize("cmd", [
-    ("run", "any-arm", "--set", "qppc.Ta=abc"),
-    ("robustness", "--arms", "ur5", "--set", "qppc.Ta=abc"),
-])
-def test_cli_bad_set_exits_2_before_any_work(tmp_path, cmd):
+def _mmctl_here(capsys, *args):
+    """``mmctl ARGS`` through ``mmctl.cli.main`` in this process (argparse's exits
+    caught): (exit code, stdout, stderr). The same parser and commands as the entry
+    point (``mmctl/__main__.py`` is ``sys.exit(main())``) without the ~4 s a fresh
+    interpreter takes to import them; each contract below keeps one ``_mmctl`` case."""
+    from mmctl.cli import main
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("cmd, fresh", [
+    (("run", "any-arm", "--set", "qppc.Ta=abc"), True),
+    (("robustness", "--arms", "ur5", "--set", "qppc.Ta=abc"), False),
+], ids=["run", "robustness"])
+def test_cli_bad_set_exits_2_before_any_work(tmp_path, capsys, cmd, fresh):
     out = tmp_path / "out"
-    p = _mmctl(*cmd, "--out", str(out))
-    assert p.returncode == 2, p.stderr
-    lines = p.stderr.strip().splitlines()
+    if fresh:
+        p = _mmctl(*cmd, "--out", str(out))
+        code, err = p.returncode, p.stderr
+    else:
+        code, _, err = _mmctl_here(capsys, *cmd, "--out", str(out))
+    assert code == 2, err
+    lines = err.strip().splitlines()
     assert len(lines) == 1 and '--set qppc.Ta=abc: [qppc] Ta = "abc"' in lines[0]
-    assert not out.exists() and "Traceback" not in p.stderr
+    assert not out.exists() and "Traceback" not in err
 
 
 def test_cli_sweep_set_applies_to_the_base_scenario(tmp_path):
@@ -189,25 +208,34 @@ def test_cli_sweep_set_applies_to_the_base_scenario(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-def test_cli_scenarios_lists_every_shipped_scenario_with_its_description():
-    p = _mmctl("scenarios")
+def test_cli_scenarios_lists_every_shipped_scenario_with_its_description(capsys):
+    p = _mmctl("scenarios")              # the entry point (the descriptions are UTF-8)
     assert p.returncode == 0, p.stderr
     for name in BUILTIN:
         desc = tomllib.loads(builtin_path(name).read_text())["description"]
         assert desc
         assert any(line.split()[0] == name and desc in line for line in p.stdout.splitlines())
-    one = _mmctl("scenarios", "any-arm")
-    assert one.returncode == 0 and one.stdout == builtin_path("any-arm").read_text()
-    bad = _mmctl("scenarios", "nope")
-    assert bad.returncode == 2 and "unknown scenario 'nope'" in bad.stderr
+    code, out, _ = _mmctl_here(capsys, "scenarios", "any-arm")
+    assert code == 0 and out == builtin_path("any-arm").read_text()
+    code, _, err = _mmctl_here(capsys, "scenarios", "nope")
+    assert code == 2 and "unknown scenario 'nope'" in err
 
 
 @pytest.mark.parametrize("cmd", ["run", "robustness", "sweep", "compare", "bench", "scenarios"])
-def test_every_help_that_takes_a_scenario_lists_the_shipped_ones(cmd):
-    p = _mmctl(cmd, "--help")
-    assert p.returncode == 0
-    flat = " ".join(p.stdout.split())
-    assert all(name in flat for name in BUILTIN), (cmd, p.stdout)
+def test_every_help_that_takes_a_scenario_lists_the_shipped_ones(cmd, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "80")  # argparse wraps to the terminal's width
+    code, out, _ = _mmctl_here(capsys, cmd, "--help")
+    assert code == 0
+    flat = " ".join(out.split())
+    assert all(name in flat for name in BUILTIN), (cmd, out)
+
+
+def test_the_entry_points_help_is_the_in_process_help(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "80")  # both sides: the child inherits it
+    p = _mmctl("run", "--help")
+    assert p.returncode == 0, p.stderr
+    code, out, _ = _mmctl_here(capsys, "run", "--help")
+    assert code == 0 and p.stdout == out
 
 
 def test_the_run_records_the_resolved_scenario_and_it_reloads_to_the_same(tmp_path):
