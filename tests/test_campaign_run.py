@@ -94,10 +94,19 @@ def assert_same_integrals(m: dict, ref: dict) -> None:
         assert m["per_joint"][key] == pytest.approx(ref_v, rel=1e-12), key
 
 
-def test_sweep_rows_equal_direct_runs(tmp_path, client):
-    camp = Campaign.load(write(tmp_path, SWEEP))
-    out = tmp_path / "out"
-    df = camp.run(client, out_dir=out, progress=False)
+@pytest.fixture(scope="module")
+def embedded_sweep(tmp_path_factory, client):
+    """SWEEP run once on the embedded cluster, figures included: (campaign, folder,
+    table). The oracle test checks it row by row and resumes it in its folder; the
+    external-scheduler test compares its own table with this one."""
+    d = tmp_path_factory.mktemp("sweep")
+    camp = Campaign.load(write(d, SWEEP))
+    out = d / "out"
+    return camp, out, camp.run(client, out_dir=out, progress=False)
+
+
+def test_sweep_rows_equal_direct_runs(embedded_sweep, client):
+    camp, out, df = embedded_sweep
     assert len(df) == len(camp) == 4
     assert list(df.columns[:6]) == ["run_id", "learner.lam", "initial.q[0]", "initial.q[1]",
                                     "initial.q#draw", "status"]
@@ -136,16 +145,18 @@ def test_sweep_rows_equal_direct_runs(tmp_path, client):
         assert (out / f).is_file(), f
     assert "4 runs**: 4 ok" in (out / "report.md").read_text()
 
-    # resume: the same campaign into the same folder runs nothing
+    # resume: the same campaign into the same folder runs nothing (without the figures:
+    # they are drawn from the table alone, which is asserted equal; figures on a resumed
+    # table: test_cli_sweep_in_process)
     stamp = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/metrics.json")}
-    again = camp.run(client, out_dir=out, progress=False)
+    again = camp.run(client, out_dir=out, progress=False, plots=False)
     assert camp.last_summary["skipped"] == 4 and camp.last_summary["ran"] == 0
     pd.testing.assert_frame_equal(again.drop(columns=VOLATILE), df.drop(columns=VOLATILE))
     assert {p: p.stat().st_mtime_ns for p in stamp} == stamp
     # an interrupted run (no COMPLETE marker) is run again, and only it
     victim = camp.spec.runs[2].run_id
     (out / "runs" / victim / "COMPLETE").unlink()
-    third = camp.run(client, out_dir=out, progress=False)
+    third = camp.run(client, out_dir=out, progress=False, plots=False)
     assert camp.last_summary["skipped"] == 3 and camp.last_summary["ran"] == 1
     assert (out / "runs" / victim / "COMPLETE").is_file()
     pd.testing.assert_frame_equal(third.drop(columns=VOLATILE), df.drop(columns=VOLATILE))
@@ -300,10 +311,11 @@ def external(tmp_path_factory):
                 p.wait()
 
 
-def test_external_scheduler_gives_the_embedded_table(tmp_path, client, external):
+def test_external_scheduler_gives_the_embedded_table(tmp_path, embedded_sweep, external):
     camp = Campaign.load(write(tmp_path, SWEEP))
-    emb = camp.run(client, out_dir=tmp_path / "emb", progress=False)
-    ext = camp.run(scheduler=external["address"], out_dir=tmp_path / "ext", progress=False)
+    _, _, emb = embedded_sweep                  # the same campaign on the embedded cluster
+    ext = camp.run(scheduler=external["address"], out_dir=tmp_path / "ext", progress=False,
+                   plots=False)                 # only the table is compared
     assert camp.last_summary["ran"] == 4
     pd.testing.assert_frame_equal(ext.drop(columns=VOLATILE), emb.drop(columns=VOLATILE))
     pids = {int(w.rsplit(":", 1)[1]) for w in ext["worker"]}
