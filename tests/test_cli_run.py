@@ -1,4 +1,5 @@
-"""`mmctl run` and `mmctl bench` end to end, through the real console entry point."""
+"""`mmctl run` and `mmctl bench` end to end, through the real console entry point (two more
+of bench's refusals through `mmctl.cli.main`, the function the entry point calls)."""
 from __future__ import annotations
 
 import json
@@ -63,7 +64,19 @@ def test_bench_json_has_the_documented_keys():
     assert r["arms"] == 9 and r["threads"] == 1
     assert r["us_per_arm_step"] == pytest.approx(1e6 * r["engine_wall_s"] / r["steps"] / 9)
     assert r["steps"] == 300 and r["engine_wall_s"] > 0 and r["floor_wall_s"] > 0
-    for bad in (["--arms", "0"], ["--arms", "-3"], ["--threads", "0"]):
-        q = mmctl("bench", "--duration", "0.1", *bad)
-        assert q.returncode == 2 and len(q.stderr.strip().splitlines()) == 1, q.stderr
+    q = mmctl("bench", "--duration", "0.1", "--arms", "0")
+    assert q.returncode == 2 and len(q.stderr.strip().splitlines()) == 1, q.stderr
     assert abs(r["ratio"] - r["engine_wall_s"] / r["floor_wall_s"]) < 1e-9
+
+
+@pytest.mark.parametrize("bad", [["--arms", "-3"], ["--threads", "0"]])
+def test_bench_refuses_other_bad_counts_in_one_line(bad, capfd):
+    """The other refusals of the test above through ``mmctl.cli.main`` in this process
+    (what ``python -m mmctl`` calls; ~4 s of imports less each): exit 2, one line."""
+    from mmctl.cli import main
+    try:
+        code = main(["bench", "--duration", "0.1", *bad])
+    except SystemExit as exc:        # argparse's usage errors
+        code = exc.code
+    err = capfd.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err

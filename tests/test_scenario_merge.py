@@ -162,7 +162,7 @@ def _mmctl(*args, cwd=None):
                           text=True, cwd=cwd, timeout=300)
 
 
-def _mmctl_here(capsys, *args):
+def _mmctl_here(capfd, *args):
     """``mmctl ARGS`` through ``mmctl.cli.main`` in this process (argparse's exits
     caught): (exit code, stdout, stderr). The same parser and commands as the entry
     point (``mmctl/__main__.py`` is ``sys.exit(main())``) without the ~4 s a fresh
@@ -172,7 +172,7 @@ def _mmctl_here(capsys, *args):
         code = main(list(args))
     except SystemExit as exc:
         code = exc.code
-    out, err = capsys.readouterr()
+    out, err = capfd.readouterr()
     return code, out, err
 
 
@@ -180,13 +180,13 @@ def _mmctl_here(capsys, *args):
     (("run", "any-arm", "--set", "qppc.Ta=abc"), True),
     (("robustness", "--arms", "ur5", "--set", "qppc.Ta=abc"), False),
 ], ids=["run", "robustness"])
-def test_cli_bad_set_exits_2_before_any_work(tmp_path, capsys, cmd, fresh):
+def test_cli_bad_set_exits_2_before_any_work(tmp_path, capfd, cmd, fresh):
     out = tmp_path / "out"
     if fresh:
         p = _mmctl(*cmd, "--out", str(out))
         code, err = p.returncode, p.stderr
     else:
-        code, _, err = _mmctl_here(capsys, *cmd, "--out", str(out))
+        code, _, err = _mmctl_here(capfd, *cmd, "--out", str(out))
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and '--set qppc.Ta=abc: [qppc] Ta = "abc"' in lines[0]
@@ -208,33 +208,33 @@ def test_cli_sweep_set_applies_to_the_base_scenario(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-def test_cli_scenarios_lists_every_shipped_scenario_with_its_description(capsys):
+def test_cli_scenarios_lists_every_shipped_scenario_with_its_description(capfd):
     p = _mmctl("scenarios")              # the entry point (the descriptions are UTF-8)
     assert p.returncode == 0, p.stderr
     for name in BUILTIN:
         desc = tomllib.loads(builtin_path(name).read_text())["description"]
         assert desc
         assert any(line.split()[0] == name and desc in line for line in p.stdout.splitlines())
-    code, out, _ = _mmctl_here(capsys, "scenarios", "any-arm")
+    code, out, _ = _mmctl_here(capfd, "scenarios", "any-arm")
     assert code == 0 and out == builtin_path("any-arm").read_text()
-    code, _, err = _mmctl_here(capsys, "scenarios", "nope")
+    code, _, err = _mmctl_here(capfd, "scenarios", "nope")
     assert code == 2 and "unknown scenario 'nope'" in err
 
 
 @pytest.mark.parametrize("cmd", ["run", "robustness", "sweep", "compare", "bench", "scenarios"])
-def test_every_help_that_takes_a_scenario_lists_the_shipped_ones(cmd, capsys, monkeypatch):
+def test_every_help_that_takes_a_scenario_lists_the_shipped_ones(cmd, capfd, monkeypatch):
     monkeypatch.setenv("COLUMNS", "80")  # argparse wraps to the terminal's width
-    code, out, _ = _mmctl_here(capsys, cmd, "--help")
+    code, out, _ = _mmctl_here(capfd, cmd, "--help")
     assert code == 0
     flat = " ".join(out.split())
     assert all(name in flat for name in BUILTIN), (cmd, out)
 
 
-def test_the_entry_points_help_is_the_in_process_help(capsys, monkeypatch):
+def test_the_entry_points_help_is_the_in_process_help(capfd, monkeypatch):
     monkeypatch.setenv("COLUMNS", "80")  # both sides: the child inherits it
     p = _mmctl("run", "--help")
     assert p.returncode == 0, p.stderr
-    code, out, _ = _mmctl_here(capsys, "run", "--help")
+    code, out, _ = _mmctl_here(capfd, "run", "--help")
     assert code == 0 and p.stdout == out
 
 
