@@ -17,8 +17,21 @@ pytest.importorskip("mujoco")
 pytest.importorskip("pydrake")
 
 
+_ENGINE_RUNS: dict = {}
+
+
+def _engine_run(scen, duration):
+    """mmctl's own engine on ``scen`` (the oracle side), once per scenario and horizon
+    in this module: the ur5 formation and the paper run are the oracle of both MuJoCo
+    and Drake (a result is only read)."""
+    key = (repr(scen), duration)
+    if key not in _ENGINE_RUNS:
+        _ENGINE_RUNS[key] = simulate(scen, duration=duration)
+    return _ENGINE_RUNS[key]
+
+
 def _gap(scen, engine, duration, **plant):
-    a = simulate(scen, duration=duration)
+    a = _engine_run(scen, duration)
     b = simulate(scen.with_overrides({"plant": {"engine": engine, **plant}}), duration=duration)
     assert a.status == "ok" and b.status == "ok", (a.status, b.status)
     assert b.meta["plant"]["engine"] == engine
