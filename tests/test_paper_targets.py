@@ -1,7 +1,9 @@
-"""The paper scenario, full 350 s horizon, against the targets of docs/reproduction.md.
+"""The paper scenario, full 350 s horizon, against the targets of docs/reproduction.md,
+and against its recorded metrics (the regression contract of tests/test_regression.py).
 
 With the numba fast path the full run takes ~5 s, so this is part of the default
-suite: a change that breaks the defended reading fails here.
+suite: a change that breaks the defended reading fails here. The one run serves both
+(in one file: pytest-xdist's --dist loadfile keeps a file on one worker).
 """
 from __future__ import annotations
 
@@ -12,13 +14,28 @@ from mmctl.analysis.metrics import compute_metrics
 from mmctl.sim.engine import simulate
 from mmctl.sim.scenario import load_scenario
 
+from test_regression import BASELINE, assert_matches_the_record
+
 
 @pytest.fixture(scope="module")
-def paper_run():
+def paper_scenario_run():
     scen = load_scenario("paper")
     res = simulate(scen, progress=False)
     m = compute_metrics(res.traj, res.meta, Ta=scen.qppc.Ta, integrals=res.integrals)
+    return scen, res, m
+
+
+@pytest.fixture(scope="module")
+def paper_run(paper_scenario_run):
+    _, res, m = paper_scenario_run
     return res, m
+
+
+def test_paper_run_matches_the_recorded_metrics(paper_scenario_run):
+    """tests/test_regression.py's contract on this run: every recorded metric of
+    ``BASELINE["paper"]`` within 1e-9 relative (the metrics recomputed by the contract)."""
+    scen, res, _ = paper_scenario_run
+    assert_matches_the_record(res, scen, BASELINE["paper"])
 
 
 def test_full_paper_run_finishes_inside_the_envelope(paper_run):

@@ -11,7 +11,10 @@ generic and fused, agreed to 4e-14 then), by tolerance:
   moved a literal run's IAE from 1.28e223 to 1.27e212 by writing products instead of
   ``pow``), which no tolerance should hold against a run that stops where it did.
 
-A run that reached its end then and stops now (or the reverse) fails."""
+A run that reached its end then and stops now (or the reverse) fails.
+
+The paper run's check is in tests/test_paper_targets.py (the same contract, on the one
+full run that file's targets use); the compare runs' are here (``slow``)."""
 from __future__ import annotations
 
 import json
@@ -136,10 +139,8 @@ def assert_matches_the_record(res, scen, recorded: dict) -> None:
             f"\nnow:      {res.status}\nrecorded: {recorded['status']}"
 
 
-def test_paper_run_matches_the_recorded_metrics():
-    scen = load_scenario("paper")
-    res = simulate(scen, progress=False)
-    assert_matches_the_record(res, scen, BASELINE["paper"])
+# the 350 s paper run against BASELINE["paper"]: test_paper_targets.py, on the run its
+# targets are checked on (test_paper_run_matches_the_recorded_metrics)
 
 
 STRATEGY_OVERRIDES = {
