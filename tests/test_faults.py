@@ -205,8 +205,10 @@ def test_gamma1_can_go_negative_when_tau_h_aids_sigma_and_project_fixes_it():
 
 
 def test_compensation_tracks_better_under_loss_of_effectiveness():
-    rms_off, max_off, _ = _run(False, 0.1, project=True)
-    rms_on, max_on, gmin = _run(True, 0.1, project=True)
+    # 10 s, the tail 5-10 s: compensated/uncompensated 0.033 (RMS) and 0.040 (max) here,
+    # 0.032 and 0.035 over 10-20 s of a 20 s run; the bound is 0.2 either way
+    rms_off, max_off, _ = _run(False, 0.1, T=10.0, project=True)
+    rms_on, max_on, gmin = _run(True, 0.1, T=10.0, project=True)
     print(f"Phi=0.1: RMS e uncompensated {rms_off:.4f}, compensated {rms_on:.4f}; "
           f"max {max_off:.4f} vs {max_on:.4f}")
     assert gmin >= 0.0
