@@ -54,8 +54,12 @@ def _any_arm(arm):
         "faults": [{"arms": [2], "joints": [1, 2], "Phi": 0.8, "onset": 8.0}]})
 
 
+# z1 on MuJoCo by default through test_urdf_dynamics_are_unmodelled_and_measurably_different
+# and the robustness slice (closed loop, URDF dynamics) and test_plants (rigid M, h);
+# its rigid closed-loop gap, like panda's and z1's on Drake, runs with -m slow
 @pytest.mark.parametrize("arm, engine", [
-    ("ur5", "mujoco"), ("panda", "mujoco"), ("z1", "mujoco"), ("ur5", "drake"),
+    ("ur5", "mujoco"), ("panda", "mujoco"), ("ur5", "drake"),
+    pytest.param("z1", "mujoco", marks=pytest.mark.slow),
     pytest.param("panda", "drake", marks=pytest.mark.slow),
     pytest.param("z1", "drake", marks=pytest.mark.slow)])
 def test_any_arm_on_a_rigid_outside_plant_matches_the_engine(arm, engine):
