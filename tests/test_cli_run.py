@@ -1,5 +1,6 @@
-"""`mmctl run` and `mmctl bench` end to end, through the real console entry point (two more
-of bench's refusals through `mmctl.cli.main`, the function the entry point calls)."""
+"""`mmctl run` and `mmctl bench` end to end, through the real console entry point (a bad
+--duration and two more of bench's refusals through `mmctl.cli.main`, the function the
+entry point calls)."""
 from __future__ import annotations
 
 import json
@@ -39,9 +40,16 @@ def test_run_rejects_unknown_key_with_its_name(tmp_path):
     assert "Traceback" not in p.stderr
 
 
-def test_run_rejects_bad_duration():
-    p = mmctl("run", "paper", "--duration", "-3")
-    assert p.returncode == 2 and "--duration" in p.stderr
+def test_run_rejects_bad_duration(capfd):
+    # through mmctl.cli.main in this process (the entry point's exit 2 on a refused input
+    # is test_run_rejects_unknown_key_with_its_name, above)
+    from mmctl.cli import main
+    try:
+        code = main(["run", "paper", "--duration", "-3"])
+    except SystemExit as exc:        # argparse's usage errors
+        code = exc.code
+    err = capfd.readouterr().err
+    assert code == 2 and "--duration" in err, err
 
 
 def test_literal_run_stops_and_says_why(tmp_path):

@@ -104,7 +104,7 @@ def test_outside_plant_refuses_mmctl_friction_at_load():
         load_scenario("any-arm").with_overrides({"plant": {"engine": "bullet"}})
 
 
-def test_cli_run_on_mujoco_records_the_plant(tmp_path):
+def test_cli_run_on_mujoco_records_the_plant(tmp_path, capfd):
     out = tmp_path / "r"
     p = subprocess.run([sys.executable, "-m", "mmctl", "run", "paper", "--plant", "mujoco",
                         "--duration", "1", "--out", str(out), "--no-figures", "--quiet"],
@@ -113,9 +113,13 @@ def test_cli_run_on_mujoco_records_the_plant(tmp_path):
     import json
     meta = json.loads((out / "meta.json").read_text())
     assert meta["plant"]["engine"] == "mujoco" and meta["plant"]["dynamics"] == "rigid"
-    p = subprocess.run([sys.executable, "-m", "mmctl", "run", "--plant", "mujoco:soft"],
-                       capture_output=True, text=True)
-    assert p.returncode == 2 and "rigid or urdf" in p.stderr.strip().splitlines()[-1]
+    # the refusal through mmctl.cli.main, what the entry point above calls (argparse's
+    # usage error: exit 2); a fresh interpreter would add ~4 s of imports
+    from mmctl.cli import main
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--plant", "mujoco:soft"])
+    err = capfd.readouterr().err
+    assert exc.value.code == 2 and "rigid or urdf" in err.strip().splitlines()[-1], err
 
 
 @pytest.mark.slow
