@@ -17,8 +17,21 @@ pytest.importorskip("mujoco")
 pytest.importorskip("pydrake")
 
 
+_ENGINE_RUNS: dict = {}
+
+
+def _engine_run(scen, duration):
+    """mmctl's own engine on ``scen`` (the oracle side), once per scenario and horizon
+    in this module: the ur5 formation and the paper run are the oracle of both MuJoCo
+    and Drake (a result is only read)."""
+    key = (repr(scen), duration)
+    if key not in _ENGINE_RUNS:
+        _ENGINE_RUNS[key] = simulate(scen, duration=duration)
+    return _ENGINE_RUNS[key]
+
+
 def _gap(scen, engine, duration, **plant):
-    a = simulate(scen, duration=duration)
+    a = _engine_run(scen, duration)
     b = simulate(scen.with_overrides({"plant": {"engine": engine, **plant}}), duration=duration)
     assert a.status == "ok" and b.status == "ok", (a.status, b.status)
     assert b.meta["plant"]["engine"] == engine
@@ -41,8 +54,12 @@ def _any_arm(arm):
         "faults": [{"arms": [2], "joints": [1, 2], "Phi": 0.8, "onset": 8.0}]})
 
 
+# z1 on MuJoCo by default through test_urdf_dynamics_are_unmodelled_and_measurably_different
+# and the robustness slice (closed loop, URDF dynamics) and test_plants (rigid M, h);
+# its rigid closed-loop gap, like panda's and z1's on Drake, runs with -m slow
 @pytest.mark.parametrize("arm, engine", [
-    ("ur5", "mujoco"), ("panda", "mujoco"), ("z1", "mujoco"), ("ur5", "drake"),
+    ("ur5", "mujoco"), ("panda", "mujoco"), ("ur5", "drake"),
+    pytest.param("z1", "mujoco", marks=pytest.mark.slow),
     pytest.param("panda", "drake", marks=pytest.mark.slow),
     pytest.param("z1", "drake", marks=pytest.mark.slow)])
 def test_any_arm_on_a_rigid_outside_plant_matches_the_engine(arm, engine):
@@ -87,7 +104,7 @@ def test_outside_plant_refuses_mmctl_friction_at_load():
         load_scenario("any-arm").with_overrides({"plant": {"engine": "bullet"}})
 
 
-def test_cli_run_on_mujoco_records_the_plant(tmp_path):
+def test_cli_run_on_mujoco_records_the_plant(tmp_path, capfd):
     out = tmp_path / "r"
     p = subprocess.run([sys.executable, "-m", "mmctl", "run", "paper", "--plant", "mujoco",
                         "--duration", "1", "--out", str(out), "--no-figures", "--quiet"],
@@ -96,9 +113,13 @@ def test_cli_run_on_mujoco_records_the_plant(tmp_path):
     import json
     meta = json.loads((out / "meta.json").read_text())
     assert meta["plant"]["engine"] == "mujoco" and meta["plant"]["dynamics"] == "rigid"
-    p = subprocess.run([sys.executable, "-m", "mmctl", "run", "--plant", "mujoco:soft"],
-                       capture_output=True, text=True)
-    assert p.returncode == 2 and "rigid or urdf" in p.stderr.strip().splitlines()[-1]
+    # the refusal through mmctl.cli.main, what the entry point above calls (argparse's
+    # usage error: exit 2); a fresh interpreter would add ~4 s of imports
+    from mmctl.cli import main
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--plant", "mujoco:soft"])
+    err = capfd.readouterr().err
+    assert exc.value.code == 2 and "rigid or urdf" in err.strip().splitlines()[-1], err
 
 
 @pytest.mark.slow
