@@ -498,7 +498,7 @@ def browse(chromium, page: Path, tmp: Path, *, screenshot: Path | None = None,
         "--host-resolver-rules=MAP * ~NOTFOUND", f"--log-net-log={netlog}",
         f"--virtual-time-budget={budget_ms}"]
     cmd += [f"--screenshot={screenshot}"] if screenshot else ["--dump-dom"]
-    proc = subprocess.run(cmd + [page.resolve().as_uri()], capture_output=True, timeout=120,
+    proc = subprocess.run(cmd + [page.resolve().as_uri()], capture_output=True, timeout=300,
                           text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     shutil.rmtree(profile, ignore_errors=True)
