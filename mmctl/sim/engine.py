@@ -322,19 +322,12 @@ def _plain_loop(step, tbl, aba_minv, qf, dqf, tauf, steps, upd, log_every, plan)
     Returns the last step; an error raised in step k carries ``step = k``."""
     k = 0
     try:
-        if upd is None:
-            for k in range(steps + 1):
-                ddq0, Minv = aba_minv(qf, dqf, tauf)
-                code = step(k, tbl, ddq0, Minv)
-                if code:
-                    raise_step_error(plan, code, k)
-            return k
         for k in range(steps + 1):
             ddq0, Minv = aba_minv(qf, dqf, tauf)
             code = step(k, tbl, ddq0, Minv)
             if code:
                 raise_step_error(plan, code, k)
-            if k % log_every == 0:
+            if upd is not None and k % log_every == 0:
                 upd(k)
     except MmctlError as exc:
         exc.step = k

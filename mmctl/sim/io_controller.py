@@ -316,9 +316,6 @@ class Controller:
     def _flat(self, name: str, a) -> np.ndarray:
         """A measurement as the kernel's flat contiguous float64 (m,) (finiteness is
         checked in the kernel, naming the arm and joint)."""
-        if type(a) is np.ndarray and a.dtype is _F64 and a.shape == self._shape \
-                and a.flags.c_contiguous:               # the common case: a view, no copy
-            return a.reshape(-1)                        # (an equal dtype object: below)
         if type(a) is not np.ndarray or a.dtype != np.float64 or not a.flags.c_contiguous:
             a = np.ascontiguousarray(_real(f"Controller.update: {name}", a))
         if a.shape != self._shape:

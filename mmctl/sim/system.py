@@ -157,13 +157,8 @@ def stacked_aba_minv(dyn):
     """``dyn.aba_minv`` with M⁻¹ as the fused step reads it: the dense (nv, nv) matrix
     of the combined model, or the per-arm blocks stacked (nv, N) (a view of the batched
     backend's buffer, made once)."""
-    if isinstance(dyn, Formation):      # dyn.aba_minv with its lookups bound once
-        aba, minv, world = pin.aba, pin.computeMinverse, pin.Convention.WORLD
-        model, data = dyn.model, dyn.data
-
-        def pair(q, dq, tau):
-            return aba(model, data, q, dq, tau, world), minv(model, data)
-        return pair
+    if isinstance(dyn, Formation):
+        return dyn.aba_minv
     nv = dyn.n * dyn.dof
     last = [None, None]                 # the backend's buffer and its (nv, N) view
 
