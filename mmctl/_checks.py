@@ -28,8 +28,10 @@ MAX_REPLAY = 10_000
 MAX_WINDOW_SAMPLES = 1_000_000
 #: largest magnitude of any number in a scenario file (a gain of 1e300 only overflows)
 MAX_MAGNITUDE = 1e9
-#: random states per arm of ``mmctl validate --states``
-MAX_VALIDATE_STATES = 10_000_000
+#: ``mmctl validate``: random states per arm at most (``--states``, checked before
+#: anything is allocated), and the default tolerance of its comparisons
+MAX_STATES = 100_000
+DEFAULT_TOLERANCE = 1e-9
 #: the largest formation a scenario may describe (issue 10 runs 2000 arms), and the
 #: most edges its communication graph may list
 MAX_ARMS = 100_000

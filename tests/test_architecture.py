@@ -113,3 +113,37 @@ def test_every_subpackage_has_a_layer():
     for p in ROOT.iterdir():
         if p.is_dir() and (p / "__init__.py").exists() and p.name not in DATA_PACKAGES:
             assert p.name in LAYERS, f"mmctl/{p.name} has no layer"
+
+
+#: what ``mmctl --help`` must not load: seconds of imports a user waits for before
+#: reading a help text (the commands import them when they run)
+HEAVY = ("numba", "pinocchio", "yourdfpy", "trimesh", "distributed", "dask", "pandas",
+         "pyarrow", "matplotlib", "meshcat", "scipy")
+
+
+def test_the_help_texts_load_no_heavy_library():
+    import json
+    import subprocess
+    import sys
+    code = ("import json, sys\n"
+            "from mmctl.cli import COMMANDS, build_parser\n"
+            "p = build_parser()\n"
+            "for c in COMMANDS:\n"
+            "    try:\n"
+            "        p.parse_args([c, '--help'])\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            f"print(json.dumps(sorted(m for m in {HEAVY!r} if m in sys.modules)))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).parent)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == []
+
+
+def test_lazy_packages_export_their_submodules_objects():
+    import importlib
+    for pkg in ("mmctl.models", "mmctl.multiagent", "mmctl.campaign"):
+        mod = importlib.import_module(pkg)
+        assert sorted(mod._WHERE) == sorted(mod.__all__), pkg
+        for name, sub in mod._WHERE.items():
+            assert getattr(mod, name) is getattr(importlib.import_module(f"{pkg}.{sub}"), name)
+        assert set(mod.__all__) <= set(dir(mod))

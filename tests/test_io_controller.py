@@ -54,7 +54,7 @@ def _any_arm(arm: str):
                     "onset": 8.0}]})
 
 
-@pytest.mark.parametrize("name,duration", [("paper", 30.0), ("ur5", 10.0), ("panda", 10.0)])
+@pytest.mark.parametrize("name,duration", [("paper", 30.0), ("ur5", 30.0), ("panda", 30.0)])
 def test_controller_over_an_independent_plant_matches_simulate(name, duration):
     scen = load_scenario("paper") if name == "paper" else _any_arm(name)
     scen = _every_step(scen, duration)

@@ -8,10 +8,18 @@ scheduler: ``--security FILE``), :mod:`.table`, :mod:`.plots`, :mod:`.report`. G
 
 Layer: above ``mmctl.sim`` and ``mmctl.analysis``; nothing below imports it.
 """
-from .executor import Task, run_task, run_tasks, warm_up
-from .keys import CampaignError
-from .runner import Campaign
-from .spec import CampaignSpec, load_campaign
+from __future__ import annotations
+
+from .._lazy import lazy_exports
+
+#: public name -> the submodule that defines it (imported on first use: the command
+#: line's ``--help`` does not load Dask or pandas)
+_WHERE = {"Task": "executor", "run_task": "executor", "run_tasks": "executor",
+          "warm_up": "executor", "CampaignError": "keys", "Campaign": "runner",
+          "CampaignSpec": "spec", "load_campaign": "spec"}
 
 __all__ = ["Campaign", "CampaignError", "CampaignSpec", "Task", "load_campaign", "run_task",
            "run_tasks", "warm_up"]
+
+
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

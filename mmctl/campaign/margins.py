@@ -36,12 +36,15 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ..errors import MmctlError, ParameterError
 from ..sim.network_config import NETWORK_KEYS, SENSORS_KEYS
 from ..sim.schema import Bad
-from .executor import Task
 from .margins_result import AXIS_UNITS, AxisMargin, MarginsResult, Point, Realistic
+
+if TYPE_CHECKING:                      # the executor loads Dask: imported where a task is made
+    from .executor import Task
 
 __all__ = ["AXES", "Axis", "axis", "Bisection", "bisect", "meets_target", "point_of",
            "default_target", "find_margins", "REALISTIC", "IMPAIRMENT_SECTIONS",
@@ -357,6 +360,7 @@ class MarginSearch:
                                f"axis {ax.name} at {_g(ax.level(x, self.dt))} {ax.unit}")
 
     def _task(self, over: Mapping, label: dict, what: str = "") -> Task:
+        from .executor import Task
         try:
             return Task(self.base, copy.deepcopy(dict(over)), self.horizon, labels=label,
                         source=self.scen.source, name=self.scen.name).with_id()

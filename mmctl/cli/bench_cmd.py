@@ -16,7 +16,7 @@ EXTRA_KEYS = ("scenario", "simulated_s", "engine_cpu_s", "floor_cpu_s", "ratio_c
 
 
 def add_parser(sub) -> None:
-    from ..sim.bench import GRAPHS
+    from ..multiagent.graph import GRAPHS
     p = command(
         sub, "bench", help="time the engine against its Pinocchio floor",
         description="Build and run a scenario (default: paper, full horizon) and a loop of "

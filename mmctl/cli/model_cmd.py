@@ -10,7 +10,6 @@ import warnings
 import numpy as np
 
 from ..errors import ParameterError
-from ..models.robot import ModelWarning, load_arm
 from . import command
 
 _AXES = {"RX": "revolute x", "RY": "revolute y", "RZ": "revolute z",
@@ -73,6 +72,7 @@ def _fmt(x: float) -> str:
 
 def load_with_warnings(spec: str, locked_joints, command: str):
     """load_arm, printing each model warning as one line on stderr."""
+    from ..models.robot import ModelWarning, load_arm
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ModelWarning)
         arm = load_arm(spec, locked_joints=locked_joints)

@@ -8,8 +8,6 @@ import sys
 import numpy as np
 
 from .._io import MARKER
-from ..analysis.pipeline import run_and_save
-from ..sim.scenario import horizon_steps, load_scenario
 from . import (PLANT_HELP, add_set_option, command, finite_number, plant_spec,
                 require_plant, scenario_help)
 
@@ -46,6 +44,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ..analysis.pipeline import run_and_save
+    from ..sim.scenario import horizon_steps, load_scenario
     scen = load_scenario(args.scenario, sets=args.sets)
     if args.plant is not None:
         require_plant(args.plant)

@@ -5,8 +5,6 @@ import argparse
 from pathlib import Path
 
 from .._io import check_folder
-from ..models.table2 import TABLE2
-from ..models.urdf import package_urdf_dir, table2_urdf_string, write_table2_urdfs
 from . import command
 
 
@@ -28,6 +26,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 def _stale(directory: Path) -> list[Path]:
+    from ..models.table2 import TABLE2
+    from ..models.urdf import table2_urdf_string
     stale = []
     for name in TABLE2:
         path = directory / f"{name}.urdf"
@@ -41,6 +41,7 @@ def _stale(directory: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..models.urdf import package_urdf_dir, write_table2_urdfs
     dirs = [Path(args.out)] + ([package_urdf_dir()] if args.package else [])
     if args.check:
         stale = [p for d in dirs for p in _stale(d)]

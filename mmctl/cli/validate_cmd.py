@@ -13,12 +13,7 @@ import argparse
 import json
 
 from ..errors import ParameterError
-from ..models.identities import check_identities
-from ..models.table2 import TABLE2
-from ..models.user_model import load_user_model, probe_user_model, validate_user_model
-from ..models.validate import (DEFAULT_TOLERANCE, MAX_STATES, check_planar_two_link,
-                               check_sizes, load_params_file, validate_closed_form,
-                               validate_table2)
+from .._checks import DEFAULT_TOLERANCE, MAX_STATES
 from . import command
 from .model_cmd import load_with_warnings
 
@@ -79,6 +74,11 @@ def _states(raw: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..models.identities import check_identities
+    from ..models.table2 import TABLE2
+    from ..models.user_model import load_user_model, probe_user_model, validate_user_model
+    from ..models.validate import (check_planar_two_link, check_sizes, load_params_file,
+                                   validate_closed_form, validate_table2)
     n = _states(args.states)
     if args.arm is None:
         if args.params:

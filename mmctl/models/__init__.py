@@ -6,19 +6,33 @@ behind ``mmctl validate`` (Table 2 against eq. 64; any arm's rigid-body identiti
 arm against a lab's own closed form, ``--model``). Every rigid-body quantity (M, M^-1, C, G, ABA) comes from
 Pinocchio; :class:`ClosedFormTwoLink` is only a check.
 """
-from .table2 import TABLE2, TABLE2_NAMES, ArmParams, get_params
-from .urdf import (rod_inertia, table2_robot, table2_urdf, table2_urdf_string,
-                   write_table2_urdfs)
-from .robot import (EXAMPLE_ROBOTS, STANDARD_GRAVITY, TABLE2_GRAVITY, URDF_GRAVITY, ArmModel,
-                    ModelWarning, default_locked_joints, example_robot_data_dir,
-                    example_robot_names, known_robot_names, load_arm)
-from .formation import GRAVITY_MODES, Formation, split_inverse_mass
-from .batch import ArmBatch
-from .closed_form import ClosedFormTwoLink
-from .validate import (ClosedFormReport, ValidationReport, load_params_file,
-                       validate_closed_form, validate_table2)
-from .identities import IDENTITIES, IdentityReport, check_identities
-from .user_model import UserModelReport, load_user_model, validate_user_model
+from __future__ import annotations
+
+from .._lazy import lazy_exports
+
+#: public name -> the submodule that defines it (imported on first use: ``import
+#: mmctl.models.table2`` does not load Pinocchio, yourdfpy or trimesh)
+_WHERE = {
+    "TABLE2": "table2", "TABLE2_NAMES": "table2", "ArmParams": "table2",
+    "get_params": "table2",
+    "rod_inertia": "urdf", "table2_robot": "urdf", "table2_urdf": "urdf",
+    "table2_urdf_string": "urdf", "write_table2_urdfs": "urdf",
+    "EXAMPLE_ROBOTS": "robot", "STANDARD_GRAVITY": "robot", "TABLE2_GRAVITY": "robot",
+    "URDF_GRAVITY": "robot", "ArmModel": "robot", "ModelWarning": "robot",
+    "default_locked_joints": "robot", "example_robot_data_dir": "robot",
+    "example_robot_names": "robot", "known_robot_names": "robot", "load_arm": "robot",
+    "GRAVITY_MODES": "formation", "Formation": "formation",
+    "split_inverse_mass": "formation",
+    "ArmBatch": "batch",
+    "ClosedFormTwoLink": "closed_form",
+    "ClosedFormReport": "validate", "ValidationReport": "validate",
+    "load_params_file": "validate", "validate_closed_form": "validate",
+    "validate_table2": "validate",
+    "IDENTITIES": "identities", "IdentityReport": "identities",
+    "check_identities": "identities",
+    "UserModelReport": "user_model", "load_user_model": "user_model",
+    "validate_user_model": "user_model",
+}
 
 __all__ = [
     "TABLE2", "TABLE2_NAMES", "ArmParams", "get_params",
@@ -32,3 +46,6 @@ __all__ = [
     "validate_closed_form", "IDENTITIES", "IdentityReport", "check_identities",
     "UserModelReport", "load_user_model", "validate_user_model",
 ]
+
+
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)

@@ -34,7 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _checks
-from .._checks import toml_error
+from .._checks import DEFAULT_TOLERANCE, MAX_STATES, toml_error
 from ..errors import ModelError, ParameterError
 from .closed_form import ClosedFormTwoLink
 from .formation import Formation
@@ -46,9 +46,6 @@ __all__ = ["QUANTITIES", "ArmValidation", "ValidationReport", "validation_states
            "load_params_file", "ClosedFormReport", "validate_closed_form",
            "CLOSED_FORM_QUANTITIES", "check_planar_two_link", "check_sizes"]
 
-DEFAULT_TOLERANCE = 1e-9
-#: bound on ``--states`` (random states per arm), checked before anything is allocated
-MAX_STATES = 100_000
 #: compared quantities, in table order
 QUANTITIES = ("M", "C", "ddq", "Minv", "G")
 

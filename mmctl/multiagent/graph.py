@@ -21,9 +21,10 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import GraphError
+from ..errors import GraphError, ParameterError
 
-__all__ = ["CommGraph", "paper_default_graph", "PAPER_DEFAULT_EDGES", "PAPER_DEFAULT_PINNED"]
+__all__ = ["CommGraph", "paper_default_graph", "PAPER_DEFAULT_EDGES", "PAPER_DEFAULT_PINNED",
+           "GRAPHS", "graph_edges"]
 
 
 def _name(i: int) -> str:
@@ -294,3 +295,22 @@ def paper_default_graph() -> CommGraph:
     See docs/notes/multiagent_qppc_faults.md (A-3).
     """
     return CommGraph.from_edges(7, PAPER_DEFAULT_EDGES, PAPER_DEFAULT_PINNED)
+
+
+#: the graph kinds of :func:`graph_edges`
+GRAPHS = ("chain", "tree", "ring")
+
+
+def graph_edges(n: int, kind: str) -> tuple[list[list[int]], list[int]]:
+    """``mmctl bench --arms N --graph KIND``'s formations: 1-based ``(edges [from, to],
+    pinned)`` of a chain (1 → 2 → … → n), a binary tree
+    (k → 2k, 2k+1) or a ring (the chain closed n → 1), the leader pinned to arm 1."""
+    if kind not in GRAPHS:
+        raise ParameterError(f"--graph must be one of {', '.join(GRAPHS)}, got {kind!r}")
+    if kind == "chain":
+        edges = [[i, i + 1] for i in range(1, n)]
+    elif kind == "tree":
+        edges = [[(i // 2), i] for i in range(2, n + 1)]
+    else:
+        edges = [[i, i + 1] for i in range(1, n)] + ([[n, 1]] if n > 2 else [])
+    return edges, [1]

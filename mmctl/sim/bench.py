@@ -28,23 +28,7 @@ from .engine import System, simulate
 from .system import stacked_aba_minv
 from .network import sensors_exact
 from .scenario import Scenario
-
-GRAPHS = ("chain", "tree", "ring")
-
-
-def graph_edges(n: int, kind: str) -> tuple[list[list[int]], list[int]]:
-    """1-based ``(edges [from, to], pinned)`` of a chain (1 → 2 → … → n), a binary tree
-    (k → 2k, 2k+1) or a ring (the chain closed n → 1), the leader pinned to arm 1."""
-    if kind not in GRAPHS:
-        raise ParameterError(f"--graph must be one of {', '.join(GRAPHS)}, got {kind!r}")
-    if kind == "chain":
-        edges = [[i, i + 1] for i in range(1, n)]
-    elif kind == "tree":
-        edges = [[(i // 2), i] for i in range(2, n + 1)]
-    else:
-        edges = [[i, i + 1] for i in range(1, n)] + ([[n, 1]] if n > 2 else [])
-    return edges, [1]
-
+from ..multiagent.graph import GRAPHS, graph_edges
 
 def tiled_scenario(base: Scenario, arms: int, graph: str = "chain") -> Scenario:
     """``base`` with ``arms`` Table-2 arms (R-1..R-7 repeated) on a ``graph`` graph."""
