@@ -16,6 +16,9 @@
 * :func:`on_compile` calls a function once when numba starts *compiling* inside a
   block (its ``numba:compile`` event: a cache miss), not when it loads a function from
   its cache: how ``simulate`` knows to say "compiling kernels" on a cold cache only.
+* :func:`view` (:func:`iview`) gives the first elements of a C-contiguous float64 (int64) array as an array of
+  another shape (``numba.carray`` on its data pointer): what ``reshape`` gives, without
+  its call into numba's C helper (~45 cycles; the fused step took about a dozen a step).
 * :func:`flat` is the array adapter the component classes use to call a kernel with
   numpy broadcasting semantics: every kernel takes C-contiguous float64 1-D arrays (one
   compiled specialisation per kernel, whatever the caller's shapes).
@@ -27,9 +30,13 @@ import hashlib
 import os
 
 import numpy as np
+from numba import carray as _carray
 from numba import njit as _numba_njit
+from numba import types as _types
+from numba.extending import intrinsic as _intrinsic
 
 __all__ = ["njit", "cache_depends_on", "dependency_closure", "flat", "flat_like", "entry_point",
+           "f64_pointer", "i64_pointer", "view", "iview",
            "on_compile"]
 
 #: absolute source path of a kernel module -> absolute paths of the files it calls into
@@ -143,6 +150,40 @@ def on_compile(callback):
 
     with ev.install_listener("numba:compile", _First()):
         yield
+
+
+@_intrinsic
+def f64_pointer(typingctx, addr):
+    """An int64 address as a float64 pointer (for ``numba.carray``), in a kernel."""
+    sig = _types.CPointer(_types.float64)(_types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return sig, codegen
+
+
+@_intrinsic
+def i64_pointer(typingctx, addr):
+    """An int64 address as an int64 pointer (for ``numba.carray``), in a kernel."""
+    sig = _types.CPointer(_types.int64)(_types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return sig, codegen
+
+
+@njit(inline="always")
+def view(a, shape):
+    """In a kernel: the first prod(``shape``) elements of the C-contiguous float64 array
+    ``a`` as a C array of ``shape``, sharing its memory (``a.reshape`` of that part, with
+    no size check: the caller's shapes are the layout's)."""
+    return _carray(f64_pointer(a.ctypes.data), shape)
+
+
+@njit(inline="always")
+def iview(a, shape):
+    """:func:`view` of a C-contiguous int64 array."""
+    return _carray(i64_pointer(a.ctypes.data), shape)
 
 
 def flat(x, shape: tuple[int, ...]) -> np.ndarray:

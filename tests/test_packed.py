@@ -157,3 +157,29 @@ def test_window_weights_are_the_exp_of_each_offset_across_binades(k0):
     assert np.isfinite(fst[c0:c0 + cap]).all()
     irl.irl_reset(ist, fst, wd)
     assert np.isnan(fst[c0:c0 + cap]).all() and np.isnan(fst[c0 + 2 * cap:c0 + 3 * cap]).all()
+
+
+def test_view_is_reshape_without_the_helper_call():
+    """``_jit.view`` / ``iview`` (the kernels' reshape of a row) against numpy's reshape
+    of the same elements, and writes through the view land in the array."""
+    from numba import njit
+
+    from mmctl._jit import iview, view
+
+    @njit
+    def rows(X, r, n, N):
+        v = view(X[r], (n, N))
+        v[n - 1, N - 1] = -1.0
+        return v.copy()
+
+    @njit
+    def irows(a, o, n, N):
+        return iview(a[o:], (n, N)).copy()
+
+    X = np.arange(40.0).reshape(4, 10)
+    expected = np.arange(20.0, 30.0).reshape(5, 2)
+    expected[4, 1] = -1.0
+    np.testing.assert_array_equal(rows(X, 2, 5, 2), expected)
+    assert X[2, 9] == -1.0 and X[2, 8] == 28.0 and X[3, 0] == 30.0
+    a = np.arange(30, dtype=np.int64)
+    np.testing.assert_array_equal(irows(a, 6, 4, 6), a[6:30].reshape(4, 6))

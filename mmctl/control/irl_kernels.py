@@ -14,8 +14,8 @@ The learner's control law (eq. 32) is :func:`mmctl.control.kernels.learner_law`.
 
 Conventions as in :mod:`mmctl.control.kernels`: joints flattened (j = i*N + s),
 per-joint rows of 2-D arrays, outputs into caller-provided arrays, no allocation in
-the kernels. This module calls no kernel of another file, so it needs no
-``_jit.cache_depends_on``.
+the kernels. The only jitted code of another file it calls is ``_jit.view``
+(registered with ``_jit.cache_depends_on``).
 """
 from __future__ import annotations
 
@@ -23,8 +23,12 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .. import _jit
 from .._kdata import Layout
+
+_jit.cache_depends_on(__file__, _jit.__file__)
+
+from .._jit import njit, view  # noqa: E402  (after the dependency registration)
 
 __all__ = [
     "irl_record", "irl_reset", "irl_reset_window", "learner_update", "new_window_state",
@@ -248,8 +252,8 @@ def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, 
     s0 = FW_SIZE + 2 * ist[IW_CAP]
     ratio = fst[s0:s0 + mp]
     al = fst[s0 + mp:s0 + 2 * mp]
-    thT = fst[s0 + 2 * mp:s0 + (2 + K) * mp].reshape((K, mp))
-    acc = fst[s0 + (2 + K) * mp:s0 + (2 + 2 * K) * mp].reshape((K, mp))
+    thT = view(fst[s0 + 2 * mp:], (K, mp))
+    acc = view(fst[s0 + (2 + K) * mp:], (K, mp))
     for k in range(K):
         tk = thT[k]
         for j in range(m):

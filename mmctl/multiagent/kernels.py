@@ -15,9 +15,9 @@ from .. import _jit
 from . import params as _params_decl
 
 # the OB_* gain slots are generated from the declaration: recompile when it changes
-_jit.cache_depends_on(__file__, _params_decl.__file__)
+_jit.cache_depends_on(__file__, _params_decl.__file__, _jit.__file__)
 
-from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._jit import njit, view  # noqa: E402  (after the dependency registration)
 from .._kdata import Layout  # noqa: E402
 from .._params import slots  # noqa: E402
 from .params import ObserverParams  # noqa: E402
@@ -129,7 +129,7 @@ def observer_calc(seg, iseg, qhat, v, h, leader, qhat_dot, v_dot, h_dot):
                     sh += val[p] * h[col[p], s]
                 h_dot[i, s] = -g4 * (sh - b[i] * h0) + b[i] * j0       # right-hand side
         if coupled != 0:                                               # eq. 8 as written
-            lu = seg[OB_B + n + nnz:OB_B + n + nnz + n * n].reshape((n, n))
+            lu = view(seg[OB_B + n + nnz:], (n, n))
             for i in range(n):                                         # row interchanges
                 p = piv[i]
                 if p != i:

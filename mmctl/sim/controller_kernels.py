@@ -42,9 +42,9 @@ from . import layout as _layout
 
 # this module's machine code embeds the kernels below: recompile when any changes
 _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk.__file__,
-                      _iac.__file__, _dob.__file__, _ff.__file__, _layout.__file__)
+                      _iac.__file__, _dob.__file__, _ff.__file__, _layout.__file__, _jit.__file__)
 
-from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._jit import njit, view  # noqa: E402  (after the dependency registration)
 from ..control.disturbance_observer import (dob_advance, dob_correct,  # noqa: E402
                                             dob_integrate)
 from ..control.feedforward import feedforward_apply, feedforward_ht  # noqa: E402
@@ -75,7 +75,7 @@ def _iseg(IP, c):
 @njit
 def leader_view(S, N):
     """The leader signal (4, N: q_L, v_0, h_0, ḣ_0) in the scratch rows of ``S``."""
-    return S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)[0:4 * N].reshape((4, N))
+    return view(S[S_SCRATCH], (4, N))       # the rows are contiguous: their first 4N
 
 
 @njit
@@ -104,9 +104,9 @@ def control_output(k, P, IP, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nbr):
     lead = leader_view(S, N)
     leader_calc(_seg(P, IP, C_LEADER), t, lead)
     observer_step(_seg(P, IP, C_OBSERVER), _iseg(IP, C_OBSERVER),
-                  X[X_OBS].reshape((n, N)), X[X_OBS + 1].reshape((n, N)),
-                  X[X_OBS + 2].reshape((n, N)), nbr, lead, XD[X_OBS].reshape((n, N)),
-                  XD[X_OBS + 1].reshape((n, N)), XD[X_OBS + 2].reshape((n, N)))
+                  view(X[X_OBS], (n, N)), view(X[X_OBS + 1], (n, N)),
+                  view(X[X_OBS + 2], (n, N)), nbr, lead, view(XD[X_OBS], (n, N)),
+                  view(XD[X_OBS + 1], (n, N)), view(XD[X_OBS + 2], (n, N)))
     feedforward_ht(ffi, Minv, Ht, n, N)                         # eq. 3 diagonal, or 1 (R-6)
 
     # ---- the controller (QPPC, surface, basis, learner, compensation)
@@ -203,7 +203,7 @@ def controller_update(k, P, IP, Minv, q, dq, X, XD, S, W, TH, ring, wd, ist, fst
     info[I_ENV] = env
     if code != OK:
         return code
-    lead = S[S_SCRATCH:S_SCRATCH + 4].reshape(-1)
+    lead = view(S[S_SCRATCH], (4 * N,))
     for c in range(4 * N):
         info[I_LEADER + c] = lead[c]
     control_advance(P, IP, X, XD, S, TH)

@@ -60,7 +60,7 @@ _jit.cache_depends_on(__file__, _cs.__file__, _ck.__file__, _irl.__file__, _mk._
                       _iac.__file__, _dob.__file__, _ff.__file__, _ctk.__file__,
                       _layout.__file__, _nk.__file__)
 
-from .._jit import njit  # noqa: E402  (after the dependency registration)
+from .._jit import njit, view  # noqa: E402  (after the dependency registration)
 from ..control.step_kernels import faults_calc  # noqa: E402
 from ..multiagent.kernels import leader_calc  # noqa: E402
 from .controller_kernels import (_iseg, _minv, _seg, control_advance,  # noqa: E402
@@ -133,8 +133,8 @@ def formation_step(k, P, IP, ddq0, Minv, X, XD, S, W, TH, ring, wd, ist, fst, nb
     if NETI[NI_ACTIVE] != 0:                                    # (the leader's signal of
         lead = leader_view(S, N)                                # step k for its edges)
         leader_calc(_seg(P, IP, C_LEADER), t, lead)
-        network_step(k, NETF, NETI, NRING, X[X_OBS].reshape((n, N)),
-                     X[X_OBS + 1].reshape((n, N)), lead, nbr)
+        network_step(k, NETF, NETI, NRING, view(X[X_OBS], (n, N)),
+                     view(X[X_OBS + 1], (n, N)), lead, nbr)
     sensed = SENI[SI_ACTIVE] != 0
     if sensed:                                                  # the controller's q, q̇
         sensors_swap(SENX, q, dq)

@@ -55,8 +55,12 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .. import _jit
 from .._kdata import Layout
+
+_jit.cache_depends_on(__file__, _jit.__file__)      # _jit.iview is inlined here
+
+from .._jit import iview, njit  # noqa: E402  (after the dependency registration)
 
 __all__ = ["uniform", "gauss", "network_step", "leader_predict", "sensors_measure",
            "sensors_swap", "sensors_restore"]
@@ -168,8 +172,8 @@ def network_step(k, NF, NI, NRING, qhat, v, lead, held):
     lw = NF[NF_HEAD + 3 * E:NF_HEAD + 3 * E + qhat.shape[1]]
     lc = NF[NF_HEAD + 3 * E + qhat.shape[1]:NF_HEAD + 3 * E + 2 * qhat.shape[1]]
     o = NI_HEAD + N_NB * E
-    rsend = NI[o:o + E * R].reshape((E, R))
-    rarr = NI[o + E * R:o + 2 * E * R].reshape((E, R))
+    rsend = iview(NI[o:], (E, R))
+    rarr = iview(NI[o + E * R:], (E, R))
     N = qhat.shape[1]
     send = k % NI[NI_PERIOD] == 0
     for e in range(E):

@@ -24,8 +24,7 @@ dimension.
 from __future__ import annotations
 
 import numpy as np
-from numba import carray, types
-from numba.extending import intrinsic
+from numba import carray
 
 from .. import _jit
 from . import controller_kernels as _ctk
@@ -33,6 +32,8 @@ from . import kernels as _sk
 
 _jit.cache_depends_on(__file__, _sk.__file__, _ctk.__file__)
 
+from .._jit import f64_pointer as _f64_pointer  # noqa: E402
+from .._jit import i64_pointer as _i64_pointer  # noqa: E402
 from .._jit import njit  # noqa: E402  (after the dependency registration)
 from .controller_kernels import controller_update  # noqa: E402
 from .kernels import formation_step  # noqa: E402
@@ -69,24 +70,6 @@ def table(arrays, spec) -> tuple[np.ndarray, tuple]:
         T[_ROW * e] = a.ctypes.data
         T[_ROW * e + 1:_ROW * e + 1 + ndim] = a.shape
     return T, arrays
-
-
-@intrinsic
-def _f64_pointer(typingctx, addr):
-    sig = types.CPointer(types.float64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return sig, codegen
-
-
-@intrinsic
-def _i64_pointer(typingctx, addr):
-    sig = types.CPointer(types.int64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return sig, codegen
 
 
 @njit
