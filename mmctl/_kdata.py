@@ -108,6 +108,11 @@ class Layout:
     the last index; ``L.span("name")``: (first, count); ``L.names``: the names in
     order."""
 
+    #: the attributes a name would hide (``L.size`` must stay the size); refused as names
+    RESERVED = ("names", "size", "span")
+    #: how a missing name is reported: "Layout <owner> has no 'x' (declared: ...)"
+    _MISSING = "Layout {owner} has no {name!r} (declared: {names})"
+
     def __init__(self, owner: str, entries, start: int = 0):
         self._owner = owner
         index, counts, at = {}, {}, int(start)
@@ -115,13 +120,16 @@ class Layout:
             name, count = (e, 1) if isinstance(e, str) else (str(e[0]), int(e[1]))
             if name in index:
                 raise ValueError(f"Layout {owner}: {name!r} is declared twice")
+            if name in self.RESERVED or name.startswith("_"):
+                raise ValueError(f"Layout {owner}: {name!r} would hide an attribute of the "
+                                 f"layout (reserved: {', '.join(self.RESERVED)}, and names "
+                                 f"starting with '_')")
             if count < 0:
                 raise ValueError(f"Layout {owner}: {name!r} has a negative count {count}")
             index[name], counts[name] = at, count
             at += count
         self._index, self._counts = index, counts
         self.names = tuple(index)
-        self.start = int(start)
         self.size = at
 
     def __getattr__(self, name: str) -> int:
@@ -130,8 +138,8 @@ class Layout:
         try:
             return self._index[name]
         except KeyError:
-            raise AttributeError(f"Layout {self._owner} has no {name!r} "
-                                 f"(declared: {', '.join(self.names)})") from None
+            raise AttributeError(self._MISSING.format(
+                owner=self._owner, name=name, names=", ".join(self.names) or "none")) from None
 
     def __call__(self, *names: str) -> tuple[int, ...]:
         return tuple(getattr(self, n) for n in names)
@@ -143,4 +151,5 @@ class Layout:
         return len(self.names)
 
     def __repr__(self) -> str:
-        return f"Layout({self._owner}: {', '.join(f'{n}={i}' for n, i in self._index.items())})"
+        return (f"{type(self).__name__}({self._owner}: "
+                f"{', '.join(f'{n}={i}' for n, i in self._index.items())})")

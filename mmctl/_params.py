@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from ._kdata import Layout
 from .errors import ParameterError
 
 __all__ = ["Param", "param", "Range", "OneOf", "Vector", "Selection", "Names", "Poses", "Pairs",
@@ -437,30 +438,21 @@ def ipack_params(obj) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
-class Slots:
-    """Slot numbers of a segment by parameter name: ``S.gain``, ``S("a", "b")`` (a tuple
-    of plain ints), ``S.size`` (the segment's length), ``S.names``."""
+class Slots(Layout):
+    """Slot numbers of a segment by parameter name: a :class:`~mmctl._kdata.Layout` of one
+    slot per name from 0, ``S.gain``, ``S("a", "b")`` (a tuple of plain ints), ``S.size``
+    (the segment's length), ``S.names``."""
+
+    _MISSING = "{owner} packs no parameter {name!r} (packed: {names})"
 
     def __init__(self, owner: str, names: tuple[str, ...]):
-        self._owner = owner
-        self.names = names
-        self._index = {n: i for i, n in enumerate(names)}
-        self.size = len(names)
+        super().__init__(owner, tuple(names))
 
-    def __getattr__(self, name: str) -> int:
-        if name.startswith("_"):
-            raise AttributeError(name)
-        try:
-            return self._index[name]
-        except KeyError:
-            raise AttributeError(f"{self._owner} packs no parameter {name!r} "
-                                 f"(packed: {', '.join(self.names) or 'none'})") from None
-
-    def __call__(self, *names: str) -> tuple[int, ...]:
-        return tuple(getattr(self, n) for n in names)
-
-    def __repr__(self) -> str:
-        return f"Slots({self._owner}: {', '.join(f'{n}={i}' for n, i in self._index.items())})"
+    @property
+    def span(self):
+        """Not here: a segment has one slot per name, so ``S.span`` asks for a parameter
+        called span (and gets the missing-parameter message)."""
+        raise AttributeError("span")
 
 
 def slots(cls) -> Slots:

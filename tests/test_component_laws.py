@@ -115,6 +115,9 @@ def test_layout_numbers_follow_the_declared_order():
         L.d
     with pytest.raises(ValueError, match="twice"):
         Layout("toy", ("a", "a"))
+    for hidden in ("size", "names", "span", "_x"):     # a name may not hide an attribute
+        with pytest.raises(ValueError, match="would hide"):
+            Layout("toy", ("a", hidden))
     # the engine's rows: every row of every layout belongs to exactly one name
     from mmctl.sim import layout as sl
     for lay in (sl.SROWS, sl.XROWS, sl.HEADER, sl.COMPONENTS, cs.CW, cs.CX):

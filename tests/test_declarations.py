@@ -74,8 +74,9 @@ def test_toy_declaration_gives_check_schema_packing_slot_dump_and_docs_row():
     np.testing.assert_array_equal(ipack_params(p), [1, 1])
     assert (TY_GAIN, TY_OFFSET, TOY.size) == (0, 1, 2) and type(TY_GAIN) is int
     assert _toy_kernel(pack_params(p), ipack_params(p), 1.0) == -3.0 * 0.75
-    with pytest.raises(AttributeError, match="packs no parameter 'start'"):
-        TOY.start
+    for missing in ("start", "span"):       # no layout attribute answers for a parameter
+        with pytest.raises(AttributeError, match=f"packs no parameter '{missing}'"):
+            getattr(TOY, missing)
     # the dump line and the docs row
     lines = _field_lines(p, {}, "toy")
     assert "gain = 3.0  # 1/s; the loop gain (eq. 1)" in lines
