@@ -152,24 +152,21 @@ def on_compile(callback):
         yield
 
 
-@_intrinsic
-def f64_pointer(typingctx, addr):
-    """An int64 address as a float64 pointer (for ``numba.carray``), in a kernel."""
-    sig = _types.CPointer(_types.float64)(_types.int64)
+def _pointer_intrinsic(item, name: str):
+    """An intrinsic that makes an int64 address a pointer to ``item`` (numba type)."""
+    def pointer(typingctx, addr):
+        sig = _types.CPointer(item)(_types.int64)
 
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return sig, codegen
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+        return sig, codegen
+    pointer.__name__ = pointer.__qualname__ = name
+    return _intrinsic(pointer)
 
 
-@_intrinsic
-def i64_pointer(typingctx, addr):
-    """An int64 address as an int64 pointer (for ``numba.carray``), in a kernel."""
-    sig = _types.CPointer(_types.int64)(_types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return sig, codegen
+#: in a kernel: an int64 address as a float64 / int64 pointer (for ``numba.carray``)
+f64_pointer = _pointer_intrinsic(_types.float64, "f64_pointer")
+i64_pointer = _pointer_intrinsic(_types.int64, "i64_pointer")
 
 
 @njit(inline="always")
