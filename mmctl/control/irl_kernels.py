@@ -219,6 +219,14 @@ def irl_record(t, sigma, tau, phi, ring, wd, ist, fst):
                 dst[j] = src[j]
 
 
+@njit(inline="always")
+def _add_products(acc, x, y, n):
+    """acc[j] += x[j] * y[j] for j < n (each product rounded, then added: the residuals'
+    θ̂ᵀΔφ and the replay sum Σ_l Δφ_l p_l, joint by joint)."""
+    for j in range(n):
+        acc[j] += x[j] * y[j]
+
+
 @njit
 def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, out):
     """Record the sample (:func:`irl_record`) and write θ̂̇ into ``out`` (m, n_weights);
@@ -263,10 +271,7 @@ def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, 
     for j in range(mp):
         al[j] = 0.0
     for k in range(K):
-        tk = thT[k]
-        dk = wd[0, D + k]
-        for j in range(mp):
-            al[j] += tk[j] * dk[j]
+        _add_products(al, thT[k], wd[0, D + k], mp)
     # (p formed in the scratch, then stored: a loop that stores into wd while it reads
     # wd does not vectorise, the compiler cannot tell the rows apart)
     for j in range(mp):
@@ -296,10 +301,7 @@ def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, 
         for j in range(mp):
             al[j] = 0.0
         for k in range(K):
-            dk = wd[r, D + k]
-            tk = thT[k]
-            for j in range(mp):
-                al[j] += dk[j] * tk[j]
+            _add_products(al, wd[r, D + k], thT[k], mp)
         for j in range(mp):
             al[j] = wd[r, WD_I, j] + wd[r, WD_DSIG, j] + al[j]
         pw = wd[r, WD_P]
@@ -308,10 +310,7 @@ def learner_update(kind, t, sigma, tau, phi, theta, ring, wd, ist, fst, p0, pa, 
         for j in range(mp):
             al[j] = al[j] / wd[r, WD_NORM, j]
         for k in range(K):
-            dk = wd[r, D + k]
-            ak = acc[k]
-            for j in range(mp):
-                ak[j] += dk[j] * al[j]
+            _add_products(acc[k], wd[r, D + k], al, mp)
     for j in range(m):
         for k in range(K):
             out[j, k] = -p0 * wd[0, D + k, j] * ratio[j] - p0 * acc[k, j]
