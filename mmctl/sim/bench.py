@@ -24,11 +24,12 @@ import time
 import numpy as np
 
 from ..errors import ParameterError
+from ..multiagent.graph import GRAPHS, graph_edges
 from .engine import System, simulate
-from .system import stacked_aba_minv
 from .network import sensors_exact
 from .scenario import Scenario
-from ..multiagent.graph import GRAPHS, graph_edges
+from .system import stacked_aba_minv
+
 
 def tiled_scenario(base: Scenario, arms: int, graph: str = "chain") -> Scenario:
     """``base`` with ``arms`` Table-2 arms (R-1..R-7 repeated) on a ``graph`` graph."""
