@@ -16,9 +16,10 @@
 * :func:`on_compile` calls a function once when numba starts *compiling* inside a
   block (its ``numba:compile`` event: a cache miss), not when it loads a function from
   its cache: how ``simulate`` knows to say "compiling kernels" on a cold cache only.
-* :func:`view` (:func:`iview`) gives the first elements of a C-contiguous float64 (int64) array as an array of
-  another shape (``numba.carray`` on its data pointer): what ``reshape`` gives, without
-  its call into numba's C helper (~45 cycles; the fused step took about a dozen a step).
+* :func:`view` (:func:`iview`) gives the first elements of a C-contiguous float64
+  (int64) array as an array of another shape (``numba.carray`` on its data pointer):
+  what ``reshape`` gives, without its call into numba's C helper (~45 cycles; the
+  fused step took about a dozen a step).
 * :func:`flat` is the array adapter the component classes use to call a kernel with
   numpy broadcasting semantics: every kernel takes C-contiguous float64 1-D arrays (one
   compiled specialisation per kernel, whatever the caller's shapes).

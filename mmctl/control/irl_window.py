@@ -21,7 +21,8 @@ class IRLWindow:
     The state lives in four preallocated arrays that the kernels
     (:func:`mmctl.control.irl_kernels.irl_record`, ``learner_update``) update in place
     (joints flattened, m = n*N, padded to mp >= m with zeros that the views below leave
-    out): ``ring`` (2+K, cap, mp) the samples' σ, N, φ; ``wd`` (1+L, 4+K, mp) the window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ) in row 0 and the replay
+    out): ``ring`` (2+K, cap, mp) the samples' σ, N, φ; ``wd`` (1+L, 4+K, mp) the
+    window's (∫, Δσ, p, (1 + ΔφᵀΔφ)², Δφ) in row 0 and the replay
     samples in rows 1..; ``ist`` / ``fst`` the counters and the sample times (layouts
     ``mmctl.control.irl_kernels.IW`` / ``FW``). The fused simulation step updates the
     same arrays, so a learner's history is the same whichever engine path ran.
